@@ -1,0 +1,75 @@
+# trust-the-expert: every target installs what it needs into .venv first (idempotent).
+SHELL := /bin/bash
+PYTHON ?= python3.11
+VENV := .venv
+PY := $(VENV)/bin/python
+STAMP := $(VENV)/.installed
+
+EXP ?= cartpole
+SCALE ?= smoke
+SEEDS ?=
+STEPS ?=
+RESUME ?=
+EPISODES ?= 50
+
+SWEEP_ARGS = --scale $(SCALE) $(if $(SEEDS),--seeds $(SEEDS)) $(if $(STEPS),--steps $(STEPS)) $(if $(RESUME),--resume)
+
+.PHONY: help install test lint sweep repro plot mlflow-ui expert band-configs experts-table \
+        bench bench-expert bench-learner bench-services clean
+
+help:  ## list the targets
+	@grep -E '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | sed -E 's/:.*## /\t/' | expand -t 18
+
+$(STAMP): pyproject.toml
+	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install -q --upgrade pip
+	$(PY) -m pip install -q -e ".[dev]"
+	@touch $(STAMP)
+
+$(VENV)/.installed-bench: $(STAMP)
+	$(PY) -m pip install -q -e ".[dev,bench]"
+	@touch $@
+
+install: $(STAMP)  ## create .venv and install the project (editable) with test tools
+
+test: $(STAMP)  ## run the test suite (what CI runs)
+	$(PY) -m pytest -q
+
+lint: $(STAMP)  ## ruff
+	$(VENV)/bin/ruff check .
+
+sweep: $(STAMP)  ## run a sweep: make sweep EXP=cartpole [SCALE=smoke|paper] [SEEDS=] [STEPS=] [RESUME=1]
+	$(PY) -m tte.platform.cli sweep $(EXP) $(SWEEP_ARGS)
+
+repro: $(STAMP)  ## paper-scale sweeps (long: hours per sweep on 2 cores), then plots
+	$(PY) -m tte.platform.cli sweep cartpole --scale paper $(if $(SEEDS),--seeds $(SEEDS)) $(if $(RESUME),--resume)
+	$(PY) -m tte.platform.cli plot cartpole
+
+plot: $(STAMP)  ## figures + markdown table from the tracked runs: make plot EXP=cartpole
+	$(PY) -m tte.platform.cli plot $(EXP)
+
+mlflow-ui: $(STAMP)  ## MLflow UI on http://127.0.0.1:5000
+	$(PY) -m tte.platform.cli mlflow-ui
+
+expert: $(STAMP)  ## train an expert: make expert EXP=lunarlander (RLlib PPO, no wind)
+	$(PY) -m tte.experts.train_ppo --exp $(EXP)
+
+band-configs: $(STAMP)  ## regenerate the CartPole band configurations the MPC solves
+	$(PY) -m tte.envs.band_configs
+
+experts-table: $(STAMP)  ## Table 1: every expert on every env variant -> results/experts.json
+	$(PY) -m tte.experts.table --episodes $(EPISODES)
+
+bench-expert: $(STAMP)  ## MPC solve times (chosen vs plain IPOPT) -> results/bench_expert.json
+	$(PY) benchmarks/bench_expert.py
+
+bench-learner: $(VENV)/.installed-bench  ## learner steps/s vs raw PyTorch and SB3 -> results/bench.json
+	$(PY) benchmarks/bench_learner.py
+
+bench-services: $(STAMP)  ## expert-service queries/s and latency -> results/bench_services.json
+	$(PY) benchmarks/bench_services.py
+
+bench: bench-expert bench-learner bench-services  ## all benchmarks
+
+clean:  ## remove local run data (MLflow DB, Ray results); keeps .venv and results/
+	rm -rf runs

@@ -1,0 +1,204 @@
+"""``TTE``: the skip-MDP learner as an RLlib ``Algorithm`` (new API stack).
+
+One ``train()`` call = ``steps_per_iteration`` real env steps: sample a skip decision,
+explode it into 1-step and (sub-)skip transitions in the replay buffer, then one gradient
+update per new real step (after ``learning_starts``), sync the actor to the env runners, and
+every ``eval_interval`` real steps evaluate the low-level policy alone.
+"""
+
+from __future__ import annotations
+
+import math
+from functools import partial
+from typing import Any
+
+import numpy as np
+import torch
+from ray.rllib.algorithms.algorithm import Algorithm
+from ray.rllib.core import DEFAULT_MODULE_ID
+from ray.rllib.execution.rollout_ops import synchronous_parallel_sample
+from ray.rllib.policy.sample_batch import MultiAgentBatch, SampleBatch
+from ray.rllib.utils.metrics import ENV_RUNNER_RESULTS, LEARNER_RESULTS
+
+from tte.algorithms.buffer import SkipReplayBuffer
+from tte.algorithms.config import TTEConfig, make_base_env
+from tte.algorithms.evaluation import evaluate_policy
+from tte.algorithms.networks import Actor
+from tte.algorithms.skip_env import SkipMDPWrapper
+
+STATE_KEY = "tte"
+
+
+def _skip_wrappers(env_runner: Any) -> list[SkipMDPWrapper]:
+    """The SkipMDPWrapper of every sub-env of an env runner."""
+    vec = getattr(env_runner, "env", None)
+    if vec is None:
+        return []
+    subs = getattr(vec, "envs", None) or getattr(vec.unwrapped, "envs", [])
+    found = []
+    for e in subs:
+        while e is not None and not isinstance(e, SkipMDPWrapper):
+            e = getattr(e, "env", None)
+        if e is not None:
+            found.append(e)
+    return found
+
+
+def _set_real_steps(steps: int, env_runner: Any) -> None:
+    for w in _skip_wrappers(env_runner):
+        w.real_steps = steps
+
+
+class TTE(Algorithm):
+    """Skip-MDP TD3 (Ours, Ours_O), TempoRL, TD3 and DAgger in one algorithm."""
+
+    @classmethod
+    def get_default_config(cls) -> TTEConfig:
+        return TTEConfig()
+
+    def setup(self, config: TTEConfig) -> None:
+        torch.set_num_threads(config.torch_num_threads)
+        super().setup(config)
+        obs_space, act_space = self.env_runner_group.get_spaces()[DEFAULT_MODULE_ID]
+        box, skips = act_space[0], act_space[1]
+        self.buffer = SkipReplayBuffer(
+            config.buffer_capacity, obs_space.shape[0], box.shape[0], skips.n, config.gamma,
+            with_labels=config.imitation, seed=config.seed)
+        env_config = dict(config.env_config)
+        self._beta = env_config.get("beta") or (lambda t: 1.0)
+        self._eval_env = make_base_env(env_config["env"], env_config.get("env_kwargs"))
+        self._eval_seed = 10_000 + 1000 * int(config.seed or 0)
+        self.real_steps = 0
+        self.episodes = 0
+        self.expert_fallbacks = 0
+        self._update_debt = 0.0
+        self._next_eval = 0
+        self._last_eval = {"eval_return_mean": math.nan, "eval_return_min": math.nan,
+                           "eval_return_max": math.nan, "eval_at_steps": -1}
+        self._losses = {"critic_loss": math.nan, "actor_loss": math.nan, "skip_critic_loss": math.nan}
+
+    # -- one iteration -----------------------------------------------------------
+    def training_step(self) -> None:
+        cfg = self.config
+        self.env_runner_group.foreach_env_runner(partial(_set_real_steps, self.real_steps))
+        target = self.real_steps + cfg.steps_per_iteration
+        it = {"steps": 0, "expert_steps": 0, "decisions": 0, "returns": []}
+        while self.real_steps < target:
+            if self.real_steps >= self._next_eval:
+                self._evaluate()
+            episodes, runner_metrics = synchronous_parallel_sample(
+                worker_set=self.env_runner_group, concat=True,
+                sample_timeout_s=cfg.sample_timeout_s,
+                _uses_new_env_runners=True, _return_metrics=True)
+            self.metrics.aggregate(runner_metrics, key=ENV_RUNNER_RESULTS)
+            n_new = self._ingest(episodes, it)
+            self.real_steps += n_new
+            if self.real_steps >= cfg.learning_starts:
+                self._update_debt += n_new * cfg.updates_per_step
+                n_updates = int(self._update_debt)
+                if n_updates > 0:
+                    self._update_debt -= n_updates
+                    self._learn(n_updates)
+        self._iteration_stats = {
+            "train_return_mean": float(np.mean(it["returns"])) if it["returns"] else math.nan,
+            "expert_fraction": it["expert_steps"] / max(it["steps"], 1),
+            "mean_skip_length": it["steps"] / max(it["decisions"], 1),
+        }
+
+    def _ingest(self, episodes: list, it: dict) -> int:
+        """Adds the inner transitions of every sampled decision; returns new real steps."""
+        n_total = 0
+        for ep in episodes:
+            infos = ep.get_infos()  # len(ep) + 1 entries; infos[t + 1] belongs to step t
+            for t in range(len(ep)):
+                info = infos[t + 1]
+                obs, act, rew, next_obs, term, by_expert, labels = info["tte_inner"]
+                n = self.buffer.add_skip(obs, act, rew, next_obs, term, labels)
+                n_total += n
+                it["steps"] += n
+                it["decisions"] += 1
+                it["expert_steps"] += int(by_expert.sum())
+                self.expert_fallbacks += int(info.get("tte_fallbacks", 0))
+                if "tte_episode_return" in info:
+                    it["returns"].append(float(info["tte_episode_return"]))
+                    self.episodes += 1
+        return n_total
+
+    def _learn(self, n_updates: int) -> None:
+        """``n_updates`` gradient steps, each on a fresh minibatch, in one learner call."""
+        B = self.config.train_batch_size_per_learner
+        cols = self.buffer.sample(B * n_updates)
+        batch = MultiAgentBatch({DEFAULT_MODULE_ID: SampleBatch(cols)}, env_steps=B * n_updates)
+        results = self.learner_group.update(batch=batch, minibatch_size=B, num_epochs=1,
+                                            shuffle_batch_per_epoch=False)
+        self.metrics.aggregate(results, key=LEARNER_RESULTS)
+        self.env_runner_group.sync_weights(from_worker_or_learner_group=self.learner_group,
+                                           inference_only=True)
+
+    # -- evaluation of the low-level policy alone -----------------------------------
+    def actor(self) -> torch.nn.Module:
+        """The current low-level policy π (a torch module ``obs [B, d] -> a [B, k]``)."""
+        learner = getattr(self.learner_group, "_learner", None)
+        if learner is not None:
+            return learner.module[DEFAULT_MODULE_ID].unwrapped().pi
+        weights = self.learner_group.get_weights()[DEFAULT_MODULE_ID]
+        obs_dim = self._eval_env.observation_space.shape[0]
+        act_dim = self._eval_env.action_space.shape[0]
+        pi = Actor(obs_dim, act_dim, self.config.model_config.get("hidden", (400, 300)))
+        pi.load_state_dict({k[3:]: torch.as_tensor(v) for k, v in weights.items() if k.startswith("pi.")})
+        return pi
+
+    def _evaluate(self) -> None:
+        returns = evaluate_policy(self.actor(), self._eval_env, self.config.eval_episodes, self._eval_seed)
+        self._last_eval = {"eval_return_mean": float(returns.mean()), "eval_return_min": float(returns.min()),
+                           "eval_return_max": float(returns.max()), "eval_at_steps": self.real_steps}
+        self._next_eval = self.real_steps + self.config.eval_interval
+
+    # -- results -------------------------------------------------------------------
+    def step(self) -> dict:
+        result = super().step()
+        learner = result.get(LEARNER_RESULTS, {}).get(DEFAULT_MODULE_ID, {})
+        for key in self._losses:
+            if key in learner:
+                self._losses[key] = float(learner[key])
+        result[STATE_KEY] = {
+            "real_env_steps": self.real_steps,
+            **self._last_eval,
+            **self._iteration_stats,
+            "beta": float(self._beta(self.real_steps)),
+            "expert_fallbacks": self.expert_fallbacks,
+            **{("skip_loss" if k == "skip_critic_loss" else k): v for k, v in self._losses.items()},
+            "episodes": self.episodes,
+        }
+        return result
+
+    # -- checkpoints: buffer, counters and RNG go with RLlib's own state -------------
+    def get_state(self, *args: Any, **kwargs: Any) -> dict:
+        state = super().get_state(*args, **kwargs)
+        state[STATE_KEY] = {
+            "buffer": self.buffer.get_state(),
+            "real_steps": self.real_steps,
+            "episodes": self.episodes,
+            "expert_fallbacks": self.expert_fallbacks,
+            "update_debt": self._update_debt,
+            "next_eval": self._next_eval,
+            "last_eval": dict(self._last_eval),
+            "losses": dict(self._losses),
+            "torch_rng": torch.get_rng_state(),
+        }
+        return state
+
+    def set_state(self, state: dict) -> None:
+        super().set_state(state)
+        s = state.get(STATE_KEY)
+        if s is None:
+            return
+        self.buffer.set_state(s["buffer"])
+        self.real_steps = s["real_steps"]
+        self.episodes = s["episodes"]
+        self.expert_fallbacks = s["expert_fallbacks"]
+        self._update_debt = s["update_debt"]
+        self._next_eval = s["next_eval"]
+        self._last_eval = dict(s["last_eval"])
+        self._losses = dict(s["losses"])
+        torch.set_rng_state(s["torch_rng"])

@@ -1,0 +1,144 @@
+"""The RLlib ``TorchLearner``: TD3 on 1-step transitions, eq. (4) on skip transitions.
+
+One call of ``compute_loss_for_module`` is one gradient step on one minibatch:
+- twin critic ``Q``: TD3 target (clipped noise, min of the twins), MSE;
+- skip critic ``Q̄`` (J > 1): eq. (4) target ``R + γ^j max_j' Q̄~(s', π~(s'), j')`` (default)
+  or TempoRL's ``R + γ^j Q~(s', π~(s'))`` (``skip_target="critic"``);
+- actor ``π``: ``-Q1(s, π(s))`` every ``policy_delay`` steps, then Polyak targets (τ);
+  for DAgger imitation instead ``MSE(π(s), expert(s))`` every step.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import torch
+import torch.nn.functional as F
+from ray.rllib.core.columns import Columns
+from ray.rllib.core.learner.torch.torch_learner import TorchLearner
+from ray.rllib.core.learner.utils import update_target_network
+
+from tte.algorithms.skip_math import (
+    skip_target_critic,
+    skip_target_eq4,
+    smoothed_target_action,
+    td3_target,
+)
+
+NUM_UPDATES = "tte_num_updates"
+
+
+class TTETorchLearner(TorchLearner):
+    """TD3 + skip critic learner; the maths is in :mod:`tte.algorithms.skip_math`."""
+
+    def build(self) -> None:
+        super().build()
+        self.module.foreach_module(lambda mid, m: m.make_target_networks())
+        self._num_updates: dict[str, int] = {}
+        self._pending: dict[str, dict[str, torch.Tensor]] = {}
+
+    def configure_optimizers_for_module(self, module_id: str, config: Any = None) -> None:
+        m = self._module[module_id]
+        groups = {"actor": (list(m.pi.parameters()), config.actor_lr)}
+        if not config.imitation:
+            groups["critic"] = (list(m.q.parameters()), config.critic_lr)
+            if m.skip_q is not None:
+                groups["skip_critic"] = (list(m.skip_q.parameters()), config.critic_lr)
+        for name, (params, lr) in groups.items():
+            self.register_optimizer(
+                module_id=module_id,
+                optimizer_name=name,
+                optimizer=torch.optim.Adam(params, betas=config.adam_betas),
+                params=params,
+                lr_or_lr_schedule=lr,
+            )
+
+    # -- losses ------------------------------------------------------------------
+    def compute_loss_for_module(self, *, module_id: str, config: Any, batch: dict, fwd_out: dict) -> torch.Tensor:
+        m = self.module[module_id].unwrapped()
+        step = self._num_updates.get(module_id, 0) + 1
+        self._num_updates[module_id] = step
+        obs = batch[Columns.OBS]
+        losses: dict[str, torch.Tensor] = {}
+
+        if config.imitation:  # DAgger: regress the actor on the expert's labels
+            losses["actor"] = F.mse_loss(m.pi(obs), batch["expert_actions"])
+        else:
+            losses["critic"] = self._critic_loss(m, config, batch)
+            if m.skip_q is not None and "skip_obs" in batch:
+                losses["skip_critic"] = self._skip_loss(m, config, batch)
+            if step % config.policy_delay == 0:
+                losses["actor"] = -m.q.q1(obs, m.pi(obs)).mean()
+
+        for name, value in losses.items():
+            self.metrics.log_value((module_id, f"{name}_loss"), value.detach(), window=1)
+        self._pending[module_id] = losses
+        return sum(losses.values())
+
+    @staticmethod
+    def _target_action(m: Any, config: Any, next_obs: torch.Tensor) -> torch.Tensor:
+        a2 = m.target_pi(next_obs)
+        return smoothed_target_action(a2, torch.randn_like(a2) * config.target_noise, config.noise_clip)
+
+    def _critic_loss(self, m: Any, config: Any, batch: dict) -> torch.Tensor:
+        with torch.no_grad():
+            next_obs = batch[Columns.NEXT_OBS]
+            q_next = m.target_q(next_obs, self._target_action(m, config, next_obs))
+            y = td3_target(batch[Columns.REWARDS], batch[Columns.TERMINATEDS], q_next[0], q_next[1], config.gamma)
+        q = m.q(batch[Columns.OBS], batch[Columns.ACTIONS])
+        return F.mse_loss(q[0], y) + F.mse_loss(q[1], y)
+
+    def _skip_loss(self, m: Any, config: Any, batch: dict) -> torch.Tensor:
+        with torch.no_grad():
+            next_obs = batch["skip_next_obs"]
+            a2 = self._target_action(m, config, next_obs)
+            if config.skip_target == "eq4":
+                y = skip_target_eq4(batch["skip_ret"], batch["skip_discount"], batch["skip_term"],
+                                    m.target_skip_q(next_obs, a2))
+            else:
+                q_next = m.target_q(next_obs, a2)
+                y = skip_target_critic(batch["skip_ret"], batch["skip_discount"], batch["skip_term"],
+                                       torch.minimum(q_next[0], q_next[1]))
+        qbar = m.skip_q(batch["skip_obs"], batch["skip_act"])
+        pred = qbar.gather(1, (batch["skip_len"].long() - 1).unsqueeze(1)).squeeze(1)
+        return F.mse_loss(pred, y)
+
+    # -- gradients: each loss reaches only its own network -------------------------
+    def compute_gradients(self, loss_per_module: dict, **kwargs) -> dict:
+        for optim in self._optimizer_parameters:
+            optim.zero_grad(set_to_none=True)
+        grads: dict = {}
+        for module_id, losses in self._pending.items():
+            m = self.module[module_id].unwrapped()
+            nets = {"critic": getattr(m, "q", None), "skip_critic": m.skip_q, "actor": m.pi}
+            for name, loss in losses.items():
+                params = list(nets[name].parameters())
+                for p, g in zip(params, torch.autograd.grad(loss, params), strict=True):
+                    p.grad = g
+            grads[module_id] = list(losses)
+        return grads
+
+    def apply_gradients(self, gradients_dict: dict) -> None:
+        for module_id, stepped in gradients_dict.items():
+            for name in stepped:
+                self.get_optimizer(module_id, name).step()
+            if "actor" in stepped:  # TD3: targets follow on the delayed (actor) steps
+                m = self.module[module_id].unwrapped()
+                tau = self.config.get_config_for_module(module_id).tau
+                for main, target in m.get_target_network_pairs():
+                    update_target_network(main_net=main, target_net=target, tau=tau)
+        self._pending = {}
+
+    def postprocess_gradients(self, gradients_dict: dict) -> dict:
+        return gradients_dict  # no clipping in the paper
+
+    # -- checkpoint: the policy-delay phase -----------------------------------------
+    def get_state(self, *args, **kwargs) -> dict:
+        state = super().get_state(*args, **kwargs)
+        state[NUM_UPDATES] = dict(self._num_updates)
+        return state
+
+    def set_state(self, state: dict) -> None:
+        super().set_state(state)
+        if NUM_UPDATES in state:
+            self._num_updates = dict(state[NUM_UPDATES])

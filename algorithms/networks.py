@@ -1,0 +1,86 @@
+"""The paper's networks (appendix B): 400-300 ReLU MLPs; the twin critic fused into one.
+
+Shapes: ``obs [B, obs_dim]``, ``act [B, act_dim]``; critics return ``[B]`` (twin: ``[2, B]``),
+the skip critic ``[B, J]`` (column ``j - 1`` is ``Q̄(s, a, j)``).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import torch
+from torch import nn
+
+
+def mlp(in_dim: int, out_dim: int, hidden: Sequence[int], out_act: nn.Module | None = None) -> nn.Sequential:
+    """``Linear -> ReLU`` for each hidden width, then a linear output (optionally ``out_act``)."""
+    layers: list[nn.Module] = []
+    d = in_dim
+    for h in hidden:
+        layers += [nn.Linear(d, h), nn.ReLU()]
+        d = h
+    layers.append(nn.Linear(d, out_dim))
+    if out_act is not None:
+        layers.append(out_act)
+    return nn.Sequential(*layers)
+
+
+class Actor(nn.Module):
+    """Deterministic low-level policy ``π(s) ∈ [-1, 1]^act_dim``."""
+
+    def __init__(self, obs_dim: int, act_dim: int, hidden: Sequence[int] = (400, 300)) -> None:
+        super().__init__()
+        self.net = mlp(obs_dim, act_dim, hidden, nn.Tanh())
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        return self.net(obs)
+
+
+class TwinCritic(nn.Module):
+    """Two independent ``Q(s, a)`` MLPs evaluated together with batched matmuls.
+
+    Each member is initialised as ``nn.Linear`` would be (uniform ±1/√fan_in), independently.
+    """
+
+    def __init__(self, obs_dim: int, act_dim: int, hidden: Sequence[int] = (400, 300), n: int = 2) -> None:
+        super().__init__()
+        dims = [obs_dim + act_dim, *hidden, 1]
+        self.n = n
+        self.weights = nn.ParameterList()
+        self.biases = nn.ParameterList()
+        for d_in, d_out in zip(dims[:-1], dims[1:], strict=True):
+            bound = 1.0 / math.sqrt(d_in)
+            self.weights.append(nn.Parameter(torch.empty(n, d_in, d_out).uniform_(-bound, bound)))
+            self.biases.append(nn.Parameter(torch.empty(n, 1, d_out).uniform_(-bound, bound)))
+
+    def forward(self, obs: torch.Tensor, act: torch.Tensor) -> torch.Tensor:
+        """``[n, B]``: every member's ``Q(s, a)``."""
+        x = torch.cat([obs, act], dim=-1).expand(self.n, -1, -1)
+        last = len(self.weights) - 1
+        for i, (w, b) in enumerate(zip(self.weights, self.biases, strict=True)):
+            x = torch.baddbmm(b, x, w)
+            if i < last:
+                x = torch.relu(x)
+        return x.squeeze(-1)
+
+    def q1(self, obs: torch.Tensor, act: torch.Tensor) -> torch.Tensor:
+        """``[B]``: the first member alone (the actor's objective)."""
+        x = torch.cat([obs, act], dim=-1)
+        last = len(self.weights) - 1
+        for i, (w, b) in enumerate(zip(self.weights, self.biases, strict=True)):
+            x = torch.addmm(b[0], x, w[0])
+            if i < last:
+                x = torch.relu(x)
+        return x.squeeze(-1)
+
+
+class SkipCritic(nn.Module):
+    """``Q̄(s, a, ·)``: one output per skip length, ``[B, J]``."""
+
+    def __init__(self, obs_dim: int, act_dim: int, max_skip: int, hidden: Sequence[int] = (400, 300)) -> None:
+        super().__init__()
+        self.net = mlp(obs_dim + act_dim, max_skip, hidden)
+
+    def forward(self, obs: torch.Tensor, act: torch.Tensor) -> torch.Tensor:
+        return self.net(torch.cat([obs, act], dim=-1))

@@ -1,0 +1,80 @@
+"""The RLlib ``TorchRLModule``: actor π, twin critic Q, skip critic Q̄ and their targets.
+
+Action space ``Tuple(Box(-1, 1, (d,)), Discrete(J))``; the module returns ``(a, j - 1)``.
+Exploration: Gaussian noise on ``a`` (σ = 0.1, Table 2) and ε-greedy over
+``argmax_j Q̄(s, a, j)`` (ε = 0.1).  The uniform warm-up and the β gate live in the skip env,
+which knows the real step count.
+"""
+
+from __future__ import annotations
+
+import torch
+from ray.rllib.core.columns import Columns
+from ray.rllib.core.learner.utils import make_target_network
+from ray.rllib.core.rl_module.apis import InferenceOnlyAPI, TargetNetworkAPI
+from ray.rllib.core.rl_module.torch import TorchRLModule
+
+from tte.algorithms.networks import Actor, SkipCritic, TwinCritic
+
+
+class TTETorchRLModule(TorchRLModule, TargetNetworkAPI, InferenceOnlyAPI):
+    """Networks of the skip-MDP learner; the losses live in the Learner."""
+
+    def setup(self) -> None:
+        cfg = self.model_config
+        box, skips = self.action_space[0], self.action_space[1]
+        obs_dim, act_dim = self.observation_space.shape[0], box.shape[0]
+        hidden = tuple(cfg.get("hidden", (400, 300)))
+        self.act_dim, self.max_skip = act_dim, int(skips.n)
+        self.exploration_noise = float(cfg.get("exploration_noise", 0.1))
+        self.skip_epsilon = float(cfg.get("skip_epsilon", 0.1))
+        self.pi = Actor(obs_dim, act_dim, hidden)
+        self.skip_q = SkipCritic(obs_dim, act_dim, self.max_skip, hidden) if self.max_skip > 1 else None
+        if not self.inference_only:
+            self.q = TwinCritic(obs_dim, act_dim, hidden)
+
+    # -- TargetNetworkAPI --------------------------------------------------------
+    def make_target_networks(self) -> None:
+        self.target_pi = make_target_network(self.pi)
+        self.target_q = make_target_network(self.q)
+        if self.skip_q is not None:
+            self.target_skip_q = make_target_network(self.skip_q)
+
+    def get_target_network_pairs(self) -> list[tuple[torch.nn.Module, torch.nn.Module]]:
+        pairs = [(self.pi, self.target_pi), (self.q, self.target_q)]
+        if self.skip_q is not None:
+            pairs.append((self.skip_q, self.target_skip_q))
+        return pairs
+
+    def forward_target(self, batch: dict) -> dict:  # targets are used directly in the loss
+        raise NotImplementedError
+
+    # -- InferenceOnlyAPI --------------------------------------------------------
+    def get_non_inference_attributes(self) -> list[str]:
+        return ["q", "target_pi", "target_q", "target_skip_q"]
+
+    # -- acting ------------------------------------------------------------------
+    def _skip_choice(self, obs: torch.Tensor, act: torch.Tensor) -> torch.Tensor:
+        if self.skip_q is None:
+            return torch.zeros(obs.shape[0], dtype=torch.long)
+        return self.skip_q(obs, act).argmax(dim=-1)
+
+    def _forward_inference(self, batch: dict, **kwargs) -> dict:
+        with torch.no_grad():
+            obs = batch[Columns.OBS]
+            a = self.pi(obs)
+            return {Columns.ACTIONS: (a, self._skip_choice(obs, a))}
+
+    def _forward_exploration(self, batch: dict, t: int = 0, **kwargs) -> dict:
+        with torch.no_grad():
+            obs = batch[Columns.OBS]
+            a = self.pi(obs)
+            a = (a + self.exploration_noise * torch.randn_like(a)).clamp(-1.0, 1.0)
+            j = self._skip_choice(obs, a)
+            if self.max_skip > 1:
+                explore = torch.rand(j.shape) < self.skip_epsilon
+                j = torch.where(explore, torch.randint(0, self.max_skip, j.shape), j)
+            return {Columns.ACTIONS: (a, j)}
+
+    def _forward_train(self, batch: dict, **kwargs) -> dict:
+        return {}  # every forward pass of training is in the Learner's loss

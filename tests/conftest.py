@@ -1,0 +1,109 @@
+"""Shared fixtures: one local Ray for the session, and tiny deterministic envs."""
+
+from __future__ import annotations
+
+import os
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+os.environ.setdefault("RAY_DEDUP_LOGS", "0")
+
+
+@pytest.fixture(scope="session")
+def ray_local():
+    """A local Ray instance shared by the tests that need one (no dashboard)."""
+    import ray
+
+    if not ray.is_initialized():
+        ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False,
+                 configure_logging=False, namespace="tte-tests")
+    yield ray
+    ray.shutdown()
+
+
+class ChainEnv(gym.Env):
+    """Deterministic chain: position k = 0, 1, ...; every step moves +1 and pays k + 1.
+
+    Terminates on reaching ``length``; truncates after ``max_steps``.  The observation is
+    ``[k]``; actions are recorded in ``self.actions`` so tests can see who acted.
+    """
+
+    def __init__(self, length: int = 10, max_steps: int = 100) -> None:
+        self.observation_space = gym.spaces.Box(-np.inf, np.inf, (1,), np.float32)
+        self.action_space = gym.spaces.Box(-1.0, 1.0, (1,), np.float32)
+        self.length, self.max_steps = length, max_steps
+        self.actions: list[float] = []
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        self.k, self.t = 0, 0
+        return np.array([0.0], np.float32), {}
+
+    def step(self, action):
+        self.actions.append(float(np.asarray(action).reshape(-1)[0]))
+        r = float(self.k + 1)
+        self.k += 1
+        self.t += 1
+        return np.array([self.k], np.float32), r, self.k >= self.length, self.t >= self.max_steps, {}
+
+
+class ConstantExpert:
+    """Always answers ``value`` (so tests can tell expert actions from agent actions)."""
+
+    name = "constant"
+
+    def __init__(self, value: float = 0.5) -> None:
+        self.value = value
+        self.calls = 0
+
+    def act(self, obs):
+        self.calls += 1
+        return np.array([self.value], np.float32)
+
+    def act_batch(self, obs):
+        return np.stack([self.act(o) for o in obs])
+
+
+class PointReachEnv(gym.Env):
+    """A small continuous control task: move a point to a target on a line in 20 steps.
+
+    obs ``[x, target]``, action ``dx ∈ [-1, 1]`` (scaled by 0.25), reward ``-|x - target|``.
+    A random policy scores about -14; a good one about -2.
+    """
+
+    def __init__(self, config: dict | None = None) -> None:
+        self.observation_space = gym.spaces.Box(-3.0, 3.0, (2,), np.float32)
+        self.action_space = gym.spaces.Box(-1.0, 1.0, (1,), np.float32)
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        self.x = float(self.np_random.uniform(-1, 1))
+        self.target = float(self.np_random.uniform(-1, 1))
+        self.t = 0
+        return self._obs(), {}
+
+    def _obs(self):
+        return np.array([self.x, self.target], np.float32)
+
+    def step(self, action):
+        self.x = float(np.clip(self.x + 0.25 * float(np.asarray(action).reshape(-1)[0]), -3, 3))
+        self.t += 1
+        return self._obs(), -abs(self.x - self.target), False, self.t >= 20, {}
+
+
+class PointReachExpert:
+    """A proportional controller for PointReachEnv (near-optimal)."""
+
+    name = "p-controller"
+
+    def act(self, obs):
+        return np.clip(np.array([4.0 * (obs[1] - obs[0])], np.float32), -1, 1)
+
+    def act_batch(self, obs):
+        return np.stack([self.act(o) for o in obs])
+
+
+def make_point_reach(config: dict | None = None) -> gym.Env:
+    return gym.wrappers.TimeLimit(PointReachEnv(config), 20)

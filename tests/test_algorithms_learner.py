@@ -1,0 +1,109 @@
+"""The RLlib learner: checkpoint/restore, determinism, and that it actually learns."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import torch
+from conftest import PointReachExpert, make_point_reach
+
+from tte.algorithms import build_config
+
+SMALL = dict(hidden=(64, 64), train_batch_size_per_learner=64, learning_starts=200,
+             eval_interval=500, eval_episodes=5, steps_per_iteration=500)
+
+
+def small_config(method="ours", seed=0, **kw):
+    expert = PointReachExpert() if method in ("ours", "ours_o", "dagger") else None
+    return build_config(method, make_point_reach, expert, seed=seed, total_steps=4000, max_skip=3,
+                        **(SMALL | kw))
+
+
+def module_state(algo):
+    m = algo.learner_group._learner.module["default_policy"]
+    return {k: v.detach().clone() for k, v in m.state_dict().items()}
+
+
+def test_unknown_method_and_missing_expert_are_clear_errors():
+    with pytest.raises(ValueError, match="unknown method 'sac'"):
+        build_config("sac", "cartpole")
+    with pytest.raises(ValueError, match="needs an expert"):
+        build_config("ours", "cartpole")
+    with pytest.raises(ValueError, match="unknown expert"):
+        build_config("ours", "cartpole", "no-such-expert")
+
+
+def test_checkpoint_restore_gives_the_identical_next_update(ray_local, tmp_path):
+    config = small_config("ours")
+    a = config.build_algo()
+    a.train()
+    path = a.save_to_path(tmp_path / "ckpt")
+    rng_at_save = torch.get_rng_state()
+
+    b = config.build_algo()
+    b.restore_from_path(path)
+    assert torch.equal(torch.get_rng_state(), rng_at_save)
+    assert b.real_steps == a.real_steps and len(b.buffer) == len(a.buffer)
+    assert b.buffer.skip.size == a.buffer.skip.size > 0
+    b._learn(3)
+    after_b = module_state(b)
+
+    torch.set_rng_state(rng_at_save)
+    a._learn(3)
+    after_a = module_state(a)
+    assert after_a.keys() == after_b.keys()
+    for k in after_a:
+        assert torch.equal(after_a[k], after_b[k]), k
+    a.stop()
+    b.stop()
+
+
+def test_same_seed_gives_identical_first_metrics(ray_local):
+    results = []
+    for _ in range(2):
+        algo = small_config("ours", seed=3).build_algo()
+        results.append(algo.train()["tte"])
+        algo.stop()
+    assert results[0]["real_env_steps"] == results[1]["real_env_steps"] >= 500
+    for key in ("critic_loss", "skip_loss", "eval_return_mean", "train_return_mean", "expert_fraction"):
+        a, b = results[0][key], results[1][key]
+        assert (math.isnan(a) and math.isnan(b)) or a == b, key
+
+
+def test_metrics_are_reported_against_real_steps(ray_local):
+    algo = small_config("ours").build_algo()
+    r = algo.train()["tte"]
+    assert r["real_env_steps"] >= 500 and r["eval_at_steps"] == 0
+    assert 0.0 <= r["expert_fraction"] <= 1.0 and r["mean_skip_length"] >= 1.0
+    assert r["episodes"] >= 500 // 20 - 1 and not math.isnan(r["critic_loss"])
+    # β: paper schedule, 1 for t < T/20 = 200, then the offset
+    assert r["beta"] == pytest.approx(0.05)
+    algo.stop()
+
+
+@pytest.mark.slow
+def test_td3_learns_point_reach(ray_local):
+    """Fails if the TD3 update is wrong: a random policy scores about -14, a good one about -2."""
+    algo = small_config("td3", seed=1, steps_per_iteration=1000, eval_interval=1000).build_algo()
+    for _ in range(3):
+        r = algo.train()["tte"]
+    final = r["eval_return_mean"]
+    algo._evaluate()
+    final = max(final, algo._last_eval["eval_return_mean"])
+    algo.stop()
+    assert final > -4.0, f"TD3 did not learn PointReach: eval return {final:.2f}"
+
+
+def test_dagger_imitates_the_expert(ray_local):
+    algo = small_config("dagger", seed=2, steps_per_iteration=1000, eval_interval=1000).build_algo()
+    for _ in range(2):
+        algo.train()
+    algo._evaluate()
+    pi = algo.actor()
+    obs = torch.tensor([[0.0, 0.1], [0.5, -0.5], [-0.2, 0.0]])
+    expert = np.stack([PointReachExpert().act(o.numpy()) for o in obs])
+    err = float(np.abs(pi(obs).detach().numpy() - expert).mean())
+    algo.stop()
+    assert err < 0.2, f"DAgger actor far from the expert: mean |Δa| = {err:.3f}"

@@ -92,6 +92,7 @@ class TTEConfig(AlgorithmConfig):
         self.eval_interval = 5000
         self.eval_episodes = 5
         self.torch_num_threads = 1
+        self.fused_adam = True  # one fused kernel per optimizer step (same maths as Adam)
         # RLlib plumbing: one CPU per trial, one skip decision per sample call
         self.num_env_runners = 0
         self.rollout_fragment_length = 1
@@ -118,6 +119,7 @@ class TTEConfig(AlgorithmConfig):
         eval_interval: int = NotProvided,
         eval_episodes: int = NotProvided,
         torch_num_threads: int = NotProvided,
+        fused_adam: bool = NotProvided,
         **kwargs: Any,
     ) -> TTEConfig:
         super().training(**kwargs)
@@ -159,12 +161,15 @@ def build_config(
     hidden: tuple[int, ...] = (400, 300),
     exploration_noise: float = 0.1,
     skip_epsilon: float = 0.1,
+    sample_chunk: int = 1,
     **overrides: Any,
 ) -> TTEConfig:
     """A ready ``TTEConfig`` for ``method`` on ``env`` with ``expert`` (see docs/interfaces.md).
 
     ``expert``: an expert name (``tte.experts.make``), an object with ``act``, or a picklable
-    zero-arg factory returning one.  ``overrides`` go to ``config.training(...)``.
+    zero-arg factory returning one.  ``sample_chunk``: skip decisions sampled per round of
+    updates (1 = update after every decision; larger amortises RLlib's per-call overhead while
+    keeping one gradient update per real env step).  ``overrides`` go to ``config.training(...)``.
     """
     if method not in METHODS:
         raise ValueError(f"unknown method {method!r}; known: {', '.join(METHODS)}")
@@ -204,7 +209,7 @@ def build_config(
             },
         )
         .framework("torch")
-        .env_runners(num_env_runners=0, num_envs_per_env_runner=1, rollout_fragment_length=1)
+        .env_runners(num_env_runners=0, num_envs_per_env_runner=1, rollout_fragment_length=sample_chunk)
         .learners(num_learners=0)
         .rl_module(model_config={"hidden": tuple(hidden), "exploration_noise": exploration_noise,
                                  "skip_epsilon": skip_epsilon})

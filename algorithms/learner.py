@@ -1,6 +1,7 @@
 """The RLlib ``TorchLearner``: TD3 on 1-step transitions, eq. (4) on skip transitions.
 
-One call of ``compute_loss_for_module`` is one gradient step on one minibatch:
+One call of ``compute_loss_for_module`` is one gradient step on one minibatch (the losses
+themselves are in :mod:`tte.algorithms.losses`):
 - twin critic ``Q``: TD3 target (clipped noise, min of the twins), MSE;
 - skip critic ``Q̄`` (J > 1): eq. (4) target ``R + γ^j max_j' Q̄~(s', π~(s'), j')`` (default)
   or TempoRL's ``R + γ^j Q~(s', π~(s'))`` (``skip_target="critic"``);
@@ -13,17 +14,9 @@ from __future__ import annotations
 from typing import Any
 
 import torch
-import torch.nn.functional as F
-from ray.rllib.core.columns import Columns
 from ray.rllib.core.learner.torch.torch_learner import TorchLearner
-from ray.rllib.core.learner.utils import update_target_network
 
-from tte.algorithms.skip_math import (
-    skip_target_critic,
-    skip_target_eq4,
-    smoothed_target_action,
-    td3_target,
-)
+from tte.algorithms.losses import actor_loss, critic_loss, imitation_loss, polyak_update, skip_loss
 
 NUM_UPDATES = "tte_num_updates"
 
@@ -48,7 +41,7 @@ class TTETorchLearner(TorchLearner):
             self.register_optimizer(
                 module_id=module_id,
                 optimizer_name=name,
-                optimizer=torch.optim.Adam(params, betas=config.adam_betas),
+                optimizer=torch.optim.Adam(params, betas=config.adam_betas, fused=config.fused_adam),
                 params=params,
                 lr_or_lr_schedule=lr,
             )
@@ -58,50 +51,20 @@ class TTETorchLearner(TorchLearner):
         m = self.module[module_id].unwrapped()
         step = self._num_updates.get(module_id, 0) + 1
         self._num_updates[module_id] = step
-        obs = batch[Columns.OBS]
         losses: dict[str, torch.Tensor] = {}
-
-        if config.imitation:  # DAgger: regress the actor on the expert's labels
-            losses["actor"] = F.mse_loss(m.pi(obs), batch["expert_actions"])
+        if config.imitation:
+            losses["actor"] = imitation_loss(m, batch)
         else:
-            losses["critic"] = self._critic_loss(m, config, batch)
+            losses["critic"] = critic_loss(m, batch, config.gamma, config.target_noise, config.noise_clip)
             if m.skip_q is not None and "skip_obs" in batch:
-                losses["skip_critic"] = self._skip_loss(m, config, batch)
+                losses["skip_critic"] = skip_loss(m, batch, config.skip_target, config.target_noise,
+                                                  config.noise_clip)
             if step % config.policy_delay == 0:
-                losses["actor"] = -m.q.q1(obs, m.pi(obs)).mean()
-
+                losses["actor"] = actor_loss(m, batch)
         for name, value in losses.items():
             self.metrics.log_value((module_id, f"{name}_loss"), value.detach(), window=1)
         self._pending[module_id] = losses
         return sum(losses.values())
-
-    @staticmethod
-    def _target_action(m: Any, config: Any, next_obs: torch.Tensor) -> torch.Tensor:
-        a2 = m.target_pi(next_obs)
-        return smoothed_target_action(a2, torch.randn_like(a2) * config.target_noise, config.noise_clip)
-
-    def _critic_loss(self, m: Any, config: Any, batch: dict) -> torch.Tensor:
-        with torch.no_grad():
-            next_obs = batch[Columns.NEXT_OBS]
-            q_next = m.target_q(next_obs, self._target_action(m, config, next_obs))
-            y = td3_target(batch[Columns.REWARDS], batch[Columns.TERMINATEDS], q_next[0], q_next[1], config.gamma)
-        q = m.q(batch[Columns.OBS], batch[Columns.ACTIONS])
-        return F.mse_loss(q[0], y) + F.mse_loss(q[1], y)
-
-    def _skip_loss(self, m: Any, config: Any, batch: dict) -> torch.Tensor:
-        with torch.no_grad():
-            next_obs = batch["skip_next_obs"]
-            a2 = self._target_action(m, config, next_obs)
-            if config.skip_target == "eq4":
-                y = skip_target_eq4(batch["skip_ret"], batch["skip_discount"], batch["skip_term"],
-                                    m.target_skip_q(next_obs, a2))
-            else:
-                q_next = m.target_q(next_obs, a2)
-                y = skip_target_critic(batch["skip_ret"], batch["skip_discount"], batch["skip_term"],
-                                       torch.minimum(q_next[0], q_next[1]))
-        qbar = m.skip_q(batch["skip_obs"], batch["skip_act"])
-        pred = qbar.gather(1, (batch["skip_len"].long() - 1).unsqueeze(1)).squeeze(1)
-        return F.mse_loss(pred, y)
 
     # -- gradients: each loss reaches only its own network -------------------------
     def compute_gradients(self, loss_per_module: dict, **kwargs) -> dict:
@@ -126,7 +89,7 @@ class TTETorchLearner(TorchLearner):
                 m = self.module[module_id].unwrapped()
                 tau = self.config.get_config_for_module(module_id).tau
                 for main, target in m.get_target_network_pairs():
-                    update_target_network(main_net=main, target_net=target, tau=tau)
+                    polyak_update(main, target, tau)
         self._pending = {}
 
     def postprocess_gradients(self, gradients_dict: dict) -> dict:

@@ -7,9 +7,11 @@ import math
 import numpy as np
 import pytest
 import torch
-from conftest import PointReachExpert, make_point_reach
 
 from tte.algorithms import build_config
+from tte.algorithms.algorithm import _skip_wrappers
+
+from conftest import PointReachExpert, make_point_reach
 
 SMALL = dict(hidden=(64, 64), train_batch_size_per_learner=64, learning_starts=200,
              eval_interval=500, eval_episodes=5, steps_per_iteration=500)
@@ -80,6 +82,10 @@ def test_metrics_are_reported_against_real_steps(ray_local):
     assert r["episodes"] >= 500 // 20 - 1 and not math.isnan(r["critic_loss"])
     # β: paper schedule, 1 for t < T/20 = 200, then the offset
     assert r["beta"] == pytest.approx(0.05)
+    # every real step the env took reached the buffer exactly once
+    (wrapper,) = _skip_wrappers(algo.env_runner)
+    algo.train()
+    assert wrapper.real_steps == algo.real_steps == len(algo.buffer)
     algo.stop()
 
 

@@ -1,0 +1,73 @@
+"""The learner's three losses on one minibatch, free of RLlib (used by the RLlib learner and
+by the raw-PyTorch benchmark loop alike).
+
+``m`` holds ``pi, q, skip_q`` and their ``target_*`` copies (see ``rl_module.py``); ``batch``
+maps RLlib column names to tensors: ``obs, actions, rewards, new_obs, terminateds`` ``[B, ·]``
+and, for skips, ``skip_obs, skip_act, skip_len, skip_ret, skip_discount, skip_next_obs,
+skip_term``.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import torch
+import torch.nn.functional as F
+
+from tte.algorithms.skip_math import (
+    skip_target_critic,
+    skip_target_eq4,
+    smoothed_target_action,
+    td3_target,
+)
+
+
+def target_action(m: Any, next_obs: torch.Tensor, target_noise: float, noise_clip: float) -> torch.Tensor:
+    """``π~(s') + clip(N(0, σ²), -c, c)``, clipped to [-1, 1]."""
+    a2 = m.target_pi(next_obs)
+    return smoothed_target_action(a2, torch.randn_like(a2) * target_noise, noise_clip)
+
+
+def critic_loss(m: Any, batch: dict, gamma: float, target_noise: float, noise_clip: float) -> torch.Tensor:
+    """TD3 twin-critic loss ``Σ_i MSE(Q_i(s, a), y)`` on 1-step transitions."""
+    with torch.no_grad():
+        next_obs = batch["new_obs"]
+        q_next = m.target_q(next_obs, target_action(m, next_obs, target_noise, noise_clip))
+        y = td3_target(batch["rewards"], batch["terminateds"], q_next[0], q_next[1], gamma)
+    q = m.q(batch["obs"], batch["actions"])
+    return F.mse_loss(q[0], y) + F.mse_loss(q[1], y)
+
+
+def skip_loss(m: Any, batch: dict, skip_target: str, target_noise: float, noise_clip: float) -> torch.Tensor:
+    """Skip-critic loss: eq. (4) (``skip_target="eq4"``) or TempoRL's (``"critic"``)."""
+    with torch.no_grad():
+        next_obs = batch["skip_next_obs"]
+        a2 = target_action(m, next_obs, target_noise, noise_clip)
+        if skip_target == "eq4":
+            y = skip_target_eq4(batch["skip_ret"], batch["skip_discount"], batch["skip_term"],
+                                m.target_skip_q(next_obs, a2))
+        else:
+            q_next = m.target_q(next_obs, a2)
+            y = skip_target_critic(batch["skip_ret"], batch["skip_discount"], batch["skip_term"],
+                                   torch.minimum(q_next[0], q_next[1]))
+    qbar = m.skip_q(batch["skip_obs"], batch["skip_act"])
+    pred = qbar.gather(1, (batch["skip_len"].long() - 1).unsqueeze(1)).squeeze(1)
+    return F.mse_loss(pred, y)
+
+
+def actor_loss(m: Any, batch: dict) -> torch.Tensor:
+    """Deterministic policy gradient ``-E[Q1(s, π(s))]``."""
+    obs = batch["obs"]
+    return -m.q.q1(obs, m.pi(obs)).mean()
+
+
+def imitation_loss(m: Any, batch: dict) -> torch.Tensor:
+    """DAgger: ``MSE(π(s), expert(s))``."""
+    return F.mse_loss(m.pi(batch["obs"]), batch["expert_actions"])
+
+
+def polyak_update(main: torch.nn.Module, target: torch.nn.Module, tau: float) -> None:
+    """``θ~ ← τ θ + (1 - τ) θ~`` in place."""
+    with torch.no_grad():
+        for p, tp in zip(main.parameters(), target.parameters(), strict=True):
+            tp.lerp_(p, tau)

@@ -82,6 +82,7 @@ class TTE(Algorithm):
         cfg = self.config
         self.env_runner_group.foreach_env_runner(partial(_set_real_steps, self.real_steps))
         target = self.real_steps + cfg.steps_per_iteration
+        self._evaluations: list[dict] = []
         it = {"steps": 0, "expert_steps": 0, "decisions": 0, "returns": []}
         while self.real_steps < target:
             if self.real_steps >= self._next_eval:
@@ -99,6 +100,8 @@ class TTE(Algorithm):
                 if n_updates > 0:
                     self._update_debt -= n_updates
                     self._learn(n_updates)
+            if self.real_steps >= self._next_eval:
+                self._evaluate()
         self._iteration_stats = {
             "train_return_mean": float(np.mean(it["returns"])) if it["returns"] else math.nan,
             "expert_fraction": it["expert_steps"] / max(it["steps"], 1),
@@ -152,7 +155,9 @@ class TTE(Algorithm):
         returns = evaluate_policy(self.actor(), self._eval_env, self.config.eval_episodes, self._eval_seed)
         self._last_eval = {"eval_return_mean": float(returns.mean()), "eval_return_min": float(returns.min()),
                            "eval_return_max": float(returns.max()), "eval_at_steps": self.real_steps}
-        self._next_eval = self.real_steps + self.config.eval_interval
+        self._evaluations.append(dict(self._last_eval))
+        interval = self.config.eval_interval  # on a fixed grid: 0, K, 2K, ... real steps
+        self._next_eval = (self.real_steps // interval + 1) * interval
 
     # -- results -------------------------------------------------------------------
     def step(self) -> dict:
@@ -164,6 +169,7 @@ class TTE(Algorithm):
         result[STATE_KEY] = {
             "real_env_steps": self.real_steps,
             **self._last_eval,
+            "evaluations": self._evaluations,  # every evaluation of this iteration
             **self._iteration_stats,
             "beta": float(self._beta(self.real_steps)),
             "expert_fallbacks": self.expert_fallbacks,

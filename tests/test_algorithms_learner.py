@@ -77,7 +77,9 @@ def test_same_seed_gives_identical_first_metrics(ray_local):
 def test_metrics_are_reported_against_real_steps(ray_local):
     algo = small_config("ours").build_algo()
     r = algo.train()["tte"]
-    assert r["real_env_steps"] >= 500 and r["eval_at_steps"] == 0
+    at = [e["eval_at_steps"] for e in r["evaluations"]]  # on the grid 0, K, 2K (+ skip overshoot)
+    assert r["real_env_steps"] >= 500 and len(at) == 2 and at[0] == 0 and 500 <= at[1] < 503
+    assert r["eval_at_steps"] == at[1]
     assert 0.0 <= r["expert_fraction"] <= 1.0 and r["mean_skip_length"] >= 1.0
     assert r["episodes"] >= 500 // 20 - 1 and not math.isnan(r["critic_loss"])
     # β: paper schedule, 1 for t < T/20 = 200, then the offset

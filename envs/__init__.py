@@ -3,6 +3,7 @@
 - ``tte/ConstrainedCartPole-v0``: cart-pole inside a moving sinusoidal band (appendix A.1).
 - ``tte/LunarLander-{nowind,wind,maxwind}-v0``: continuous LunarLander-v3 with the wind /
   turbulence presets of Table 1.
+- ``tte/PointReach-v0``: a tiny continuous task for tests and demos (expert ``point_reach``).
 
 ``make(name, **kwargs)`` accepts the short names of :data:`ENV_IDS` or any gymnasium id.
 """
@@ -17,6 +18,7 @@ from tte.envs.lunar_lander import WIND_PRESETS
 
 ENV_IDS: dict[str, str] = {
     "cartpole": "tte/ConstrainedCartPole-v0",
+    "pointreach": "tte/PointReach-v0",
     **{f"lunarlander-{p}": f"tte/LunarLander-{p}-v0" for p in WIND_PRESETS},
 }
 
@@ -28,6 +30,9 @@ def _register() -> None:
             entry_point="tte.envs.constrained_cartpole:ConstrainedCartPoleEnv",
             max_episode_steps=500,
         )
+    if "tte/PointReach-v0" not in gym.registry:
+        gym.register(id="tte/PointReach-v0", entry_point="tte.envs.point_reach:PointReachEnv",
+                     max_episode_steps=20)
     for preset in WIND_PRESETS:
         env_id = f"tte/LunarLander-{preset}-v0"
         if env_id not in gym.registry:

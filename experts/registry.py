@@ -18,6 +18,7 @@ _REGISTRY: dict[str, str | Callable[..., Any]] = {
     "ppo": "tte.experts.ppo:make_ppo",
     "heuristic": "tte.experts.heuristic:make_heuristic",
     "half": "tte.experts.half:make_half",
+    "point_reach": "tte.envs.point_reach:PointReachExpert",
 }
 
 

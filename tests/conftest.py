@@ -66,44 +66,4 @@ class ConstantExpert:
         return np.stack([self.act(o) for o in obs])
 
 
-class PointReachEnv(gym.Env):
-    """A small continuous control task: move a point to a target on a line in 20 steps.
-
-    obs ``[x, target]``, action ``dx ∈ [-1, 1]`` (scaled by 0.25), reward ``-|x - target|``.
-    A random policy scores about -14; a good one about -2.
-    """
-
-    def __init__(self, config: dict | None = None) -> None:
-        self.observation_space = gym.spaces.Box(-3.0, 3.0, (2,), np.float32)
-        self.action_space = gym.spaces.Box(-1.0, 1.0, (1,), np.float32)
-
-    def reset(self, *, seed=None, options=None):
-        super().reset(seed=seed)
-        self.x = float(self.np_random.uniform(-1, 1))
-        self.target = float(self.np_random.uniform(-1, 1))
-        self.t = 0
-        return self._obs(), {}
-
-    def _obs(self):
-        return np.array([self.x, self.target], np.float32)
-
-    def step(self, action):
-        self.x = float(np.clip(self.x + 0.25 * float(np.asarray(action).reshape(-1)[0]), -3, 3))
-        self.t += 1
-        return self._obs(), -abs(self.x - self.target), False, self.t >= 20, {}
-
-
-class PointReachExpert:
-    """A proportional controller for PointReachEnv (near-optimal)."""
-
-    name = "p-controller"
-
-    def act(self, obs):
-        return np.clip(np.array([4.0 * (obs[1] - obs[0])], np.float32), -1, 1)
-
-    def act_batch(self, obs):
-        return np.stack([self.act(o) for o in obs])
-
-
-def make_point_reach(config: dict | None = None) -> gym.Env:
-    return gym.wrappers.TimeLimit(PointReachEnv(config), 20)
+from tte.envs.point_reach import PointReachEnv, PointReachExpert, make_point_reach  # noqa: E402,F401

@@ -132,8 +132,7 @@ class TTE(Algorithm):
         B = self.config.train_batch_size_per_learner
         cols = self.buffer.sample(B * n_updates)
         batch = MultiAgentBatch({DEFAULT_MODULE_ID: SampleBatch(cols)}, env_steps=B * n_updates)
-        results = self.learner_group.update(batch=batch, minibatch_size=B, num_epochs=1,
-                                            shuffle_batch_per_epoch=False)
+        results = self.learner_group.update(batch=batch)  # the learner steps through it in B-row slices
         self.metrics.aggregate(results, key=LEARNER_RESULTS)
         self.env_runner_group.sync_weights(from_worker_or_learner_group=self.learner_group,
                                            inference_only=True)

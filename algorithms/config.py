@@ -214,13 +214,12 @@ def build_config(
         .rl_module(model_config={"hidden": tuple(hidden), "exploration_noise": exploration_noise,
                                  "skip_epsilon": skip_epsilon})
         .debugging(seed=seed)
-        .training(
-            skip_target=spec.get("skip_target", "eq4"),
-            imitation=spec.get("imitation", False),
-            eval_interval=eval_interval,
-            eval_episodes=eval_episodes,
-            steps_per_iteration=steps_per_iteration,
-            **overrides,
-        )
+        .training(**({
+            "skip_target": spec.get("skip_target", "eq4"),
+            "imitation": spec.get("imitation", False),
+            "eval_interval": eval_interval,
+            "eval_episodes": eval_episodes,
+            "steps_per_iteration": steps_per_iteration,
+        } | overrides))
     )
     return config

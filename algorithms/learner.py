@@ -61,10 +61,33 @@ class TTETorchLearner(TorchLearner):
                                                   config.noise_clip)
             if step % config.policy_delay == 0:
                 losses["actor"] = actor_loss(m, batch)
-        for name, value in losses.items():
-            self.metrics.log_value((module_id, f"{name}_loss"), value.detach(), window=1)
         self._pending[module_id] = losses
         return sum(losses.values())
+
+    def _uncompiled_update(self, batch: dict, **kwargs: Any) -> tuple[dict, dict, dict]:
+        """Several gradient steps per call: ``batch`` holds ``n`` minibatches back to back.
+
+        The algorithm sends ``n × train_batch_size`` rows at once, so RLlib converts and
+        dispatches once per round instead of once per step; each step below is exactly one
+        TD3 (+ skip critic) update on its own ``train_batch_size`` rows.
+        """
+        B = self.config.train_batch_size_per_learner
+        rows = min(len(cols["obs"]) for cols in batch.values())
+        loss_per_module: dict = {}
+        losses: dict = {}
+        for i in range(max(rows // B, 1)):
+            minibatch = {mid: {k: v[i * B:(i + 1) * B] for k, v in cols.items()} for mid, cols in batch.items()}
+            loss_per_module = {
+                mid: self.compute_loss_for_module(module_id=mid, config=self.config.get_config_for_module(mid),
+                                                  batch=mb, fwd_out={})
+                for mid, mb in minibatch.items()
+            }
+            losses = {mid: {k: v.detach() for k, v in self._pending[mid].items()} for mid in minibatch}
+            self.apply_gradients(self.postprocess_gradients(self.compute_gradients(loss_per_module)))
+        for mid, named in losses.items():  # the last step's losses
+            for name, value in named.items():
+                self.metrics.log_value((mid, f"{name}_loss"), value, window=1)
+        return {}, loss_per_module, {}
 
     # -- gradients: each loss reaches only its own network -------------------------
     def compute_gradients(self, loss_per_module: dict, **kwargs) -> dict:

@@ -37,6 +37,20 @@ def test_unknown_method_and_missing_expert_are_clear_errors():
         build_config("ours", "cartpole", "no-such-expert")
 
 
+def test_method_defaults_and_overrides():
+    assert build_config("ours", "cartpole", "mpc").skip_target == "eq4"
+    assert build_config("temporl", "cartpole").skip_target == "critic"  # TempoRL's bootstrap
+    assert build_config("ours", "cartpole", "mpc", skip_target="critic").skip_target == "critic"
+    ours = build_config("ours", "lunarlander-wind", "ppo")
+    assert ours.env_config["max_skip"] == 10 and ours.env_config["mode"] == "expert"
+    assert build_config("td3", "cartpole").env_config["max_skip"] == 1
+    assert build_config("ours_o", "cartpole", "mpc").env_config["beta"](10**6) == 1.0
+    c = build_config("ours", "cartpole", "mpc")
+    assert (c.gamma, c.tau, c.train_batch_size_per_learner, c.policy_delay) == (0.99, 0.005, 256, 2)
+    assert (c.target_noise, c.noise_clip, c.learning_starts, c.buffer_capacity) == (0.2, 0.5, 1000, 10**6)
+    assert c.env_config["max_skip"] == 4 and c.actor_lr == c.critic_lr == 3e-4
+
+
 def test_checkpoint_restore_gives_the_identical_next_update(ray_local, tmp_path):
     config = small_config("ours")
     a = config.build_algo()
@@ -49,7 +63,9 @@ def test_checkpoint_restore_gives_the_identical_next_update(ray_local, tmp_path)
     assert torch.equal(torch.get_rng_state(), rng_at_save)
     assert b.real_steps == a.real_steps and len(b.buffer) == len(a.buffer)
     assert b.buffer.skip.size == a.buffer.skip.size > 0
+    before = dict(b.learner_group._learner._num_updates)
     b._learn(3)
+    assert b.learner_group._learner._num_updates["default_policy"] == before["default_policy"] + 3
     after_b = module_state(b)
 
     torch.set_rng_state(rng_at_save)

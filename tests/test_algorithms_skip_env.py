@@ -4,11 +4,12 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import ChainEnv, ConstantExpert
 
 from tte.algorithms.buffer import SkipReplayBuffer
 from tte.algorithms.skip_env import SkipMDPWrapper
 from tte.experts import ExpertUnavailable
+
+from conftest import ChainEnv, ConstantExpert
 
 
 def make(mode="expert", length=10, beta=None, expert=None, max_skip=4):

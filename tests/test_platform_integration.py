@@ -24,7 +24,12 @@ def _scenario() -> dict:
 
     from tte.algorithms import build_config
     from tte.experts import ExpertFactory
-    from tte.platform.services import ServiceExpertFactory, resolve_service, service_stats, start_service
+    from tte.platform.services import (
+        ServiceExpertFactory,
+        resolve_service,
+        service_stats,
+        start_service,
+    )
 
     cluster = Cluster(initialize_head=True, enable_token_auth=False,
                       head_node_args={"num_cpus": 1, "include_dashboard": False})

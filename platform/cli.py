@@ -1,0 +1,159 @@
+"""The ``tte`` command: ``sweep``, ``plot``, ``mlflow-ui``, ``list``.
+
+    tte sweep cartpole --scale smoke [--seeds 3] [--steps 5000] [--resume] [--dry-run]
+    tte plot cartpole                    # results/cartpole/*.png + summary.md from MLflow
+    tte mlflow-ui                        # http://127.0.0.1:5000 on the SQLite store
+    tte list                             # sweeps, scales and their grids
+
+Bad input (unknown sweep/scale/method, malformed definition, non-integer seeds) gives
+one line on stderr and exit code 2, before anything (Ray, MLflow) starts.
+"""
+
+from __future__ import annotations
+
+import argparse
+import subprocess
+import sys
+from collections.abc import Sequence
+from typing import NoReturn
+
+
+class UsageError(Exception):
+    """Bad input: printed as one line, exit code 2."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> NoReturn:  # one line, not usage + message
+        raise UsageError(message)
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a positive integer, got {text!r}") from None
+    if value <= 0:
+        raise argparse.ArgumentTypeError(f"must be a positive integer, got {text!r}")
+    return value
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = _Parser(prog="tte", description="trust-the-expert experiment platform")
+    sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    s = sub.add_parser("sweep", help="run a sweep with Ray Tune (tracked in MLflow)")
+    s.add_argument("name", help="a built-in sweep (tte list) or a path to a .yaml definition")
+    s.add_argument("--scale", default="smoke", help="paper | smoke (default smoke)")
+    s.add_argument("--seeds", type=_positive_int, help="number of seeds (overrides the scale)")
+    s.add_argument("--steps", type=_positive_int, help="real env steps per trial")
+    s.add_argument("--methods", help="comma-separated methods replacing the grid's")
+    s.add_argument("--resume", action="store_true", help="continue the newest interrupted run")
+    s.add_argument("--dry-run", action="store_true",
+                   help="a synthetic stand-in learner: checks Ray/Tune/MLflow/plots in seconds")
+    s.add_argument("--max-concurrent", type=_positive_int, help="trials at once (default: CPUs)")
+    s.add_argument("--no-dashboard", action="store_true", help="start local Ray without it")
+
+    pl = sub.add_parser("plot", help="figures and summary.md from the tracked runs")
+    pl.add_argument("name", help="sweep name (the MLflow experiment)")
+    pl.add_argument("--scale", help="only runs of this scale (default: the newest run)")
+    pl.add_argument("--run-id", help="a specific parent run")
+    pl.add_argument("--out", help="output directory (default results/<name>)")
+
+    ui = sub.add_parser("mlflow-ui", help="serve the MLflow UI on the tracking store")
+    ui.add_argument("--host", default="127.0.0.1")
+    ui.add_argument("--port", type=_positive_int, default=5000)
+
+    sub.add_parser("list", help="the sweeps, their scales and grids")
+    return p
+
+
+def cmd_sweep(args: argparse.Namespace) -> int:
+    from dataclasses import replace
+
+    import tte.sweeps as sweeps
+
+    spec = sweeps.load(args.name, args.scale, seeds=args.seeds, steps=args.steps)
+    if args.methods:
+        methods = [m.strip() for m in args.methods.split(",") if m.strip()]
+        spec = replace(spec, methods=methods)  # validated again in __post_init__
+    from tte.platform.runner import (  # imports Ray; starts nothing
+        SweepInterrupted,
+        SyntheticTrainable,
+        latest_experiment,
+        run_sweep,
+        sweep_root,
+    )
+
+    if args.resume and latest_experiment(spec.name, spec.scale) is None:
+        raise sweeps.SweepError(f"nothing to resume for sweep {spec.name!r} at scale "
+                                f"{spec.scale!r} under {sweep_root(spec.name)}")
+
+    try:
+        run_sweep(spec, resume=args.resume,
+                  trainable=SyntheticTrainable if args.dry_run else None,
+                  dashboard=not args.no_dashboard, max_concurrent=args.max_concurrent)
+    except SweepInterrupted as exc:
+        print(f"tte: {exc}", file=sys.stderr)
+        return 1
+    return 0
+
+
+def cmd_plot(args: argparse.Namespace) -> int:
+    from tte.platform.plots import plot_sweep
+
+    written = plot_sweep(args.name, scale=args.scale, run_id=args.run_id, out_dir=args.out)
+    for path in written:
+        print(path)
+    return 0
+
+
+def cmd_mlflow_ui(args: argparse.Namespace) -> int:
+    from tte.platform.tracking import default_tracking_uri, runs_artifacts_dir
+
+    uri = default_tracking_uri()
+    print(f"[tte] MLflow UI on http://{args.host}:{args.port} (store {uri}); Ctrl-C stops it",
+          flush=True)
+    cmd = [sys.executable, "-m", "mlflow", "ui", "--backend-store-uri", uri,
+           "--default-artifact-root", str(runs_artifacts_dir()),
+           "--host", args.host, "--port", str(args.port)]
+    try:
+        return subprocess.call(cmd)
+    except KeyboardInterrupt:
+        return 0
+
+
+def cmd_list(args: argparse.Namespace) -> int:
+    import tte.sweeps as sweeps
+
+    for name in sweeps.names():
+        first = True
+        for scale in sweeps.scales(name):
+            spec = sweeps.load(name, scale)
+            if first:
+                print(f"{name}: {spec.description}")
+                first = False
+            print(f"  {spec.describe()}")
+    return 0
+
+
+COMMANDS = {"sweep": cmd_sweep, "plot": cmd_plot, "mlflow-ui": cmd_mlflow_ui, "list": cmd_list}
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of ``tte`` and ``python -m tte.platform.cli``; returns the exit code."""
+    from tte.platform.plots import PlotError
+    from tte.sweeps.spec import SweepError
+
+    try:
+        args = build_parser().parse_args(argv)
+        return COMMANDS[args.command](args)
+    except (UsageError, SweepError, PlotError) as exc:
+        print(f"tte: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("tte: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,490 @@
+"""Figures and tables from the tracked runs: ``tte plot <sweep>`` -> ``results/<sweep>/``.
+
+- ``eval_return.png`` (paper Fig. 2/3): evaluation return of the low-level policy alone vs
+  real env steps; median over seeds with min–max shading; one line per method (or per
+  the sweep's ``plot.lines``), one panel per expert/env variant (``plot.panels``);
+  methods without an expert appear in every panel of their env; the expert's score
+  (``results/experts.json``, mean return) dotted.
+- ``train_eval.png`` (paper Fig. 6): per env, a training-return and an evaluation-return
+  panel with every method × expert variant.
+- ``summary.md``: per line, final eval return (median [min, max]), real env steps to
+  reach the threshold (median, range over the seeds that reached it, "not reached"),
+  normalised area under the eval curve, speed-up over TD3 with a bootstrap CI, the
+  expert's score.
+
+The metric maths are the small pure functions at the top (exact tests in
+tests/test_platform_plots.py).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+REPO_ROOT = Path(__file__).resolve().parent.parent
+RESULTS_DIR = REPO_ROOT / "results"
+EVAL_KEY, TRAIN_KEY = "tte/eval_return_mean", "tte/train_return_mean"
+DEFAULT_THRESHOLDS = {"cartpole": 500.0, "lunarlander": 200.0}  # by env prefix
+METHOD_ORDER = ("ours", "ours_o", "dagger", "temporl", "td3")
+
+
+class PlotError(ValueError):
+    """Nothing to plot (unknown sweep, no runs); one line for the user."""
+
+
+# ------------------------------------------------------------------------ metric maths
+
+Curve = tuple[Sequence[float], Sequence[float]]  # (steps, values), steps increasing
+
+
+def common_grid(curves: Iterable[Curve]) -> np.ndarray:
+    """Sorted union of the curves' steps (the points where some seed was evaluated)."""
+    steps = [np.asarray(s, dtype=np.float64) for s, _ in curves]
+    return np.unique(np.concatenate(steps)) if steps else np.zeros(0)
+
+
+def align(curves: Sequence[Curve], grid: Sequence[float]) -> np.ndarray:
+    """Curves on ``grid``: ``[n_curves, len(grid)]``, linearly interpolated between a
+    curve's own points, NaN outside its ``[first, last]`` step (no extrapolation)."""
+    grid = np.asarray(grid, dtype=np.float64)
+    out = np.full((len(curves), len(grid)), np.nan)
+    for i, (s, v) in enumerate(curves):
+        s, v = np.asarray(s, dtype=np.float64), np.asarray(v, dtype=np.float64)
+        if len(s) == 0:
+            continue
+        inside = (grid >= s[0]) & (grid <= s[-1])
+        out[i, inside] = np.interp(grid[inside], s, v)
+    return out
+
+
+def band(matrix: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Median, min and max over axis 0 (seeds), ignoring NaN; NaN where all are NaN."""
+    m = np.asarray(matrix, dtype=np.float64)
+    ok = ~np.all(np.isnan(m), axis=0)
+    med, lo, hi = (np.full(m.shape[1], np.nan) for _ in range(3))
+    if ok.any():
+        med[ok] = np.nanmedian(m[:, ok], axis=0)
+        lo[ok] = np.nanmin(m[:, ok], axis=0)
+        hi[ok] = np.nanmax(m[:, ok], axis=0)
+    return med, lo, hi
+
+
+def steps_to_threshold(steps: Sequence[float], values: Sequence[float],
+                       threshold: float) -> float | None:
+    """The first step whose value is >= ``threshold``; None if never reached."""
+    for s, v in zip(steps, values, strict=True):
+        if v >= threshold:
+            return float(s)
+    return None
+
+
+def censored_median(values: Sequence[float | None]) -> float | None:
+    """Median with None = "not reached" (+inf); None when at most half the seeds reached."""
+    if not values:
+        return None
+    med = float(np.median([math.inf if v is None else v for v in values]))
+    return med if math.isfinite(med) else None
+
+
+def auc_normalised(steps: Sequence[float], values: Sequence[float], reference: float) -> float:
+    """Time-averaged value (trapezoid area / step span) divided by ``reference``.
+
+    1.0 means "at the reference score on average over the evaluated steps"; a single
+    point gives its value / reference.
+    """
+    s, v = np.asarray(steps, dtype=np.float64), np.asarray(values, dtype=np.float64)
+    if len(s) == 0:
+        return math.nan
+    if len(s) == 1 or s[-1] == s[0]:
+        return float(v[-1] / reference)
+    area = float(np.sum((v[1:] + v[:-1]) * np.diff(s)) / 2.0)
+    return area / float(s[-1] - s[0]) / reference
+
+
+def median_min_max(values: Sequence[float]) -> tuple[float, float, float]:
+    """``(median, min, max)`` of finite values (NaN triple if none)."""
+    a = np.asarray([x for x in values if x is not None and math.isfinite(x)], dtype=np.float64)
+    if len(a) == 0:
+        return math.nan, math.nan, math.nan
+    return float(np.median(a)), float(a.min()), float(a.max())
+
+
+def ratio_of_medians(a: Sequence[float], b: Sequence[float]) -> float:
+    """``median(a) / median(b)`` (inf where the denominator is 0 and the numerator > 0)."""
+    na, nb = float(np.median(a)), float(np.median(b))
+    if nb == 0:
+        return math.inf if na > 0 else math.nan
+    return na / nb
+
+
+def bootstrap_ratio_ci(a: Sequence[float], b: Sequence[float], n_boot: int = 2000,
+                       ci: float = 0.95, seed: int = 0) -> tuple[float, float, float]:
+    """``(median(a)/median(b), lo, hi)``: percentile bootstrap CI, ``a`` and ``b``
+    resampled independently with replacement (``+inf`` entries are allowed)."""
+    a, b = np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)
+    point = ratio_of_medians(a, b)
+    rng = np.random.default_rng(seed)
+    ma = np.median(a[rng.integers(0, len(a), size=(n_boot, len(a)))], axis=1)
+    mb = np.median(b[rng.integers(0, len(b), size=(n_boot, len(b)))], axis=1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ratios = ma / mb
+    ratios = ratios[~np.isnan(ratios)]
+    if len(ratios) == 0:
+        return point, math.nan, math.nan
+    lo, hi = np.percentile(ratios, [50 * (1 - ci), 50 * (1 + ci)], method="lower")
+    return point, float(lo), float(hi)
+
+
+# ------------------------------------------------------------------------ data
+
+@dataclass
+class RunData:
+    """One trial run: its params and curves ``(steps, values)``."""
+
+    params: dict[str, str]
+    eval: Curve
+    train: Curve
+
+    def get(self, key: str) -> str:
+        return self.params.get(key, "none")
+
+
+@dataclass
+class SweepData:
+    name: str
+    parent_id: str
+    parent_name: str
+    scale: str
+    runs: list[RunData]
+    panels: list[str] = field(default_factory=lambda: ["env", "expert"])
+    lines: list[str] = field(default_factory=lambda: ["method", "beta_schedule"])
+    labels: dict[str, str] = field(default_factory=dict)
+    method_labels: dict[str, str] = field(default_factory=dict)
+    threshold: float | None = None
+
+
+def load_sweep(name: str, scale: str | None = None, run_id: str | None = None,
+               tracking_uri: str | None = None) -> SweepData:
+    """The newest parent run of sweep ``name`` (or ``run_id``) and its trials' curves."""
+    from tte.platform import tracking
+
+    if not tracking.store_exists(tracking_uri):
+        raise PlotError(f"no MLflow store at {tracking_uri or tracking.default_tracking_uri()}; "
+                        f"run `make sweep EXP={name}` first")
+    c = tracking.client(tracking_uri)
+    if run_id:
+        try:
+            parent = c.get_run(run_id)
+        except Exception:
+            raise PlotError(f"no MLflow run {run_id!r}") from None
+    else:
+        parents = tracking.parent_runs(name, tracking_uri, scale=scale)
+        if not parents:
+            where = f" at scale {scale!r}" if scale else ""
+            raise PlotError(f"no tracked runs of sweep {name!r}{where} in "
+                            f"{tracking_uri or tracking.default_tracking_uri()}; run "
+                            f"`make sweep EXP={name}` first")
+        parent = parents[0]
+    children = tracking.child_runs(parent.info.run_id, parent.info.experiment_id, tracking_uri)
+    runs = [RunData(dict(r.data.params),
+                    tracking.metric_curve(r.info.run_id, EVAL_KEY, mlflow_client=c),
+                    tracking.metric_curve(r.info.run_id, TRAIN_KEY, mlflow_client=c))
+            for r in children]
+    plot = json.loads(parent.data.tags.get("tte.plot", "{}"))
+    return SweepData(
+        name=name, parent_id=parent.info.run_id, parent_name=parent.info.run_name,
+        scale=parent.data.params.get("scale", "?"), runs=runs,
+        panels=plot.get("panels", ["env", "expert"]),
+        lines=plot.get("lines", ["method", "beta_schedule"]), labels=plot.get("labels", {}),
+        method_labels=plot.get("method_labels", {}), threshold=plot.get("threshold"))
+
+
+def expert_scores(path: Path | None = None) -> dict[tuple[str, str], float] | None:
+    """``{(expert, env): mean return}`` from ``results/experts.json`` (None if absent)."""
+    path = path or RESULTS_DIR / "experts.json"
+    if not path.is_file():
+        return None
+    doc = json.loads(path.read_text())
+    table = doc.get("results", doc)
+    out: dict[tuple[str, str], float] = {}
+    for expert, per_env in table.items():
+        if not isinstance(per_env, Mapping):
+            continue
+        for env, entry in per_env.items():
+            value = entry.get("mean") if isinstance(entry, Mapping) else entry
+            if isinstance(value, int | float):
+                out[(expert, env)] = float(value)
+    return out
+
+
+def threshold_for(data: SweepData, env: str) -> float | None:
+    if data.threshold is not None:
+        return float(data.threshold)
+    for prefix, value in DEFAULT_THRESHOLDS.items():
+        if env.startswith(prefix):
+            return value
+    return None
+
+
+# ------------------------------------------------------------------------ grouping
+
+def _key(run: RunData, keys: Sequence[str]) -> tuple[str, ...]:
+    return tuple(run.get(k) for k in keys)
+
+
+def line_label(run: RunData, keys: Sequence[str], labels: Mapping[str, str],
+               method_labels: Mapping[str, str]) -> str:
+    """``labels["ours/mpc_mismatched"]`` if given, else ``Ours (mpc_mismatched)``."""
+    parts = [run.get(k) for k in keys if run.get(k) not in ("none", "default")]
+    joined = "/".join(parts)
+    if joined in labels:
+        return labels[joined]
+    method = run.get("method")
+    base = method_labels.get(method, method) if "method" in keys else ""
+    extras = [p for k, p in zip(keys, [run.get(k) for k in keys], strict=True)
+              if k != "method" and p not in ("none", "default")]
+    if not base:
+        return ", ".join(extras) or method_labels.get(method, method)
+    return f"{base} ({', '.join(extras)})" if extras else base
+
+
+def panels_of(data: SweepData, panel_keys: Sequence[str]) -> dict[tuple[str, ...], list[RunData]]:
+    """Runs per panel; a run without an expert joins every panel of its other keys."""
+    with_expert = [r for r in data.runs if r.get("expert") != "none"]
+    keys = sorted({_key(r, panel_keys) for r in with_expert} or
+                  {_key(r, panel_keys) for r in data.runs})
+    out: dict[tuple[str, ...], list[RunData]] = {k: [] for k in keys}
+    for r in data.runs:
+        for k in keys:
+            if all(r.get(pk) == kv or (pk == "expert" and r.get(pk) == "none")
+                   for pk, kv in zip(panel_keys, k, strict=True)):
+                out[k].append(r)
+    return out
+
+
+def _sort_key(run: RunData) -> tuple:
+    m = run.get("method")
+    return (METHOD_ORDER.index(m) if m in METHOD_ORDER else 99, run.get("expert"),
+            run.get("beta_schedule"))
+
+
+def lines_of(runs: Sequence[RunData], keys: Sequence[str], labels: Mapping[str, str],
+             method_labels: Mapping[str, str]) -> dict[str, list[RunData]]:
+    """Runs per line label, methods in the paper's order."""
+    out: dict[str, list[RunData]] = {}
+    for r in sorted(runs, key=_sort_key):
+        out.setdefault(line_label(r, keys, labels, method_labels), []).append(r)
+    return out
+
+
+# ------------------------------------------------------------------------ figures
+
+def _draw_band(ax: Any, curves: Sequence[Curve], label: str, color: Any) -> None:
+    curves = [c for c in curves if len(c[0])]
+    if not curves:
+        return
+    grid = common_grid(curves)
+    med, lo, hi = band(align(curves, grid))
+    ax.plot(grid, med, label=f"{label} (n={len(curves)})", color=color, lw=1.6)
+    ax.fill_between(grid, lo, hi, color=color, alpha=0.2, lw=0)
+
+
+def _expert_lines(ax: Any, runs: Sequence[RunData], scores: dict | None, notes: list[str]) -> None:
+    if scores is None:
+        return
+    pairs = sorted({(r.get("expert"), r.get("env")) for r in runs if r.get("expert") != "none"})
+    styles = [("k", ":"), ("0.5", ":"), ("k", (0, (3, 1, 1, 1)))]
+    for i, (expert, env) in enumerate(pairs):
+        if (expert, env) in scores:
+            color, ls = styles[i % len(styles)]
+            ax.axhline(scores[(expert, env)], color=color, ls=ls, lw=1.3,
+                       label=f"Expert ({expert})")
+        else:
+            notes.append(f"no score for expert {expert!r} on {env!r} in results/experts.json")
+
+
+def _colors(labels: Sequence[str]) -> dict[str, Any]:
+    import matplotlib
+
+    cmap = matplotlib.colormaps["tab10"]
+    return {lab: cmap(i % 10) for i, lab in enumerate(labels)}
+
+
+def plot_eval(data: SweepData, out: Path, scores: dict | None, notes: list[str]) -> Path:
+    """Fig. 2/3: eval return vs real env steps, one panel per variant."""
+    import matplotlib.pyplot as plt
+
+    panels = panels_of(data, data.panels)
+    all_labels = list(lines_of(data.runs, data.lines, data.labels, data.method_labels))
+    colors = _colors(all_labels)
+    n = len(panels)
+    fig, axes = plt.subplots(1, n, figsize=(5.2 * n, 3.8), squeeze=False, sharey=True)
+    for ax, (pkey, runs) in zip(axes[0], panels.items(), strict=True):
+        for label, rs in lines_of(runs, data.lines, data.labels, data.method_labels).items():
+            _draw_band(ax, [r.eval for r in rs], label, colors[label])
+        _expert_lines(ax, runs, scores, notes)
+        ax.set_title(" / ".join(v for v in pkey if v != "none"))
+        ax.set_xlabel("real env steps")
+        ax.set_ylabel("evaluation return")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7, loc="best")
+    fig.suptitle(f"{data.name} [{data.scale}]: evaluation without the expert "
+                 f"(median, min–max over seeds)", fontsize=10)
+    fig.tight_layout()
+    path = out / "eval_return.png"
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+def plot_train_eval(data: SweepData, out: Path, scores: dict | None, notes: list[str]) -> Path:
+    """Fig. 6: training and evaluation return per env, every method × expert variant."""
+    import matplotlib.pyplot as plt
+
+    keys = ["method", "expert", "beta_schedule"]
+    envs = sorted({r.get("env") for r in data.runs})
+    all_labels = list(lines_of(data.runs, keys, data.labels, data.method_labels))
+    colors = _colors(all_labels)
+    fig, axes = plt.subplots(len(envs), 2, figsize=(11, 3.8 * len(envs)), squeeze=False)
+    for row, env in zip(axes, envs, strict=True):
+        runs = [r for r in data.runs if r.get("env") == env]
+        groups = lines_of(runs, keys, data.labels, data.method_labels)
+        for ax, attr, title in ((row[0], "train", "training return (with the expert)"),
+                                (row[1], "eval", "evaluation return (policy alone)")):
+            for label, rs in groups.items():
+                _draw_band(ax, [getattr(r, attr) for r in rs], label, colors[label])
+            _expert_lines(ax, runs, scores, notes if attr == "eval" else [])
+            ax.set_title(f"{env}: {title}", fontsize=9)
+            ax.set_xlabel("real env steps")
+            ax.set_ylabel("return")
+            ax.grid(alpha=0.3)
+            ax.legend(fontsize=7, loc="best")
+    fig.tight_layout()
+    path = out / "train_eval.png"
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+# ------------------------------------------------------------------------ table
+
+def _fmt(x: float | None, digits: int = 1) -> str:
+    if x is None or (isinstance(x, float) and math.isnan(x)):
+        return "–"
+    if math.isinf(x):
+        return "∞"
+    return f"{x:,.{digits}f}" if abs(x) < 1e4 else f"{x:,.0f}"
+
+
+def summary_rows(data: SweepData, scores: dict | None) -> list[dict[str, Any]]:
+    """One row per (env, line): the numbers of summary.md."""
+    keys = ["method", "expert", "beta_schedule"]
+    rows: list[dict[str, Any]] = []
+    for env in sorted({r.get("env") for r in data.runs}):
+        runs = [r for r in data.runs if r.get("env") == env]
+        thr = threshold_for(data, env)
+        total = max((float(r.get("steps")) for r in runs if r.get("steps") != "none"),
+                    default=math.nan)
+        per_line = lines_of(runs, keys, data.labels, data.method_labels)
+        reach: dict[str, list[float | None]] = {}
+        for label, rs in per_line.items():
+            curves = [r.eval for r in rs if len(r.eval[0])]
+            finals = [c[1][-1] for c in curves]
+            ref = thr if thr else (max(abs(f) for f in finals) if finals else 1.0) or 1.0
+            aucs = [auc_normalised(c[0], c[1], ref) for c in curves]
+            hits = [steps_to_threshold(c[0], c[1], thr) if thr is not None else None
+                    for c in curves]
+            reach[label] = hits
+            expert = rs[0].get("expert")
+            rows.append({
+                "env": env, "label": label, "method": rs[0].get("method"), "expert": expert,
+                "n": len(curves), "final": median_min_max(finals), "threshold": thr,
+                "hits": hits, "hit_median": censored_median(hits) if thr is not None else None,
+                "auc": median_min_max(aucs)[0],
+                "expert_score": (scores or {}).get((expert, env)),
+                "total_steps": total,
+            })
+        base = next((lab for lab, rs in per_line.items() if rs[0].get("method") == "td3"), None)
+        for row in rows:
+            if row["env"] != env or base is None or thr is None:
+                continue
+            b = [math.inf if h is None else h for h in reach[base]]
+            a = [math.inf if h is None else h for h in row["hits"]]
+            if row["label"] != base and a and b and censored_median(row["hits"]) is not None:
+                row["speedup"] = bootstrap_ratio_ci(b, a)
+    return rows
+
+
+def summary_markdown(data: SweepData, rows: list[dict[str, Any]], notes: list[str]) -> str:
+    lines = [f"# Sweep `{data.name}` [{data.scale}]", "",
+             f"MLflow parent run `{data.parent_name}` ({data.parent_id}); "
+             f"{len(data.runs)} trial runs. Returns are undiscounted episode returns of the "
+             f"low-level policy alone (no expert); steps are real env steps.", ""]
+    for env in sorted({r["env"] for r in rows}):
+        env_rows = [r for r in rows if r["env"] == env]
+        thr = env_rows[0]["threshold"]
+        lines += [f"## {env}", "",
+                  f"| method | seeds | final eval return: median [min, max] | steps to "
+                  f"{_fmt(thr, 0) if thr is not None else 'threshold'}: median [range] "
+                  f"(reached) | AUC (norm.) | speed-up vs TD3 [95% CI] | expert score |",
+                  "|---|---|---|---|---|---|---|"]
+        for r in env_rows:
+            med, lo, hi = r["final"]
+            reached = [h for h in r["hits"] if h is not None]
+            if thr is None:
+                hit = "–"
+            elif r["hit_median"] is None:
+                hit = f"not reached ({len(reached)}/{r['n']})"
+            else:
+                hit = (f"{_fmt(r['hit_median'], 0)} [{_fmt(min(reached), 0)}–"
+                       f"{_fmt(max(reached), 0)}] ({len(reached)}/{r['n']})")
+            sp = r.get("speedup")
+            speed = f"{sp[0]:.2f}× [{_fmt(sp[1], 2)}, {_fmt(sp[2], 2)}]" if sp else "–"
+            expert = r["expert"] if r["expert"] != "none" else ""
+            score = (f"{_fmt(r['expert_score'])} ({expert})" if r["expert_score"] is not None
+                     else ("–" if not expert else f"n/a ({expert})"))
+            lines.append(f"| {r['label']} | {r['n']} | {_fmt(med)} [{_fmt(lo)}, {_fmt(hi)}] | "
+                         f"{hit} | {_fmt(r['auc'], 3)} | {speed} | {score} |")
+        lines.append("")
+    lines += ["AUC (norm.): the eval curve's trapezoid area over its step span, divided by "
+              "that span and by the threshold (1.0 = at the threshold on average); median "
+              "over seeds. Speed-up vs TD3: median steps-to-threshold of TD3 / of the "
+              "method (unreached seeds count as ∞), percentile bootstrap over seeds.", ""]
+    if notes:
+        lines += ["Notes:", ""] + [f"- {n}" for n in sorted(set(notes))] + [""]
+    return "\n".join(lines)
+
+
+# ------------------------------------------------------------------------ entry point
+
+def plot_sweep(name: str, scale: str | None = None, run_id: str | None = None,
+               out_dir: str | Path | None = None, tracking_uri: str | None = None,
+               experts_json: Path | None = None) -> list[Path]:
+    """Write ``eval_return.png``, ``train_eval.png`` and ``summary.md``; returns the paths."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    data = load_sweep(name, scale=scale, run_id=run_id, tracking_uri=tracking_uri)
+    if not data.runs:
+        raise PlotError(f"parent run {data.parent_name!r} of sweep {name!r} has no trial runs")
+    out = Path(out_dir) if out_dir else RESULTS_DIR / name
+    out.mkdir(parents=True, exist_ok=True)
+    notes: list[str] = []
+    scores = expert_scores(experts_json)
+    if scores is None:
+        notes.append("results/experts.json not found (run `make experts-table`): no expert "
+                     "score lines")
+    paths = [plot_eval(data, out, scores, notes), plot_train_eval(data, out, scores, notes)]
+    rows = summary_rows(data, scores)
+    md = out / "summary.md"
+    md.write_text(summary_markdown(data, rows, notes))
+    paths.append(md)
+    for n in sorted(set(notes)):
+        print(f"[tte] note: {n}")
+    return paths

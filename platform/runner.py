@@ -1,0 +1,430 @@
+"""Run a sweep with Ray Tune: one trial per grid point, MLflow tracking, resumable.
+
+Ray: a local instance with the dashboard on http://127.0.0.1:8265 unless
+``RAY_ADDRESS`` is set (then this connects to that cluster).  Expensive experts
+(``spec.service_experts``: the MPCs) are started once as shared services
+(:mod:`tte.platform.services`) and reach trials as ``ServiceExpertFactory``; cheap ones
+are built inside each trial (``tte.experts.ExpertFactory``).
+
+Storage: ``runs/ray_results/<sweep>/<scale>-<YYYYmmdd-HHMMSS>/`` (``TTE_RUNS_DIR``
+replaces ``runs/``; ``TTE_STORAGE_PATH`` replaces ``runs/ray_results``, e.g. an
+``s3://`` or NFS path for multi-node clusters).  Each trial uses 1 CPU, checkpoints
+every ``spec.checkpoint_every`` iterations and at the end, is retried up to
+``spec.max_failures`` times from its last checkpoint, and stops at
+``tte/real_env_steps >= spec.steps``.  ``resume=True`` continues the newest experiment
+of that sweep and scale (Ctrl-C leaves one): finished trials stay finished, the others
+continue from their last checkpoint, errored ones are resumed too.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import pickle
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import ray
+from ray import tune
+from ray.tune.result import AUTO_RESULT_KEYS
+
+from tte.platform import tracking
+from tte.sweeps.spec import METHOD_LABELS, SweepError, SweepSpec, TrialPoint
+
+REPO_ROOT = Path(__file__).resolve().parent.parent
+SPEC_FILE = "tte_sweep.pkl"  # the SweepSpec, for resume (cloudpickle: may hold objects)
+SPEC_JSON = "tte_sweep.json"  # the same, readable
+SERVICE_TIMEOUT_S = 2.0  # an expert call slower than this falls back to j = 1
+DASHBOARD_PORT = 8265
+PROGRESS_COLUMNS = {
+    "tte/real_env_steps": "real steps",
+    "tte/eval_return_mean": "eval return",
+    "tte/train_return_mean": "train return",
+    "tte/expert_fraction": "expert frac",
+    "tte/mean_skip_length": "skip len",
+    "time_total_s": "time (s)",
+}
+_TUNE_KEYS = frozenset(AUTO_RESULT_KEYS) | {
+    "done", "time_this_iter_s", "timesteps_this_iter", "episodes_this_iter", "trial_id",
+    "experiment_tag", "should_checkpoint", "perf"}
+
+
+# ------------------------------------------------------------------------ locations
+
+def storage_root() -> str:
+    """Where Tune experiments live: ``$TTE_STORAGE_PATH`` or ``runs/ray_results``."""
+    return os.environ.get("TTE_STORAGE_PATH") or str(tracking.runs_dir() / "ray_results")
+
+
+def sweep_root(name: str) -> Path:
+    return Path(storage_root()) / name
+
+
+def latest_experiment(name: str, scale: str | None = None) -> Path | None:
+    """The newest resumable-looking experiment directory of sweep ``name`` (and scale)."""
+    root = sweep_root(name)
+    if not root.is_dir():
+        return None
+    dirs = [d for d in root.iterdir() if d.is_dir() and (d / SPEC_FILE).is_file()
+            and (scale is None or d.name.rsplit("-", 2)[0] == scale)]
+    return max(dirs, key=lambda d: d.name) if dirs else None
+
+
+# ------------------------------------------------------------------------ trainables
+
+class TTETrainable(tune.Trainable):
+    """One grid point: ``tte.algorithms.build_config(...)`` built and trained step by step.
+
+    ``config["tte"]`` is the point (see :func:`point_config`).  Each ``step()`` is one
+    ``algo.train()`` (``steps_per_iteration`` real env steps); checkpoints are the
+    Algorithm's own (replay buffer included).
+    """
+
+    def setup(self, config: dict[str, Any]) -> None:
+        import torch
+
+        torch.set_num_threads(1)
+        from tte.algorithms import build_config
+
+        p = config["tte"]
+        kwargs: dict[str, Any] = dict(
+            seed=p["seed"], total_steps=p["steps"], beta_schedule=p["beta_schedule"],
+            beta_kwargs=p["beta_kwargs"] or None, eval_interval=p["eval_interval"],
+            eval_episodes=p["eval_episodes"], steps_per_iteration=p["steps_per_iteration"],
+            **p["overrides"])
+        if p["max_skip"] is not None:
+            kwargs["max_skip"] = p["max_skip"]
+        algo_config = build_config(p["method"], p["env"], expert=p["expert"], **kwargs)
+        try:  # share the trial's storage: no stray ~/ray_results/<date> directories
+            self.algo = algo_config.algo_class(config=algo_config, storage=self._storage)
+        except TypeError:
+            self.algo = algo_config.build_algo()
+        self.total_steps = int(p["steps"])
+
+    def step(self) -> dict[str, Any]:
+        result = self.algo.train()
+        out = {k: v for k, v in result.items() if k not in _TUNE_KEYS}
+        out["done"] = result["tte"]["real_env_steps"] >= self.total_steps
+        return out
+
+    def save_checkpoint(self, checkpoint_dir: str) -> None:
+        self.algo.save_checkpoint(checkpoint_dir)
+
+    def load_checkpoint(self, checkpoint: str) -> None:
+        self.algo.load_checkpoint(checkpoint)
+
+    def cleanup(self) -> None:
+        self.algo.stop()
+
+
+class SyntheticTrainable(tune.Trainable):
+    """A stand-in learner (``tte sweep --dry-run``): no RL, same ``tte/...`` result keys.
+
+    Checks the plumbing (Ray, Tune, checkpoints, MLflow, plots) in seconds.  Its eval
+    return follows a seeded logistic curve, faster for methods that use an expert.
+    Options in ``overrides``: ``synthetic_sleep_s`` (per iteration) and
+    ``synthetic_fail_at`` (an iteration) with ``synthetic_fail_marker`` (a file path: the
+    trial fails once at that iteration, then the marker exists and it does not again).
+    """
+
+    def setup(self, config: dict[str, Any]) -> None:
+        self.p = config["tte"]
+        self.steps = 0
+        self.episodes = 0
+        self.eval_at = math.nan
+        self.eval = (math.nan, math.nan, math.nan)
+        self.restores = 0
+
+    def _curve(self, t: float) -> float:
+        p = self.p
+        speed = {"ours": 0.35, "ours_o": 0.5, "dagger": 0.3, "temporl": 0.6, "td3": 0.7}
+        mid = speed.get(p["method"], 0.6) * p["steps"] * (1 + 0.1 * (p["seed"] % 3))
+        return 500.0 / (1.0 + math.exp(-(t - mid) / (0.08 * p["steps"])))
+
+    def step(self) -> dict[str, Any]:
+        p, o = self.p, self.p["overrides"]
+        if o.get("synthetic_sleep_s"):
+            time.sleep(float(o["synthetic_sleep_s"]))
+        fail_at, marker = o.get("synthetic_fail_at"), o.get("synthetic_fail_marker")
+        if fail_at is not None and self.iteration + 1 == int(fail_at) and marker \
+                and not Path(marker).exists():
+            Path(marker).write_text(str(self.steps))
+            raise RuntimeError(f"synthetic failure at iteration {fail_at}")
+        before = self.steps
+        self.steps = min(self.steps + p["steps_per_iteration"], p["steps"])
+        self.episodes += 1
+        interval = p["eval_interval"]
+        if self.steps // interval > before // interval or self.steps >= p["steps"]:
+            v = self._curve(self.steps)
+            self.eval_at, self.eval = self.steps, (v, 0.9 * v, min(500.0, 1.1 * v))
+        uses_expert = p["expert"] is not None
+        frac = 0.6 * math.exp(-3 * self.steps / p["steps"]) if uses_expert else 0.0
+        tte = {
+            "real_env_steps": self.steps, "eval_return_mean": self.eval[0],
+            "eval_return_min": self.eval[1], "eval_return_max": self.eval[2],
+            "eval_at_steps": self.eval_at,
+            "train_return_mean": min(500.0, self._curve(self.steps) + 300 * frac),
+            "expert_fraction": frac, "mean_skip_length": 1 + 3 * frac,
+            "beta": 1.0 if uses_expert else 0.0, "expert_fallbacks": 0,
+            "critic_loss": 1.0 / (1 + self.steps), "actor_loss": -self.steps / p["steps"],
+            "skip_loss": math.nan if not uses_expert else 0.5, "episodes": self.episodes,
+            "restores": self.restores,
+        }
+        return {"tte": tte, "done": self.steps >= p["steps"]}
+
+    def save_checkpoint(self, checkpoint_dir: str) -> None:
+        state = {"steps": self.steps, "episodes": self.episodes, "eval_at": self.eval_at,
+                 "eval": list(self.eval), "restores": self.restores}
+        Path(checkpoint_dir, "state.json").write_text(json.dumps(state))
+
+    def load_checkpoint(self, checkpoint: str) -> None:
+        s = json.loads(Path(checkpoint, "state.json").read_text())
+        self.steps, self.episodes, self.eval_at = s["steps"], s["episodes"], s["eval_at"]
+        self.eval, self.restores = tuple(s["eval"]), s["restores"] + 1
+
+
+# ------------------------------------------------------------------------ grid -> Tune
+
+def expert_for_trial(expert: Any, service_experts: set[str]) -> Any:
+    """What a trial gets as ``expert=``: a service client factory, an ExpertFactory or as is."""
+    if expert is None or not isinstance(expert, str):
+        return expert
+    if expert in service_experts:
+        from tte.platform.services import ServiceExpertFactory
+
+        return ServiceExpertFactory(expert, namespace="tte", timeout_s=SERVICE_TIMEOUT_S)
+    from tte.experts import ExpertFactory
+
+    return ExpertFactory(expert)
+
+
+def point_config(point: TrialPoint, service_experts: set[str]) -> dict[str, Any]:
+    """The ``config["tte"]`` of one trial (plain dict; env/expert may be objects)."""
+    uses_service = isinstance(point.expert, str) and point.expert in service_experts
+    return {
+        "name": point.name, "params": point.params(),
+        "services": [point.expert] if uses_service else [],
+        "method": point.method, "env": point.env,
+        "expert": expert_for_trial(point.expert, service_experts),
+        "beta_schedule": point.beta_schedule, "beta_kwargs": dict(point.beta_kwargs),
+        "seed": point.seed, "steps": point.steps, "eval_interval": point.eval_interval,
+        "eval_episodes": point.eval_episodes, "steps_per_iteration": point.steps_per_iteration,
+        "max_skip": point.max_skip, "overrides": dict(point.overrides),
+    }
+
+
+def param_space(spec: SweepSpec) -> dict[str, Any]:
+    services = set(spec.service_expert_names())
+    return {"tte": tune.grid_search([point_config(p, services) for p in spec.points()])}
+
+
+def _trial_name(trial: Any) -> str:
+    return trial.config["tte"]["name"]
+
+
+def _trial_dirname(trial: Any) -> str:
+    return f"{trial.config['tte']['name']}_{trial.trial_id}"
+
+
+def progress_reporter(spec: SweepSpec) -> tune.CLIReporter:
+    """Tune's table with the useful ``tte/...`` columns."""
+    return tune.CLIReporter(
+        metric_columns=dict(PROGRESS_COLUMNS),
+        parameter_columns={"tte/params/method": "method", "tte/params/expert": "expert",
+                           "tte/params/seed": "seed"},
+        max_report_frequency=30, sort_by_metric=False)
+
+
+def parent_params(spec: SweepSpec) -> dict[str, str]:
+    return {"sweep": spec.name, "scale": spec.scale, "steps": str(spec.steps),
+            "seeds": str(len(spec.seed_list)), "trials": str(len(spec.points())),
+            "methods": ",".join(spec.methods), "eval_interval": str(spec.eval_interval)}
+
+
+def parent_tags(spec: SweepSpec) -> dict[str, str]:
+    plot = {"panels": spec.plot.panels, "lines": spec.plot.lines, "labels": spec.plot.labels,
+            "threshold": spec.threshold, "method_labels": METHOD_LABELS}
+    return {"tte.sweep": spec.name, "tte.scale": spec.scale, "tte.plot": json.dumps(plot),
+            "description": spec.description or spec.describe()}
+
+
+# ------------------------------------------------------------------------ Ray
+
+def init_ray(dashboard: bool = True, num_cpus: int | None = None) -> bool:
+    """Connect to ``RAY_ADDRESS`` or start a local Ray; True if this call started it."""
+    if ray.is_initialized():
+        return False
+    address = os.environ.get("RAY_ADDRESS")
+    if address:
+        ctx = ray.init(address=address, log_to_driver=True)
+        print(f"[tte] connected to Ray cluster at {address}", flush=True)
+    else:
+        # "local": always a new instance; None would join any `ray start` cluster found here
+        kwargs: dict[str, Any] = {"address": "local", **({"num_cpus": num_cpus} if num_cpus else {})}
+        if dashboard:
+            kwargs.update(include_dashboard=True, dashboard_host="127.0.0.1",
+                          dashboard_port=DASHBOARD_PORT)
+        else:
+            kwargs["include_dashboard"] = False
+        ctx = ray.init(**kwargs)
+    url = getattr(ctx, "dashboard_url", None)
+    if url:
+        print(f"[tte] Ray dashboard: http://{url}", flush=True)
+    return True
+
+
+def start_services(spec: SweepSpec) -> list[str]:
+    """Start the sweep's expensive experts as shared services; returns their names."""
+    names = spec.service_expert_names()
+    if not names:
+        return []
+    from tte.experts import ExpertFactory
+    from tte.platform.services import start_service
+
+    for name in names:
+        t0 = time.perf_counter()
+        start_service(name, ExpertFactory(name), num_replicas=spec.service_replicas,
+                      namespace="tte", num_cpus=spec.service_num_cpus)
+        print(f"[tte] expert service {name!r} up ({spec.service_replicas} replica(s), "
+              f"{time.perf_counter() - t0:.1f}s)", flush=True)
+    return names
+
+
+# ------------------------------------------------------------------------ run
+
+def _save_spec(spec: SweepSpec, exp_dir: Path) -> None:
+    import cloudpickle
+
+    exp_dir.mkdir(parents=True, exist_ok=True)
+    (exp_dir / SPEC_FILE).write_bytes(cloudpickle.dumps(spec))
+    summary = {"describe": spec.describe(), "trials": [p.name for p in spec.points()],
+               **parent_params(spec)}
+    (exp_dir / SPEC_JSON).write_text(json.dumps(summary, indent=1))
+
+
+def load_saved_spec(exp_dir: Path) -> SweepSpec:
+    return pickle.loads((exp_dir / SPEC_FILE).read_bytes())
+
+
+def run_sweep(spec: SweepSpec, resume: bool = False, trainable: type | None = None,
+              dashboard: bool = True, max_concurrent: int | None = None, verbose: int = 1,
+              tracking_uri: str | None = None, num_cpus: int | None = None,
+              services: bool | None = None) -> Path:
+    """Run ``spec`` with Tune (or continue its newest interrupted experiment).
+
+    ``trainable`` defaults to :class:`TTETrainable`; ``services`` (default: only with
+    it) starts the expert services.  A local Ray gets ``num_cpus`` logical CPUs (default:
+    the machine's plus what the services reserve: a trial waiting on its expert does not
+    compute, so services do not take trial slots).  Returns the experiment directory.
+    Raises :class:`SweepError` if ``resume`` finds nothing to resume, and
+    :class:`SweepInterrupted` (after printing how to resume) if not every trial finished.
+    """
+    trainable = trainable or TTETrainable
+    if services is None:
+        services = trainable is TTETrainable
+    if resume:
+        exp_dir = latest_experiment(spec.name, spec.scale)
+        if exp_dir is None:
+            raise SweepError(f"nothing to resume for sweep {spec.name!r} at scale "
+                             f"{spec.scale!r} under {sweep_root(spec.name)}")
+        saved = load_saved_spec(exp_dir)
+        if [p.name for p in saved.points()] != [p.name for p in spec.points()] \
+                or saved.steps != spec.steps:
+            print(f"[tte] resuming {exp_dir.name} with its own grid ({saved.describe()})",
+                  flush=True)
+        spec = saved
+    else:
+        stamp = time.strftime("%Y%m%d-%H%M%S")
+        exp_dir = sweep_root(spec.name) / f"{spec.scale}-{stamp}"
+        while exp_dir.exists():  # two starts in one second
+            time.sleep(1.0)
+            exp_dir = sweep_root(spec.name) / f"{spec.scale}-{time.strftime('%Y%m%d-%H%M%S')}"
+    print(f"[tte] {spec.describe()}", flush=True)
+    print(f"[tte] Tune experiment: {exp_dir}", flush=True)
+
+    os.environ["RAY_AIR_NEW_OUTPUT"] = "0"  # the new output engine ignores CLIReporter
+    if num_cpus is None and services:
+        n_services = len(spec.service_expert_names()) * spec.service_replicas
+        num_cpus = (os.cpu_count() or 1) + math.ceil(n_services * spec.service_num_cpus)
+    started = init_ray(dashboard=dashboard, num_cpus=num_cpus)
+    if started and max_concurrent is None and not os.environ.get("RAY_ADDRESS"):
+        max_concurrent = os.cpu_count() or 1  # the extra logical CPUs are the services'
+    callback = None
+    try:
+        if services:
+            start_services(spec)
+        resources = tune.with_resources(trainable, {"cpu": 1})
+        if resume and tune.Tuner.can_restore(str(exp_dir)):
+            tuner = tune.Tuner.restore(str(exp_dir), trainable=resources,
+                                       resume_errored=True, restart_errored=False)
+            callback = _find_callback(tuner)
+        else:
+            if not resume:
+                _save_spec(spec, exp_dir)
+            callback = tracking.MLflowTrackingCallback(
+                experiment_name=spec.name, experiment_dir=str(exp_dir), run_name=exp_dir.name,
+                parent_params=parent_params(spec), parent_tags=parent_tags(spec),
+                tracking_uri=tracking_uri or tracking.default_tracking_uri())
+            tuner = tune.Tuner(
+                resources,
+                param_space=param_space(spec),
+                tune_config=tune.TuneConfig(
+                    num_samples=1, max_concurrent_trials=max_concurrent,
+                    trial_name_creator=_trial_name, trial_dirname_creator=_trial_dirname),
+                run_config=tune.RunConfig(
+                    name=exp_dir.name, storage_path=str(exp_dir.parent),
+                    stop={"tte/real_env_steps": spec.steps},
+                    checkpoint_config=tune.CheckpointConfig(
+                        checkpoint_frequency=spec.checkpoint_every, checkpoint_at_end=True,
+                        num_to_keep=2),
+                    failure_config=tune.FailureConfig(max_failures=spec.max_failures),
+                    callbacks=[callback], progress_reporter=progress_reporter(spec),
+                    verbose=verbose),
+            )
+        t0 = time.perf_counter()
+        grid = tuner.fit()
+        wall = time.perf_counter() - t0
+        _report(spec, exp_dir, grid, wall, callback)
+    finally:
+        if started:
+            ray.shutdown()
+    return exp_dir
+
+
+def _find_callback(tuner: Any) -> Any:
+    run_config = getattr(getattr(tuner, "_local_tuner", None), "_run_config", None)
+    for cb in getattr(run_config, "callbacks", None) or []:
+        if isinstance(cb, tracking.MLflowTrackingCallback):
+            return cb
+    return None
+
+
+def _report(spec: SweepSpec, exp_dir: Path, grid: Any, wall_s: float, callback: Any) -> None:
+    """Print a one-paragraph outcome; how to resume if not everything finished."""
+    states: dict[str, int] = {}
+    for r in grid:
+        state = "ERROR" if r.error else ("TERMINATED" if _finished(r, spec) else "UNFINISHED")
+        states[state] = states.get(state, 0) + 1
+    line = ", ".join(f"{n} {s.lower()}" for s, n in sorted(states.items()))
+    print(f"[tte] sweep {spec.name} [{spec.scale}]: {line} in {wall_s:.0f}s ({exp_dir})",
+          flush=True)
+    if states.get("TERMINATED", 0) != len(grid):
+        if callback is not None:
+            callback.mark_interrupted()
+        print(f"[tte] resume with: make sweep EXP={spec.name} SCALE={spec.scale} RESUME=1 "
+              f"(or tte sweep {spec.name} --scale {spec.scale} --resume)", file=sys.stderr,
+              flush=True)
+        raise SweepInterrupted(f"sweep {spec.name} did not finish: {line}")
+
+
+def _finished(result: Any, spec: SweepSpec) -> bool:
+    metrics = result.metrics or {}
+    steps = (metrics.get("tte") or {}).get("real_env_steps", metrics.get("tte/real_env_steps"))
+    return steps is not None and steps >= spec.steps
+
+
+class SweepInterrupted(RuntimeError):
+    """The sweep stopped before every trial finished (Ctrl-C or errored trials)."""

@@ -1,0 +1,32 @@
+# β schedules of the DAgger-style regularisation (paper §4: the parameter-free schedule
+# beat linear, decaying and sinusoidal ones).  constant uses value 0.5 (value 1 is Ours_O,
+# already in the cartpole sweep).
+name: beta
+description: >
+  Ours on CartPole with the MPC expert under five beta schedules: paper (1(t < T/20) plus
+  an offset), linear, exponential (decaying), sinusoidal, constant 0.5.
+grid:
+  method: [ours]
+  expert: [mpc]
+  env: [cartpole]
+  beta_schedule: [paper, linear, exponential, sinusoidal, constant]
+beta_kwargs:
+  constant: {value: 0.5}
+seeds: 10
+threshold: 500
+scales:
+  paper:
+    steps: 100000
+    eval_interval: 5000
+    checkpoint_every: 10
+  smoke:                               # whole cartpole smoke sweep: < 10 min on 2 cores
+    steps: 1000
+    seeds: 2
+    eval_interval: 250
+    eval_episodes: 2
+    steps_per_iteration: 250
+    checkpoint_every: 2
+    overrides: {learning_starts: 250}
+plot:
+  panels: [env, expert]
+  lines: [beta_schedule]

@@ -1,0 +1,27 @@
+# Fig. 4: Ours with the PPO expert and the "half" expert (PPO, but random actions where
+# x < 0) on LunarLander without wind: does the skip policy learn where to trust?
+name: half
+description: >
+  Ours on lunarlander-nowind with the PPO expert and the half expert (random for x < 0).
+grid:
+  method: [ours]
+  expert: [ppo, half]
+  env: [lunarlander-nowind]
+seeds: 10
+threshold: 200
+scales:
+  paper:
+    steps: 1000000
+    eval_interval: 10000
+    checkpoint_every: 25
+  smoke:                               # whole cartpole smoke sweep: < 10 min on 2 cores
+    steps: 1000
+    seeds: 2
+    eval_interval: 250
+    eval_episodes: 2
+    steps_per_iteration: 250
+    checkpoint_every: 2
+    overrides: {learning_starts: 250}
+plot:
+  panels: [env]
+  lines: [method, expert]

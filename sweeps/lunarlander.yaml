@@ -1,0 +1,28 @@
+# Figures 2, 3 (right): continuous LunarLander with the PPO expert trained without wind,
+# on the no-wind env (nearly optimal expert) and the windy env (suboptimal expert).
+name: lunarlander
+description: >
+  LunarLander: Ours, Ours_O, TempoRL, TD3, DAgger with the PPO expert (trained without
+  wind) on lunarlander-nowind and lunarlander-wind (paper Fig. 2, 3).
+grid:
+  method: [ours, ours_o, temporl, td3, dagger]
+  expert: [ppo]
+  env: [lunarlander-nowind, lunarlander-wind]
+seeds: 10
+threshold: 200
+scales:
+  paper:
+    steps: 1000000
+    eval_interval: 10000
+    checkpoint_every: 25
+  smoke:                               # whole cartpole smoke sweep: < 10 min on 2 cores
+    steps: 1000
+    seeds: 2
+    eval_interval: 250
+    eval_episodes: 2
+    steps_per_iteration: 250
+    checkpoint_every: 2
+    overrides: {learning_starts: 250}
+plot:
+  panels: [env]
+  lines: [method]

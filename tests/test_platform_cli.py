@@ -1,0 +1,100 @@
+"""The ``tte`` command: bad input gives one stderr line and exit code 2, starting nothing."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+
+BAD = {
+    "unknown sweep": (["sweep", "nope"], "unknown sweep 'nope'"),
+    "bad scale": (["sweep", "cartpole", "--scale", "huge"], "no scale 'huge'"),
+    "non-integer seeds": (["sweep", "cartpole", "--seeds", "two"], "must be a positive integer"),
+    "zero seeds": (["sweep", "cartpole", "--seeds", "0"], "must be a positive integer"),
+    "non-integer steps": (["sweep", "cartpole", "--steps", "1e3"], "must be a positive integer"),
+    "unknown method": (["sweep", "cartpole", "--methods", "ours,sac"], "unknown method 'sac'"),
+    "malformed definition": (["sweep", "{bad_yaml}"], "unknown expert 'oracle'"),
+    "missing definition": (["sweep", "{tmp}/absent.yaml"], "does not exist"),
+    "nothing to resume": (["sweep", "cartpole", "--resume"], "nothing to resume"),
+    "no command": ([], "required"),
+    "unknown command": (["fly"], "invalid choice"),
+    "plot without a store": (["plot", "nope"], "no MLflow store"),
+}
+
+SCRIPT = """
+import contextlib, io, json, sys
+from tte.platform.cli import main
+cases = json.loads(sys.argv[1])
+out = {}
+for name, argv in cases.items():
+    err = io.StringIO()
+    with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
+        rc = main(argv)
+    ray = sys.modules.get("ray")
+    out[name] = [rc, err.getvalue(), bool(ray and ray.is_initialized())]
+print(json.dumps(out))
+"""
+
+
+def test_bad_inputs_one_line_exit_2_nothing_started(tmp_path):
+    bad_yaml = tmp_path / "bad.yaml"
+    bad_yaml.write_text("name: bad\ngrid: {method: [ours], expert: [oracle], env: [cartpole]}\n"
+                        "scales: {smoke: {steps: 100}}\n")
+    cases = {name: [a.format(bad_yaml=bad_yaml, tmp=tmp_path) for a in argv]
+             for name, (argv, _) in BAD.items()}
+    env = {**os.environ, "TTE_RUNS_DIR": str(tmp_path / "runs"),
+           "MLFLOW_TRACKING_URI": f"sqlite:///{tmp_path / 'mlflow.db'}"}
+    res = subprocess.run([sys.executable, "-c", SCRIPT, json.dumps(cases)], cwd=REPO, env=env,
+                         capture_output=True, text=True, timeout=180)
+    assert res.returncode == 0, res.stderr[-2000:]
+    got = json.loads(res.stdout.strip().splitlines()[-1])
+    for name, (_, message) in BAD.items():
+        rc, err, ray_started = got[name]
+        assert rc == 2, (name, err)
+        assert err.count("\n") == 1 and err.startswith("tte: error: "), (name, err)
+        assert message in err, (name, err)
+        assert not ray_started, name
+    assert not (tmp_path / "runs" / "ray_results").exists()  # no experiment was created
+
+
+def test_module_entry_point_exit_code():
+    res = subprocess.run([sys.executable, "-m", "tte.platform.cli", "sweep", "nope"], cwd=REPO,
+                         capture_output=True, text=True, timeout=60)
+    assert res.returncode == 2
+    assert res.stderr.strip().splitlines() == [
+        res.stderr.strip()] and "unknown sweep 'nope'" in res.stderr
+    assert res.stdout == ""
+
+
+def test_list_shows_every_sweep_and_grid(capsys):
+    from tte.platform.cli import main
+
+    assert main(["list"]) == 0
+    out = capsys.readouterr().out
+    for name in ("cartpole", "lunarlander", "beta", "half"):
+        assert f"{name}: " in out
+    assert "cartpole [paper]: methods=ours,ours_o,temporl,td3 experts=mpc,mpc_mismatched" in out
+    assert "-> 60 trials" in out and "-> 12 trials" in out
+
+
+def test_parser_accepts_the_makefile_arguments():
+    from tte.platform.cli import build_parser
+
+    args = build_parser().parse_args(["sweep", "cartpole", "--scale", "smoke", "--seeds", "3",
+                                      "--steps", "5000", "--resume"])
+    assert (args.name, args.scale, args.seeds, args.steps, args.resume) == \
+        ("cartpole", "smoke", 3, 5000, True)
+    assert build_parser().parse_args(["mlflow-ui"]).port == 5000
+
+
+@pytest.mark.parametrize("target", ["sweep", "plot", "mlflow-ui", "repro"])
+def test_makefile_targets_call_this_cli(target):
+    text = (REPO / "Makefile").read_text()
+    block = text.split(f"\n{target}:", 1)[1].split("\n\n", 1)[0]
+    assert "-m tte.platform.cli" in block

@@ -1,0 +1,32 @@
+"""platform/ must stay a namespace folder: a platform/__init__.py would shadow the stdlib
+``platform`` module whenever Python runs from the repo root (and break torch)."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def test_no_init_in_platform():
+    assert not (REPO / "platform" / "__init__.py").exists()
+
+
+def test_stdlib_platform_and_torch_import_from_repo_root():
+    code = ("import platform, torch; assert callable(platform.system), platform.__file__; "
+            "import tte.platform.cli, tte.platform.runner, tte.platform.tracking, "
+            "tte.platform.plots; print(platform.__file__)")
+    res = subprocess.run([sys.executable, "-c", code], cwd=REPO, capture_output=True,
+                         text=True, timeout=120)
+    assert res.returncode == 0, res.stderr[-2000:]
+    assert "/work/main/platform" not in res.stdout and str(REPO / "platform") not in res.stdout
+
+
+def test_cli_imports_and_has_main():
+    import tte.platform.cli as cli
+
+    assert callable(cli.main)
+    text = (REPO / "pyproject.toml").read_text()
+    assert 'tte = "tte.platform.cli:main"' in text

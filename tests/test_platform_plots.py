@@ -1,0 +1,157 @@
+"""Plot/table maths (exact) and figures + summary.md from a tiny synthetic MLflow store."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from tte.platform import plots
+from tte.platform.plots import (
+    align,
+    auc_normalised,
+    band,
+    bootstrap_ratio_ci,
+    censored_median,
+    common_grid,
+    median_min_max,
+    ratio_of_medians,
+    steps_to_threshold,
+)
+
+# ------------------------------------------------------------------ maths
+
+
+def test_common_grid_and_align_interpolate_without_extrapolating():
+    a = ([0, 10, 20], [0.0, 10.0, 40.0])
+    b = ([5, 15], [1.0, 3.0])
+    grid = common_grid([a, b])
+    assert grid.tolist() == [0, 5, 10, 15, 20]
+    m = align([a, b], grid)
+    assert m[0].tolist() == [0.0, 5.0, 10.0, 25.0, 40.0]
+    assert np.isnan(m[1, 0]) and np.isnan(m[1, 4])
+    assert m[1, 1:4].tolist() == [1.0, 2.0, 3.0]
+
+
+def test_band_median_min_max_over_seeds():
+    m = np.array([[1.0, 4.0, np.nan], [3.0, 2.0, np.nan], [2.0, np.nan, np.nan]])
+    med, lo, hi = band(m)
+    assert med[:2].tolist() == [2.0, 3.0] and lo[:2].tolist() == [1.0, 2.0]
+    assert hi[:2].tolist() == [3.0, 4.0]
+    assert np.isnan(med[2]) and np.isnan(lo[2]) and np.isnan(hi[2])
+
+
+def test_steps_to_threshold_first_crossing():
+    steps, vals = [1000, 2000, 3000, 4000], [100.0, 500.0, 450.0, 500.0]
+    assert steps_to_threshold(steps, vals, 500) == 2000.0
+    assert steps_to_threshold(steps, vals, 499.9) == 2000.0
+    assert steps_to_threshold(steps, vals, 501) is None
+    assert steps_to_threshold([], [], 1) is None
+
+
+def test_censored_median_is_honest_about_not_reached():
+    assert censored_median([1000, 3000, None]) == 3000.0
+    assert censored_median([1000, None, None]) is None  # most seeds never got there
+    assert censored_median([1000, 2000, None, None]) is None  # median = (2000 + inf) / 2
+    assert censored_median([4000, 2000]) == 3000.0
+    assert censored_median([]) is None
+
+
+def test_auc_normalised_exact():
+    # trapezoid: (0+100)/2*1000 + (100+300)/2*1000 = 250000 over 2000 steps = 125; / 500
+    assert auc_normalised([0, 1000, 2000], [0.0, 100.0, 300.0], 500.0) == pytest.approx(0.25)
+    assert auc_normalised([0, 1000], [500.0, 500.0], 500.0) == 1.0
+    assert auc_normalised([700], [100.0], 200.0) == 0.5
+    assert math.isnan(auc_normalised([], [], 1.0))
+
+
+def test_median_min_max_and_ratio():
+    assert median_min_max([3.0, 1.0, math.nan, 2.0]) == (2.0, 1.0, 3.0)
+    assert all(math.isnan(x) for x in median_min_max([]))
+    assert ratio_of_medians([4.0, 6.0, 8.0], [1.0, 2.0, 3.0]) == 3.0
+    assert ratio_of_medians([1.0], [0.0]) == math.inf
+
+
+def test_bootstrap_ratio_ci():
+    point, lo, hi = bootstrap_ratio_ci([6.0, 6.0, 6.0], [2.0, 2.0], n_boot=200)
+    assert (point, lo, hi) == (3.0, 3.0, 3.0)  # no spread: the CI collapses
+    a, b = [100.0, 200.0, 300.0, 400.0, 500.0], [10.0, 20.0, 30.0]
+    point, lo, hi = bootstrap_ratio_ci(a, b, n_boot=500, seed=1)
+    assert point == 15.0
+    assert 100.0 / 30.0 <= lo <= point <= hi <= 500.0 / 10.0  # bounded by extreme medians
+    assert bootstrap_ratio_ci(a, b, n_boot=500, seed=1) == (point, lo, hi)  # seeded
+    # unreached seeds as +inf in the numerator: the ratio's upper end is infinite
+    _, _, hi = bootstrap_ratio_ci([1000.0, math.inf, math.inf], [500.0, 500.0], n_boot=200)
+    assert hi == math.inf
+
+
+# ------------------------------------------------------------------ figures from a store
+
+
+def _log_sweep(uri: str) -> None:
+    from mlflow.entities import Metric, Param
+
+    from tte.platform import tracking
+
+    c = tracking.client(uri)
+    exp = c.create_experiment("tiny")
+    parent = c.create_run(exp, run_name="smoke-1", tags={
+        "tte.role": "parent", "tte.experiment_dir": "/x",
+        "tte.plot": json.dumps({"panels": ["env", "expert"], "lines": ["method"],
+                                "labels": {"ours/mpc_mismatched": "Ours_M"}, "threshold": 500,
+                                "method_labels": {"ours": "Ours", "td3": "TD3"}})})
+    c.log_batch(parent.info.run_id, params=[Param("scale", "smoke")])
+    curves = {  # (method, expert): per seed eval values at 1000, 2000, 3000
+        ("ours", "mpc"): [[100, 500, 500], [200, 400, 500], [300, 500, 500]],
+        ("ours", "mpc_mismatched"): [[50, 300, 500], [60, 500, 500], [70, 200, 300]],
+        ("td3", "none"): [[0, 100, 500], [10, 50, 200], [20, 60, 300]],
+    }
+    for (method, expert), seeds in curves.items():
+        for seed, values in enumerate(seeds):
+            run = c.create_run(exp, run_name=f"{method}-{expert}-s{seed}",
+                               tags={"mlflow.parentRunId": parent.info.run_id})
+            params = {"method": method, "expert": expert, "env": "cartpole", "seed": str(seed),
+                      "beta_schedule": "default", "steps": "3000", "scale": "smoke"}
+            metrics = [Metric("tte/eval_return_mean", float(v), 0, 1000 * (i + 1))
+                       for i, v in enumerate(values)]
+            metrics += [Metric("tte/train_return_mean", float(v) + 1, 0, 1000 * (i + 1))
+                        for i, v in enumerate(values)]
+            c.log_batch(run.info.run_id, metrics=metrics,
+                        params=[Param(k, v) for k, v in params.items()])
+
+
+def test_plot_and_summary_from_a_tiny_store(tmp_path):
+    uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
+    _log_sweep(uri)
+    experts = tmp_path / "experts.json"
+    experts.write_text(json.dumps({"results": {"mpc": {"cartpole": {"mean": 498.5}},
+                                               "mpc_mismatched": {"cartpole": {"mean": 120.0}}}}))
+    out = tmp_path / "out"
+    paths = plots.plot_sweep("tiny", out_dir=out, tracking_uri=uri, experts_json=experts)
+    names = sorted(p.name for p in paths)
+    assert names == ["eval_return.png", "summary.md", "train_eval.png"]
+    for p in paths:
+        assert p.stat().st_size > 1000
+    assert (out / "eval_return.png").read_bytes()[:4] == b"\x89PNG"
+    md = (out / "summary.md").read_text()
+    # Ours (mpc): finals 500, 500, 500; reached 500 at 2000, 3000, 2000 -> median 2000
+    assert "| Ours (mpc) | 3 | 500.0 [500.0, 500.0] | 2,000 [2,000–3,000] (3/3) |" in md
+    # Ours_M: finals 500, 500, 300; reached at 3000, 2000, never -> median 3000
+    assert "| Ours_M | 3 | 500.0 [300.0, 500.0] | 3,000 [2,000–3,000] (2/3) |" in md
+    # TD3: reached only by seed 0 -> not reached
+    assert "| TD3 | 3 | 300.0 [200.0, 500.0] | not reached (1/3) |" in md
+    assert "498.5 (mpc)" in md and "120.0 (mpc_mismatched)" in md
+    # Ours (mpc) AUC per seed: ((v1+v2)/2 + (v2+v3)/2) * 1000 / 2000 / 500 = 0.8, 0.75, 0.9
+    assert "| 0.800 |" in md  # their median
+
+
+def test_plot_without_experts_json_notes_it(tmp_path):
+    uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
+    _log_sweep(uri)
+    plots.plot_sweep("tiny", out_dir=tmp_path / "o", tracking_uri=uri,
+                     experts_json=tmp_path / "missing.json")
+    assert "experts.json not found" in (tmp_path / "o" / "summary.md").read_text()
+    with pytest.raises(plots.PlotError, match="no tracked runs of sweep 'other'"):
+        plots.plot_sweep("other", tracking_uri=uri)

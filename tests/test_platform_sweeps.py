@@ -1,0 +1,276 @@
+"""Sweep definitions (grids, validation) and Tune orchestration (resume, retries).
+
+The orchestration tests use the synthetic stand-in learner (``SyntheticTrainable``), which
+reports the learner's ``tte/...`` keys without any RL, so they run in seconds.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+from pathlib import Path
+
+import pytest
+
+import tte.sweeps as sweeps
+from tte.sweeps import SweepError, SweepSpec
+from tte.sweeps.spec import BETA_SCHEDULES, EXPERT_METHODS, METHODS
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+# ------------------------------------------------------------------ built-in definitions
+
+@pytest.mark.parametrize("name,scale,n_trials", [
+    ("cartpole", "paper", (2 * 2 + 2) * 10),      # ours, ours_o × 2 experts; temporl, td3 once
+    ("cartpole", "smoke", (2 * 2 + 2) * 2),
+    ("lunarlander", "paper", 5 * 2 * 10),         # 5 methods × 2 envs, expert ppo
+    ("beta", "paper", 5 * 10),
+    ("half", "paper", 2 * 10),
+])
+def test_builtin_sweeps_grid_sizes(name, scale, n_trials):
+    spec = sweeps.load(name, scale)
+    points = spec.points()
+    assert len(points) == n_trials
+    assert len({p.name for p in points}) == n_trials  # trial names are unique
+
+
+def test_builtin_sweeps_match_the_paper():
+    cp = sweeps.load("cartpole", "paper")
+    assert cp.steps == 100_000 and len(cp.seed_list) == 10 and cp.threshold == 500
+    ll = sweeps.load("lunarlander", "paper")
+    assert ll.steps == 1_000_000 and ll.threshold == 200
+    assert set(ll.envs) == {"lunarlander-nowind", "lunarlander-wind"} and ll.experts == ["ppo"]
+    beta = sweeps.load("beta", "paper")
+    assert set(beta.beta_schedules) == set(BETA_SCHEDULES)
+    assert {p.beta_schedule for p in beta.points()} == set(BETA_SCHEDULES)
+    assert set(sweeps.load("half", "paper").experts) == {"ppo", "half"}
+    smoke = sweeps.load("cartpole", "smoke")
+    assert len(smoke.seed_list) == 2 and smoke.steps < 10_000
+    assert smoke.eval_interval < smoke.steps
+
+
+def test_expert_free_methods_run_once_per_seed():
+    pts = sweeps.load("cartpole", "paper").points()
+    td3 = [p for p in pts if p.method == "td3"]
+    assert len(td3) == 10 and all(p.expert is None and p.beta_schedule is None for p in td3)
+    ours = [p for p in pts if p.method == "ours"]
+    assert {p.expert for p in ours} == {"mpc", "mpc_mismatched"}
+    assert sweeps.load("cartpole").service_expert_names() == ["mpc", "mpc_mismatched"]
+    assert sweeps.load("lunarlander").service_expert_names() == []
+
+
+def test_overrides_and_params():
+    spec = sweeps.load("cartpole", "paper", seeds=3, steps=4000)
+    assert spec.seed_list == [0, 1, 2] and spec.steps == 4000 and spec.eval_interval <= 4000
+    p = spec.points()[0]
+    params = p.params()
+    for key in ("method", "expert", "beta_schedule", "seed", "env", "scale", "steps"):
+        assert key in params
+    assert params["steps"] == "4000" and params["scale"] == "paper"
+    assert p.name == "ours-mpc-cartpole-s0"
+
+
+def test_vocabulary_matches_the_learner():
+    algorithms = pytest.importorskip("tte.algorithms")
+    assert set(METHODS) == set(algorithms.METHODS)
+    assert set(EXPERT_METHODS) == set(algorithms.USES_EXPERT)
+    from tte.algorithms.schedules import SCHEDULES
+
+    assert set(BETA_SCHEDULES) == set(SCHEDULES)
+
+
+# ------------------------------------------------------------------ validation
+
+GOOD = """\
+name: {name}
+grid:
+  method: [ours, td3]
+  expert: [heuristic]
+  env: [lunarlander-nowind]
+seeds: 2
+scales:
+  smoke: {{steps: 1000, eval_interval: 500}}
+"""
+
+
+@pytest.mark.parametrize("edit,message", [
+    (("[ours, td3]", "[ours, sac]"), "unknown method 'sac'"),
+    (("[heuristic]", "[oracle]"), "unknown expert 'oracle'"),
+    (("[lunarlander-nowind]", "[moonlander]"), "unknown env 'moonlander'"),
+    (("seeds: 2", "seeds: ten"), "seeds must be"),
+    (("seeds: 2", "seeds: 2\nbogus: 1"), "unknown key 'bogus'"),
+    (("method: [ours, td3]", "method: ours"), "grid.method must be a list"),
+    (("{steps: 1000, eval_interval: 500}", "{steps: -5}"), "steps must be a positive integer"),
+    (("{steps: 1000, eval_interval: 500}", "{steps: 1000.5}"), "steps must be a positive"),
+    (("  env: [lunarlander-nowind]", "  env: [lunarlander-nowind]\n  beta_schedule: [cosine]"),
+     "unknown beta schedule 'cosine'"),
+    (("  expert: [heuristic]\n", ""), "need an expert"),
+    (("grid:", "grid: [\n"), "not valid YAML"),
+])
+def test_malformed_definitions_give_one_line(tmp_path, edit, message):
+    path = tmp_path / "bad.yaml"
+    path.write_text(GOOD.format(name="bad").replace(*edit))
+    with pytest.raises(SweepError) as err:
+        sweeps.load(str(path), "smoke")
+    assert message in str(err.value)
+    assert "\n" not in str(err.value)
+
+
+def test_good_definition_file_and_unknown_names(tmp_path):
+    path = tmp_path / "mine.yaml"
+    path.write_text(GOOD.format(name="mine"))
+    spec = sweeps.load(str(path), "smoke")
+    assert spec.name == "mine" and len(spec.points()) == 4
+    with pytest.raises(SweepError, match="unknown sweep 'nope'"):
+        sweeps.load("nope")
+    with pytest.raises(SweepError, match="no scale 'huge'"):
+        sweeps.load("cartpole", "huge")
+    with pytest.raises(SweepError, match="seeds must be a positive integer"):
+        sweeps.load("cartpole", seeds=0)
+
+
+class _Expert:
+    name = "mine"
+
+    def act(self, obs):
+        return obs[:1] * 0
+
+
+def _env_factory(env_config):
+    import gymnasium as gym
+
+    return gym.make("Pendulum-v1")
+
+
+def test_custom_spec_with_objects():
+    spec = sweeps.custom("my-sweep", env=_env_factory, expert=_Expert(),
+                         methods=["ours", "td3"], seeds=[3, 4], steps=2000)
+    names = sorted(p.name for p in spec.points())
+    assert names == ["ours-mine-_env_factory-s3", "ours-mine-_env_factory-s4",
+                     "td3-_env_factory-s3", "td3-_env_factory-s4"]
+    with pytest.raises(SweepError, match="expert must be"):
+        sweeps.custom("x", env="Pendulum-v1", expert=42, methods=["ours"])
+    with pytest.raises(SweepError, match="unknown method"):
+        SweepSpec(name="x", methods=["nope"], envs=["Pendulum-v1"])
+
+
+# ------------------------------------------------------------------ orchestration
+
+def _definition(tmp_path: Path, name: str, steps: int, per_iter: int, overrides: str = "",
+                max_failures: int = 3) -> Path:
+    path = tmp_path / f"{name}.yaml"
+    path.write_text(textwrap.dedent(f"""\
+        name: {name}
+        grid:
+          method: [ours, td3]
+          expert: [heuristic]
+          env: [lunarlander-nowind]
+        seeds: 1
+        threshold: 200
+        max_failures: {max_failures}
+        scales:
+          smoke:
+            steps: {steps}
+            eval_interval: 500
+            steps_per_iteration: {per_iter}
+            checkpoint_every: 2
+            overrides: {{{overrides}}}
+        """))
+    return path
+
+
+def _env(tmp_path: Path) -> dict[str, str]:
+    return {**os.environ, "TTE_RUNS_DIR": str(tmp_path / "runs"),
+            "MLFLOW_TRACKING_URI": f"sqlite:///{tmp_path / 'runs' / 'mlflow.db'}",
+            "RAY_DEDUP_LOGS": "0"}
+
+
+def _checkpoints(exp_root: Path) -> list[Path]:
+    return list(exp_root.glob("*/*/checkpoint_*")) if exp_root.exists() else []
+
+
+@pytest.mark.slow
+def test_interrupted_sweep_resumes_with_nothing_lost(tmp_path):
+    """Ctrl-C midway, then --resume: both trials finish, no run lost or duplicated."""
+    path = _definition(tmp_path, "resume", steps=3000, per_iter=250,
+                       overrides="synthetic_sleep_s: 0.3")
+    env = _env(tmp_path)
+    cmd = [sys.executable, "-m", "tte.platform.cli", "sweep", str(path), "--dry-run",
+           "--no-dashboard"]
+    exp_root = tmp_path / "runs" / "ray_results" / "resume"
+    proc = subprocess.Popen(cmd, cwd=REPO, env=env, stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True)
+    try:
+        deadline = time.time() + 150
+        while time.time() < deadline and len(_checkpoints(exp_root)) < 2:
+            assert proc.poll() is None, proc.stdout.read()
+            time.sleep(0.5)
+        assert _checkpoints(exp_root), "no checkpoint before the deadline"
+        proc.send_signal(signal.SIGINT)
+        out, _ = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 1, out
+    assert "resume with" in out
+
+    res = subprocess.run(cmd + ["--resume"], cwd=REPO, env=env, capture_output=True,
+                         text=True, timeout=240)
+    assert res.returncode == 0, res.stdout[-3000:] + res.stderr[-3000:]
+    assert "2 terminated" in res.stdout + res.stderr
+
+    from ray.tune import ExperimentAnalysis
+
+    from tte.platform import tracking
+
+    exp_dirs = [d for d in exp_root.iterdir() if d.is_dir()]
+    assert len(exp_dirs) == 1  # resumed in place, no second experiment
+    analysis = ExperimentAnalysis(str(exp_dirs[0]))
+    assert sorted(t.status for t in analysis.trials) == ["TERMINATED", "TERMINATED"]
+    uri = env["MLFLOW_TRACKING_URI"]
+    parents = tracking.parent_runs("resume", uri)
+    assert len(parents) == 1 and parents[0].info.status == "FINISHED"
+    children = tracking.child_runs(parents[0].info.run_id, parents[0].info.experiment_id, uri)
+    assert len(children) == 2
+    assert len({c.data.tags["tte.trial_id"] for c in children}) == 2
+    for c in children:
+        assert c.info.status == "FINISHED"
+        steps, _ = tracking.metric_curve(c.info.run_id, "tte/real_env_steps", uri)
+        assert steps == list(range(250, 3001, 250))  # every iteration, none missing
+        eval_steps, _ = tracking.metric_curve(c.info.run_id, "tte/eval_return_mean", uri)
+        assert eval_steps == list(range(500, 3001, 500))
+        _, restores = tracking.metric_curve(c.info.run_id, "tte/restores", uri)
+        assert restores[-1] == 1  # continued from its checkpoint, not from scratch
+
+
+@pytest.mark.slow
+def test_crashed_trial_is_retried_from_its_checkpoint(tmp_path, ray_local, monkeypatch):
+    """A trial that raises once at iteration 5 is restarted from checkpoint 4 (FailureConfig)."""
+    marker = tmp_path / "failed-once"
+    path = _definition(tmp_path, "retry", steps=1500, per_iter=250,
+                       overrides=f"synthetic_fail_at: 5, synthetic_fail_marker: '{marker}'")
+    for k, v in _env(tmp_path).items():
+        monkeypatch.setenv(k, v)
+    from tte.platform import tracking
+    from tte.platform.runner import SyntheticTrainable
+
+    spec = sweeps.load(str(path), "smoke")
+    spec.methods = ["td3"]
+    exp_dir = sweeps.run(spec, trainable=SyntheticTrainable, dashboard=False)
+    assert marker.exists()  # it did fail
+    assert marker.read_text() == "1000"  # at 4 iterations x 250 steps
+    uri = os.environ["MLFLOW_TRACKING_URI"]
+    parent = tracking.parent_runs("retry", uri)[0]
+    (child,) = tracking.child_runs(parent.info.run_id, parent.info.experiment_id, uri)
+    assert child.info.status == "FINISHED"
+    assert child.data.params["method"] == "td3"
+    steps, _ = tracking.metric_curve(child.info.run_id, "tte/real_env_steps", uri)
+    assert steps == list(range(250, 1501, 250))
+    _, restores = tracking.metric_curve(child.info.run_id, "tte/restores", uri)
+    assert restores[-1] == 1  # restored once, from the checkpoint at 1000 steps
+    assert exp_dir.parent.name == "retry"

@@ -1,0 +1,183 @@
+"""MLflow tracking: result -> metrics maths, one parent + nested child per trial under Tune,
+one log_batch per result, reuse of runs on resume, and the benchmark against Ray's stock
+MLflowLoggerCallback."""
+
+from __future__ import annotations
+
+import math
+import os
+
+import pytest
+
+from tte.platform import tracking
+from tte.platform.tracking import MLflowTrackingCallback, flatten, result_metrics
+
+
+@pytest.fixture(scope="module")
+def store(tmp_path_factory):
+    """One SQLite store for the module (creating one takes seconds)."""
+    path = tmp_path_factory.mktemp("mlflow") / "mlflow.db"
+    return f"sqlite:///{path}"
+
+
+def test_flatten():
+    assert flatten({"a": {"b": 1, "c": {"d": 2}}, "e": 3}) == {"a/b": 1, "a/c/d": 2, "e": 3}
+
+
+def test_result_metrics_steps_on_real_env_steps():
+    flat = {"tte/real_env_steps": 1200, "tte/eval_return_mean": 40.0, "tte/eval_at_steps": 1000,
+            "tte/eval_return_min": 30.0, "tte/train_return_mean": math.nan,
+            "tte/expert_fraction": 0.25, "tte/critic_loss": None, "training_iteration": 3,
+            "env_runners/episode_return_mean": 7.0, "tte/flag": True}
+    step, items, last = result_metrics(flat, last_eval_step=None)
+    assert step == 1200 and last == 1000
+    got = {k: (v, s) for k, v, s in items}
+    assert got == {"tte/eval_return_mean": (40.0, 1000), "tte/eval_return_min": (30.0, 1000),
+                   "tte/eval_at_steps": (1000.0, 1000), "tte/expert_fraction": (0.25, 1200),
+                   "tte/real_env_steps": (1200.0, 1200), "training_iteration": (3.0, 1200)}
+    # the same evaluation reported again is not logged again
+    step, items, last = result_metrics({**flat, "tte/real_env_steps": 1400}, last_eval_step=1000)
+    assert step == 1400 and last == 1000
+    assert not [k for k, _, _ in items if k.startswith("tte/eval_")]
+    # before the first evaluation (NaN) and without a step nothing goes wrong
+    _, items, last = result_metrics({"tte/real_env_steps": 10, "tte/eval_at_steps": math.nan,
+                                     "tte/eval_return_mean": math.nan}, None)
+    assert last is None and [k for k, _, _ in items] == ["tte/real_env_steps"]
+    assert result_metrics({"training_iteration": 1}, None) == (None, [], None)
+
+
+def test_result_metrics_logs_every_evaluation_of_the_iteration():
+    evals = [{"eval_return_mean": 9.0, "eval_return_min": 8.0, "eval_return_max": 10.0, "eval_at_steps": 0},
+             {"eval_return_mean": 40.0, "eval_return_min": 30.0, "eval_return_max": 50.0, "eval_at_steps": 500}]
+    flat = {"tte/real_env_steps": 500, "tte/eval_return_mean": 40.0, "tte/eval_return_min": 30.0,
+            "tte/eval_return_max": 50.0, "tte/eval_at_steps": 500, "tte/evaluations": evals}
+    _, items, last = result_metrics(flat, last_eval_step=None)
+    means = sorted((s, v) for k, v, s in items if k == "tte/eval_return_mean")
+    assert means == [(0, 9.0), (500, 40.0)] and last == 500  # step 0 too, none twice
+    assert sorted(s for k, _, s in items if k == "tte/eval_at_steps") == [0, 500]
+
+
+class _Trial:
+    def __init__(self, tid, params, services=()):
+        self.trial_id = tid
+        self.config = {"tte": {"params": params, "services": list(services)}}
+        self.status = "RUNNING"
+
+    def __str__(self):
+        return f"trial-{self.trial_id}"
+
+
+def _result(steps, eval_at):
+    return {"tte": {"real_env_steps": steps, "eval_return_mean": steps / 10,
+                    "eval_at_steps": eval_at, "expert_fraction": 0.5, "beta": 1.0},
+            "training_iteration": steps // 100}
+
+
+def test_one_log_batch_per_result_and_services(store, monkeypatch):
+    from mlflow.tracking import MlflowClient
+
+    calls = {"log_batch": 0, "log_metric": 0}
+    orig_batch, orig_metric = MlflowClient.log_batch, MlflowClient.log_metric
+
+    def batch(self, *a, **k):
+        calls["log_batch"] += 1
+        return orig_batch(self, *a, **k)
+
+    def metric(self, *a, **k):
+        calls["log_metric"] += 1
+        return orig_metric(self, *a, **k)
+
+    cb = MLflowTrackingCallback("unit", "/exp/unit-1", tracking_uri=store,
+                                service_metrics=lambda name: {f"service/{name}/calls": 7.0,
+                                                              f"service/{name}/bad": math.nan},
+                                service_every_s=0.0)
+    cb.setup()
+    trial = _Trial("t1", {"method": "ours", "seed": "0"}, services=["mpc"])
+    cb.on_trial_start(0, [trial], trial)
+    monkeypatch.setattr(MlflowClient, "log_batch", batch)
+    monkeypatch.setattr(MlflowClient, "log_metric", metric)
+    for i, (steps, eval_at) in enumerate([(100, math.nan), (200, 200), (300, 200)]):
+        cb.on_trial_result(i, [trial], trial, _result(steps, eval_at))
+    assert calls == {"log_batch": 3, "log_metric": 0}
+    c = tracking.client(store)
+    run_id = cb.child_run_id(trial)
+    assert [(m.step, m.value) for m in c.get_metric_history(run_id, "tte/eval_return_mean")] \
+        == [(200, 20.0)]
+    assert [m.step for m in c.get_metric_history(run_id, "tte/beta")] == [100, 200, 300]
+    assert [m.value for m in c.get_metric_history(run_id, "service/mpc/calls")] == [7.0] * 3
+    assert c.get_metric_history(run_id, "service/mpc/bad") == []
+
+
+def test_resume_reuses_runs_and_never_relogs_params(store):
+    trial = _Trial("t9", {"method": "td3", "seed": "1"})
+    first = MLflowTrackingCallback("reuse", "/exp/reuse-1", tracking_uri=store)
+    first.setup()
+    first.on_trial_start(0, [trial], trial)
+    first.on_trial_result(0, [trial], trial, _result(100, 100))
+    first.mark_interrupted()
+    # a resumed driver: a fresh callback (unpickled), and the trial's params "changed"
+    second = MLflowTrackingCallback("reuse", "/exp/reuse-1", tracking_uri=store)
+    second.setup()
+    trial.config["tte"]["params"]["seed"] = "2"
+    second.on_trial_start(0, [trial], trial)  # would raise if it re-logged seed=2
+    second.on_trial_result(1, [trial], trial, _result(200, 100))  # same eval: not again
+    second.on_trial_complete(1, [trial], trial)
+    trial.status = "TERMINATED"
+    second.on_experiment_end([trial])
+    assert second.parent_run_id == first.parent_run_id
+    assert second.child_run_id(trial) == first.child_run_id(trial)
+    parents = tracking.parent_runs("reuse", store)
+    assert len(parents) == 1 and parents[0].info.status == "FINISHED"
+    (child,) = tracking.child_runs(parents[0].info.run_id, parents[0].info.experiment_id, store)
+    assert child.data.params["seed"] == "1" and child.info.status == "FINISHED"
+    c = tracking.client(store)
+    assert [m.step for m in c.get_metric_history(child.info.run_id,
+                                                 "tte/eval_return_mean")] == [100]
+    # another experiment directory is another parent run
+    other = MLflowTrackingCallback("reuse", "/exp/reuse-2", tracking_uri=store)
+    other.setup()
+    assert other.parent_run_id != first.parent_run_id
+
+
+@pytest.mark.slow
+def test_tune_sweep_makes_parent_and_nested_children(tmp_path, ray_local, monkeypatch):
+    """A 3-trial synthetic sweep through the real runner: 1 parent + 3 children, params, steps."""
+    import tte.sweeps as sweeps
+    from tte.platform.runner import SyntheticTrainable
+
+    uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
+    monkeypatch.setenv("TTE_RUNS_DIR", str(tmp_path / "runs"))
+    spec = sweeps.custom("tracked", env="lunarlander-nowind", expert=["heuristic", "ppo"],
+                         methods=["ours", "td3"], seeds=1, steps=1000, eval_interval=500,
+                         steps_per_iteration=250, checkpoint_every=2)
+    sweeps.run(spec, trainable=SyntheticTrainable, dashboard=False, tracking_uri=uri)
+    parents = tracking.parent_runs("tracked", uri)
+    assert len(parents) == 1
+    parent = parents[0]
+    assert parent.info.status == "FINISHED" and parent.data.params["trials"] == "3"
+    children = tracking.child_runs(parent.info.run_id, parent.info.experiment_id, uri)
+    assert len(children) == 3
+    got = sorted((c.data.params["method"], c.data.params["expert"]) for c in children)
+    assert got == [("ours", "heuristic"), ("ours", "ppo"), ("td3", "none")]
+    for c in children:
+        p = c.data.params
+        assert (p["env"], p["seed"], p["steps"], p["scale"]) == ("lunarlander-nowind", "0",
+                                                                 "1000", "custom")
+        assert p["beta_schedule"] == "default"
+        assert c.data.tags["mlflow.parentRunId"] == parent.info.run_id
+        steps, values = tracking.metric_curve(c.info.run_id, "tte/real_env_steps", uri)
+        assert steps == [250, 500, 750, 1000] and values == [250.0, 500.0, 750.0, 1000.0]
+        eval_steps, _ = tracking.metric_curve(c.info.run_id, "tte/eval_return_mean", uri)
+        assert eval_steps == [500, 1000]
+    assert os.environ.get("RAY_AIR_NEW_OUTPUT") == "0"  # CLIReporter in use
+
+
+@pytest.mark.slow
+def test_benchmark_against_stock_callback(tmp_path):
+    out = tracking.benchmark(n_results=3, n_trials=1, workdir=tmp_path, n_metrics=40,
+                             n_params=30)
+    assert out["tte"]["store_calls_per_result"] == 1.0
+    assert out["stock"]["store_calls_per_result"] >= 40  # one call per metric
+    assert out["tte"]["eval_steps"] == [0]  # stepped on eval_at_steps (real env steps)
+    assert out["stock"]["eval_steps"] == [1, 2, 3]  # stepped on iterations
+    assert out["speedup"] > 1.0

@@ -93,6 +93,7 @@ class TTEConfig(AlgorithmConfig):
         self.eval_episodes = 5
         self.torch_num_threads = 1
         self.fused_adam = True  # one fused kernel per optimizer step (same maths as Adam)
+        self.bf16_autocast = False  # bf16 matmuls in the losses (AMX CPUs); off: fp32 as the paper
         # RLlib plumbing: one CPU per trial, one skip decision per sample call
         self.num_env_runners = 0
         self.rollout_fragment_length = 1
@@ -120,6 +121,7 @@ class TTEConfig(AlgorithmConfig):
         eval_episodes: int = NotProvided,
         torch_num_threads: int = NotProvided,
         fused_adam: bool = NotProvided,
+        bf16_autocast: bool = NotProvided,
         **kwargs: Any,
     ) -> TTEConfig:
         super().training(**kwargs)
@@ -161,15 +163,15 @@ def build_config(
     hidden: tuple[int, ...] = (400, 300),
     exploration_noise: float = 0.1,
     skip_epsilon: float = 0.1,
-    sample_chunk: int = 1,
+    sample_chunk: int = 8,
     **overrides: Any,
 ) -> TTEConfig:
     """A ready ``TTEConfig`` for ``method`` on ``env`` with ``expert`` (see docs/interfaces.md).
 
     ``expert``: an expert name (``tte.experts.make``), an object with ``act``, or a picklable
     zero-arg factory returning one.  ``sample_chunk``: skip decisions sampled per round of
-    updates (1 = update after every decision; larger amortises RLlib's per-call overhead while
-    keeping one gradient update per real env step).  ``overrides`` go to ``config.training(...)``.
+    updates (1 = update after every decision; the default 8 amortises RLlib's per-call
+    overhead, measured in ``make bench``, and keeps one gradient update per real env step).  ``overrides`` go to ``config.training(...)``.
     """
     if method not in METHODS:
         raise ValueError(f"unknown method {method!r}; known: {', '.join(METHODS)}")

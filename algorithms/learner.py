@@ -52,6 +52,13 @@ class TTETorchLearner(TorchLearner):
         step = self._num_updates.get(module_id, 0) + 1
         self._num_updates[module_id] = step
         losses: dict[str, torch.Tensor] = {}
+        with torch.autocast("cpu", dtype=torch.bfloat16, enabled=config.bf16_autocast):
+            self._losses_into(losses, m, config, batch, step)
+        self._pending[module_id] = losses
+        return sum(losses.values())
+
+    @staticmethod
+    def _losses_into(losses: dict, m: Any, config: Any, batch: dict, step: int) -> None:
         if config.imitation:
             losses["actor"] = imitation_loss(m, batch)
         else:
@@ -61,8 +68,6 @@ class TTETorchLearner(TorchLearner):
                                                   config.noise_clip)
             if step % config.policy_delay == 0:
                 losses["actor"] = actor_loss(m, batch)
-        self._pending[module_id] = losses
-        return sum(losses.values())
 
     def _uncompiled_update(self, batch: dict, **kwargs: Any) -> tuple[dict, dict, dict]:
         """Several gradient steps per call: ``batch`` holds ``n`` minibatches back to back.

@@ -1,7 +1,8 @@
 """Learner throughput: real env steps/s of one 1-CPU trial on LunarLander (no wind).
 
 Side by side in one run, pinned to one core with one torch thread:
-- the RLlib algorithm (``tte.algorithms``) for ``td3`` and ``ours`` (sample chunks 1 and 8),
+- the RLlib algorithm (``tte.algorithms``) for ``td3`` and ``ours`` (sample chunks 1 and 8, and
+  chunk 8 with bf16 autocast in the losses),
 - the project's raw-PyTorch loop doing the same updates (``benchmarks/raw_loop.py``),
 - Stable-Baselines3 TD3 with the same nets and Table 2 settings.
 Each is timed over ``--steps`` real steps after 1000 warm-up steps (one update per step).
@@ -67,11 +68,11 @@ def bench_raw(method: str, steps: int, expert) -> dict:
     return raw_loop.run(method, ENV, steps, expert, learning_starts=LEARNING_STARTS)
 
 
-def bench_rllib(method: str, steps: int, expert, chunk: int) -> dict:
+def bench_rllib(method: str, steps: int, expert, chunk: int, bf16: bool = False) -> dict:
     from tte.algorithms import build_config
 
     algo = build_config(method, ENV, expert, steps_per_iteration=250, eval_interval=10**9, eval_episodes=1,
-                        sample_chunk=chunk, learning_starts=LEARNING_STARTS).build_algo()
+                        sample_chunk=chunk, learning_starts=LEARNING_STARTS, bf16_autocast=bf16).build_algo()
     while algo.real_steps < LEARNING_STARTS:
         algo.train()
     s0, t0 = algo.real_steps, time.perf_counter()
@@ -103,9 +104,11 @@ def main() -> None:
         "raw_td3": lambda: bench_raw("td3", args.steps, None),
         "rllib_td3_chunk1": lambda: bench_rllib("td3", args.steps, None, 1),
         "rllib_td3_chunk8": lambda: bench_rllib("td3", args.steps, None, 8),
+        "rllib_td3_chunk8_bf16": lambda: bench_rllib("td3", args.steps, None, 8, bf16=True),
         "raw_ours": lambda: bench_raw("ours", args.steps, expert),
         "rllib_ours_chunk1": lambda: bench_rllib("ours", args.steps, expert, 1),
         "rllib_ours_chunk8": lambda: bench_rllib("ours", args.steps, expert, 8),
+        "rllib_ours_chunk8_bf16": lambda: bench_rllib("ours", args.steps, expert, 8, bf16=True),
     }
     results = {}
     for name, fn in entries.items():

@@ -32,9 +32,11 @@ class SkipMDPWrapper(gym.Wrapper):
     """Turns an env with a ``Box`` action space into the skip MDP of the paper.
 
     Args:
-        env: the base env; its actions are rescaled to ``[-1, 1]`` if they are not already.
-        expert: an object with ``act(obs)`` (needed by ``expert`` and ``dagger`` modes), or a
-            zero-arg factory returning one (called lazily, inside the env-runner process).
+        env: the base env; its actions are rescaled to ``[-1, 1]`` if they are not already
+            (agent actions and recorded transitions live in ``[-1, 1]``).
+        expert: an object with ``act(obs)`` answering in the env's own action space (needed
+            by ``expert`` and ``dagger`` modes), or a zero-arg factory returning one (called
+            lazily, inside the env-runner process).
         mode: one of :data:`MODES`.
         max_skip: ``J``.
         beta: ``t -> β_t`` over real env steps; default constant 1.
@@ -58,7 +60,9 @@ class SkipMDPWrapper(gym.Wrapper):
         if not isinstance(env.action_space, gym.spaces.Box):
             raise ValueError(f"the skip MDP needs a Box action space, got {env.action_space}")
         box = env.action_space
-        if not (np.all(box.low == -1.0) and np.all(box.high == 1.0)):
+        self._low, self._high = box.low.astype(np.float32), box.high.astype(np.float32)
+        self._rescaled = not (np.all(box.low == -1.0) and np.all(box.high == 1.0))
+        if self._rescaled:  # the agent acts in [-1, 1]; the expert in the env's own space
             env = gym.wrappers.RescaleAction(env, -1.0, 1.0)
         super().__init__(env)
         if mode in ("none", "dagger"):
@@ -92,10 +96,13 @@ class SkipMDPWrapper(gym.Wrapper):
     def _expert_action(self, obs: np.ndarray) -> np.ndarray | None:
         """The expert's action, or None (counted) when the expert is unavailable."""
         try:
-            return np.asarray(self.expert.act(obs), dtype=np.float32).reshape(self.action_space[0].shape)
+            a = np.asarray(self.expert.act(obs), dtype=np.float32).reshape(self.action_space[0].shape)
         except ExpertUnavailable:
             self.expert_fallbacks += 1
             return None
+        if self._rescaled:  # env units -> [-1, 1]
+            a = 2.0 * (a - self._low) / (self._high - self._low) - 1.0
+        return np.clip(a, -1.0, 1.0)
 
     # -- gymnasium API ------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict | None = None):

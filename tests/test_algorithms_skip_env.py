@@ -106,3 +106,19 @@ def test_bad_mode_and_missing_expert():
         SkipMDPWrapper(ChainEnv(), mode="bogus")
     with pytest.raises(ValueError, match="needs an expert"):
         SkipMDPWrapper(ChainEnv(), mode="expert")
+
+
+def test_expert_answers_in_the_env_units_and_is_rescaled():
+    import gymnasium as gym
+
+    class WideChain(ChainEnv):
+        def __init__(self):
+            super().__init__()
+            self.action_space = gym.spaces.Box(-2.0, 2.0, (1,), np.float32)
+
+    env = WideChain()
+    w = SkipMDPWrapper(env, expert=ConstantExpert(1.0), mode="expert", max_skip=2, seed=0)
+    w.reset(seed=0)
+    _, _, _, _, info = w.step((np.array([0.5]), 1))
+    assert env.actions == pytest.approx([1.0, 1.0])  # agent 0.5 in [-1, 1] -> 1.0; expert 1.0 as is
+    assert info["tte_inner"][1].ravel().tolist() == pytest.approx([0.5, 0.5])  # stored in [-1, 1]

@@ -207,7 +207,8 @@ def test_interrupted_sweep_resumes_with_nothing_lost(tmp_path):
                             stderr=subprocess.STDOUT, text=True)
     try:
         deadline = time.time() + 150
-        while time.time() < deadline and len(_checkpoints(exp_root)) < 2:
+        # interrupt once BOTH trials have a checkpoint (else one restarts from scratch)
+        while time.time() < deadline and len({c.parent for c in _checkpoints(exp_root)}) < 2:
             assert proc.poll() is None, proc.stdout.read()
             time.sleep(0.5)
         assert _checkpoints(exp_root), "no checkpoint before the deadline"

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 import tte.experts
+from tte.envs.band_configs import episode_length
 from tte.envs.constrained_cartpole import ConstrainedCartPoleEnv
 from tte.experts.mpc import MPCExpert, make_mpc, make_mpc_mismatched
 
@@ -98,14 +99,7 @@ def test_fast_solver_matches_ipopt_when_converged() -> None:
 
 
 def _episode(expert: MPCExpert, seed: int, band: dict, steps: int) -> int:
-    env = ConstrainedCartPoleEnv(band_configs=[band])
-    obs, _ = env.reset(seed=seed)
-    expert.reset()
-    for t in range(steps):
-        obs, _, term, _, _ = env.step(expert.act(obs))
-        if term:
-            return t + 1
-    return steps
+    return episode_length(ConstrainedCartPoleEnv(band_configs=[band]), expert, seed, band, steps)
 
 
 def test_nominal_balances(expert: MPCExpert) -> None:

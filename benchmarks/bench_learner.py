@@ -5,7 +5,9 @@ Side by side in one run, pinned to one core with one torch thread:
   chunk 8 with bf16 autocast in the losses),
 - the project's raw-PyTorch loop doing the same updates (``benchmarks/raw_loop.py``),
 - Stable-Baselines3 TD3 with the same nets and Table 2 settings.
-Each is timed over ``--steps`` real steps after 1000 warm-up steps (one update per step).
+After 1000 warm-up steps each (no updates), the entries run round-robin in segments of
+``--segment`` real steps (one update per step) until each has run ``--steps``, so all of them
+see the same machine load; each entry's steps/s is its steps over its own time.
 Writes results/bench.json.  ``make bench-learner``.
 """
 
@@ -37,56 +39,66 @@ def lunar_expert():
         return tte.experts.make("heuristic"), "heuristic"
 
 
-def bench_sb3(steps: int) -> dict:
-    from stable_baselines3 import TD3
-    from stable_baselines3.common.callbacks import BaseCallback
-    from stable_baselines3.common.noise import NormalActionNoise
+class SB3Entry:
+    """Stable-Baselines3 TD3 with the paper's nets and Table 2 settings, run in segments."""
 
-    import tte.envs
+    def __init__(self) -> None:
+        from stable_baselines3 import TD3
+        from stable_baselines3.common.noise import NormalActionNoise
 
-    class Clock(BaseCallback):
-        def _on_step(self) -> bool:
-            if self.num_timesteps == LEARNING_STARTS:
-                self.t0 = time.perf_counter()
-            return True
+        import tte.envs
 
-    env = tte.envs.make(ENV)
-    model = TD3("MlpPolicy", env, learning_rate=3e-4, buffer_size=1_000_000, learning_starts=LEARNING_STARTS,
-                batch_size=256, tau=0.005, gamma=0.99, train_freq=1, gradient_steps=1,
-                action_noise=NormalActionNoise(np.zeros(2), 0.1 * np.ones(2)), policy_delay=2,
-                target_policy_noise=0.2, target_noise_clip=0.5,
-                policy_kwargs={"net_arch": [400, 300]}, seed=0, device="cpu")
-    clock = Clock()
-    model.learn(LEARNING_STARTS + steps, callback=clock)
-    dt = time.perf_counter() - clock.t0
-    return {"steps": steps, "seconds": dt, "steps_per_s": steps / dt}
+        self.model = TD3("MlpPolicy", tte.envs.make(ENV), learning_rate=3e-4, buffer_size=1_000_000,
+                         learning_starts=LEARNING_STARTS, batch_size=256, tau=0.005, gamma=0.99,
+                         train_freq=1, gradient_steps=1,
+                         action_noise=NormalActionNoise(np.zeros(2), 0.1 * np.ones(2)), policy_delay=2,
+                         target_policy_noise=0.2, target_noise_clip=0.5,
+                         policy_kwargs={"net_arch": [400, 300]}, seed=0, device="cpu")
 
+    @property
+    def real_steps(self) -> int:
+        return self.model.num_timesteps
 
-def bench_raw(method: str, steps: int, expert) -> dict:
-    import raw_loop
-
-    return raw_loop.run(method, ENV, steps, expert, learning_starts=LEARNING_STARTS)
+    def advance(self, n: int) -> None:
+        self.model.learn(n, reset_num_timesteps=False)
 
 
-def bench_rllib(method: str, steps: int, expert, chunk: int, bf16: bool = False) -> dict:
-    from tte.algorithms import build_config
+class RawEntry:
+    def __init__(self, method: str, expert) -> None:
+        from raw_loop import RawLoop
 
-    algo = build_config(method, ENV, expert, steps_per_iteration=250, eval_interval=10**9, eval_episodes=1,
-                        sample_chunk=chunk, learning_starts=LEARNING_STARTS, bf16_autocast=bf16).build_algo()
-    while algo.real_steps < LEARNING_STARTS:
-        algo.train()
-    s0, t0 = algo.real_steps, time.perf_counter()
-    while algo.real_steps < s0 + steps:
-        algo.train()
-    dt = time.perf_counter() - t0
-    n = algo.real_steps - s0
-    algo.stop()
-    return {"steps": n, "seconds": dt, "steps_per_s": n / dt}
+        self.loop = RawLoop(method, ENV, expert, learning_starts=LEARNING_STARTS)
+        self.advance = self.loop.advance
+
+    @property
+    def real_steps(self) -> int:
+        return self.loop.real_steps
+
+
+class RLlibEntry:
+    """The RLlib algorithm; one ``train()`` call per segment."""
+
+    def __init__(self, method: str, expert, chunk: int, bf16: bool = False, segment: int = 100) -> None:
+        from tte.algorithms import build_config
+
+        self.algo = build_config(method, ENV, expert, steps_per_iteration=segment, eval_interval=10**9,
+                                 eval_episodes=1, sample_chunk=chunk, learning_starts=LEARNING_STARTS,
+                                 bf16_autocast=bf16).build_algo()
+
+    @property
+    def real_steps(self) -> int:
+        return self.algo.real_steps
+
+    def advance(self, n: int) -> None:
+        target = self.algo.real_steps + n
+        while self.algo.real_steps < target:
+            self.algo.train()
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--steps", type=int, default=1000, help="timed real env steps per entry")
+    ap.add_argument("--segment", type=int, default=100, help="real env steps per entry and round")
     ap.add_argument("--only", nargs="*", help="subset of entries to run")
     ap.add_argument("--out", default=str(ROOT / "results" / "bench.json"))
     args = ap.parse_args()
@@ -99,24 +111,39 @@ def main() -> None:
 
     ray.init(num_cpus=1, include_dashboard=False, log_to_driver=False, configure_logging=False)
     expert, expert_name = lunar_expert()
-    entries = {
-        "sb3_td3": lambda: bench_sb3(args.steps),
-        "raw_td3": lambda: bench_raw("td3", args.steps, None),
-        "rllib_td3_chunk1": lambda: bench_rllib("td3", args.steps, None, 1),
-        "rllib_td3_chunk8": lambda: bench_rllib("td3", args.steps, None, 8),
-        "rllib_td3_chunk8_bf16": lambda: bench_rllib("td3", args.steps, None, 8, bf16=True),
-        "raw_ours": lambda: bench_raw("ours", args.steps, expert),
-        "rllib_ours_chunk1": lambda: bench_rllib("ours", args.steps, expert, 1),
-        "rllib_ours_chunk8": lambda: bench_rllib("ours", args.steps, expert, 8),
-        "rllib_ours_chunk8_bf16": lambda: bench_rllib("ours", args.steps, expert, 8, bf16=True),
+    makers = {
+        "sb3_td3": lambda: SB3Entry(),
+        "raw_td3": lambda: RawEntry("td3", None),
+        "rllib_td3_chunk1": lambda: RLlibEntry("td3", None, 1, segment=args.segment),
+        "rllib_td3_chunk8": lambda: RLlibEntry("td3", None, 8, segment=args.segment),
+        "rllib_td3_chunk8_bf16": lambda: RLlibEntry("td3", None, 8, bf16=True, segment=args.segment),
+        "raw_ours": lambda: RawEntry("ours", expert),
+        "rllib_ours_chunk8": lambda: RLlibEntry("ours", expert, 8, segment=args.segment),
+        "rllib_ours_chunk8_bf16": lambda: RLlibEntry("ours", expert, 8, bf16=True, segment=args.segment),
     }
-    results = {}
-    for name, fn in entries.items():
+    entries = {}
+    for name, make in makers.items():
         if args.only and name not in args.only:
             continue
-        print(f"[bench] {name} ...", flush=True)
-        results[name] = fn()
-        print(f"[bench] {name}: {results[name]['steps_per_s']:.1f} real steps/s", flush=True)
+        print(f"[bench] {name}: building and warming up ({LEARNING_STARTS} steps, no updates)", flush=True)
+        entries[name] = make()
+        while entries[name].real_steps < LEARNING_STARTS:
+            entries[name].advance(LEARNING_STARTS - entries[name].real_steps)
+    # Round-robin: every entry runs one segment per round, so all see the same machine load.
+    timing = {name: {"steps": 0, "seconds": 0.0} for name in entries}
+    rounds = max(args.steps // args.segment, 1)
+    for k in range(rounds):
+        for name, entry in entries.items():
+            s0, t0 = entry.real_steps, time.perf_counter()
+            entry.advance(args.segment)
+            timing[name]["seconds"] += time.perf_counter() - t0
+            timing[name]["steps"] += entry.real_steps - s0
+        if (k + 1) % max(rounds // 5, 1) == 0:
+            print(f"[bench] round {k + 1}/{rounds}", flush=True)
+    results = {name: {**t, "steps_per_s": t["steps"] / t["seconds"]} for name, t in timing.items()}
+    for e in entries.values():
+        if isinstance(e, RLlibEntry):
+            e.algo.stop()
     ray.shutdown()
 
     sb3 = results.get("sb3_td3", {}).get("steps_per_s")
@@ -127,7 +154,8 @@ def main() -> None:
         r["vs_raw"] = r["steps_per_s"] / raw if raw else None
         fmt = lambda x: f"{x:7.2f}" if x else "      -"  # noqa: E731
         print(f"{name:<20} {r['steps_per_s']:9.1f} {fmt(r['vs_sb3'])} {fmt(r['vs_raw'])}")
-    out = {"env": ENV, "expert": expert_name, "timed_steps": args.steps, "learning_starts": LEARNING_STARTS,
+    out = {"env": ENV, "expert": expert_name, "timed_steps": args.steps, "segment": args.segment,
+           "method": "round-robin segments after warm-up", "learning_starts": LEARNING_STARTS,
            "cpu": platform.processor() or platform.machine(), "torch": torch.__version__,
            "date": time.strftime("%Y-%m-%d %H:%M"), "load_avg_at_end": os.getloadavg(), "results": results}
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)

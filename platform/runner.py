@@ -7,8 +7,9 @@ Ray: a local instance with the dashboard on http://127.0.0.1:8265 unless
 are built inside each trial (``tte.experts.ExpertFactory``).
 
 Storage: ``runs/ray_results/<sweep>/<scale>-<YYYYmmdd-HHMMSS>/`` (``TTE_RUNS_DIR``
-replaces ``runs/``; ``TTE_STORAGE_PATH`` replaces ``runs/ray_results``, e.g. an
-``s3://`` or NFS path for multi-node clusters).  Each trial uses 1 CPU, checkpoints
+replaces ``runs/``; ``TTE_STORAGE_PATH`` replaces ``runs/ray_results``, e.g. an NFS path
+mounted on every node of a cluster: resume lists it to find the newest experiment, so it
+must be a filesystem path, not ``s3://``).  Each trial uses 1 CPU, checkpoints
 every ``spec.checkpoint_every`` iterations and at the end, is retried up to
 ``spec.max_failures`` times from its last checkpoint, and stops at
 ``tte/real_env_steps >= spec.steps``.  ``resume=True`` continues the newest experiment

@@ -24,7 +24,7 @@ from tte.algorithms.buffer import SkipReplayBuffer
 from tte.algorithms.config import TTEConfig, make_base_env
 from tte.algorithms.evaluation import evaluate_policy
 from tte.algorithms.networks import Actor
-from tte.algorithms.skip_env import SkipMDPWrapper
+from tte.algorithms.skip_env import SkipMDPWrapper, unit_action_env
 
 STATE_KEY = "tte"
 
@@ -66,7 +66,7 @@ class TTE(Algorithm):
             with_labels=config.imitation, seed=config.seed)
         env_config = dict(config.env_config)
         self._beta = env_config.get("beta") or (lambda t: 1.0)
-        self._eval_env = make_base_env(env_config["env"], env_config.get("env_kwargs"))
+        self._eval_env = unit_action_env(make_base_env(env_config["env"], env_config.get("env_kwargs")))
         self._eval_seed = 10_000 + 1000 * int(config.seed or 0)
         self.real_steps = 0
         self.episodes = 0

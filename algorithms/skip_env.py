@@ -28,6 +28,14 @@ from tte.experts.base import ExpertUnavailable
 MODES = ("expert", "repeat", "none", "dagger")
 
 
+def unit_action_env(env: gym.Env) -> gym.Env:
+    """``env`` with its ``Box`` actions rescaled to ``[-1, 1]`` (unchanged if already so)."""
+    box = env.action_space
+    if np.all(box.low == -1.0) and np.all(box.high == 1.0):
+        return env
+    return gym.wrappers.RescaleAction(env, -1.0, 1.0)
+
+
 class SkipMDPWrapper(gym.Wrapper):
     """Turns an env with a ``Box`` action space into the skip MDP of the paper.
 
@@ -62,8 +70,7 @@ class SkipMDPWrapper(gym.Wrapper):
         box = env.action_space
         self._low, self._high = box.low.astype(np.float32), box.high.astype(np.float32)
         self._rescaled = not (np.all(box.low == -1.0) and np.all(box.high == 1.0))
-        if self._rescaled:  # the agent acts in [-1, 1]; the expert in the env's own space
-            env = gym.wrappers.RescaleAction(env, -1.0, 1.0)
+        env = unit_action_env(env)  # the agent acts in [-1, 1]; the expert in the env's own space
         super().__init__(env)
         if mode in ("none", "dagger"):
             max_skip = 1

@@ -122,3 +122,15 @@ def test_expert_answers_in_the_env_units_and_is_rescaled():
     _, _, _, _, info = w.step((np.array([0.5]), 1))
     assert env.actions == pytest.approx([1.0, 1.0])  # agent 0.5 in [-1, 1] -> 1.0; expert 1.0 as is
     assert info["tte_inner"][1].ravel().tolist() == pytest.approx([0.5, 0.5])  # stored in [-1, 1]
+
+
+def test_unit_action_env_rescales_only_when_needed():
+    import gymnasium as gym
+
+    from tte.algorithms.skip_env import unit_action_env
+
+    env = ChainEnv()
+    assert unit_action_env(env) is env  # already [-1, 1]
+    wide = unit_action_env(gym.make("Pendulum-v1"))  # torque in [-2, 2]
+    assert wide.action_space.low[0] == -1.0 and wide.action_space.high[0] == 1.0
+    assert wide.action(np.array([1.0], np.float32))[0] == pytest.approx(2.0)  # full torque

@@ -69,9 +69,9 @@ class SkipMDPWrapper(gym.Wrapper):
             raise ValueError(f"the skip MDP needs a Box action space, got {env.action_space}")
         box = env.action_space
         self._low, self._high = box.low.astype(np.float32), box.high.astype(np.float32)
-        self._rescaled = not (np.all(box.low == -1.0) and np.all(box.high == 1.0))
-        env = unit_action_env(env)  # the agent acts in [-1, 1]; the expert in the env's own space
-        super().__init__(env)
+        unit = unit_action_env(env)  # the agent acts in [-1, 1]; the expert in the env's own space
+        self._rescaled = unit is not env
+        super().__init__(unit)
         if mode in ("none", "dagger"):
             max_skip = 1
         if mode in ("expert", "dagger") and expert is None:

@@ -1,9 +1,14 @@
 """``TTE``: the skip-MDP learner as an RLlib ``Algorithm`` (new API stack).
 
-One ``train()`` call = ``steps_per_iteration`` real env steps: sample a skip decision,
-explode it into 1-step and (sub-)skip transitions in the replay buffer, then one gradient
-update per new real step (after ``learning_starts``), sync the actor to the env runners, and
-every ``eval_interval`` real steps evaluate the low-level policy alone.
+One ``train()`` call = ``steps_per_iteration`` real env steps: sample a chunk of skip
+decisions, explode each into 1-step and (sub-)skip transitions in the replay buffer, then one
+gradient update per new real step (after ``learning_starts``), sync the actor to the env
+runners, and every ``eval_interval`` real steps evaluate the low-level policy alone.
+
+Sampling uses :class:`~tte.algorithms.env_runner.TTEEnvRunner` (the default); RLlib's
+``SingleAgentEnvRunner`` also works (``config.env_runners(env_runner_cls=...)``), slower.
+With the runner and the learner in this process (the default, one CPU per trial) the runner
+acts with the learner's own module, so there are no weights to sync.
 """
 
 from __future__ import annotations
@@ -16,12 +21,12 @@ import numpy as np
 import torch
 from ray.rllib.algorithms.algorithm import Algorithm
 from ray.rllib.core import DEFAULT_MODULE_ID
-from ray.rllib.execution.rollout_ops import synchronous_parallel_sample
 from ray.rllib.policy.sample_batch import MultiAgentBatch, SampleBatch
-from ray.rllib.utils.metrics import ENV_RUNNER_RESULTS, LEARNER_RESULTS
+from ray.rllib.utils.metrics import LEARNER_RESULTS
 
 from tte.algorithms.buffer import SkipReplayBuffer
 from tte.algorithms.config import TTEConfig, make_base_env
+from tte.algorithms.env_runner import TTEEnvRunner
 from tte.algorithms.evaluation import evaluate_policy
 from tte.algorithms.networks import Actor
 from tte.algorithms.skip_env import SkipMDPWrapper, unit_action_env
@@ -30,11 +35,11 @@ STATE_KEY = "tte"
 
 
 def _skip_wrappers(env_runner: Any) -> list[SkipMDPWrapper]:
-    """The SkipMDPWrapper of every sub-env of an env runner."""
-    vec = getattr(env_runner, "env", None)
-    if vec is None:
+    """The SkipMDPWrapper of an env runner (ours: its env; RLlib's: every sub-env)."""
+    env = getattr(env_runner, "env", None)
+    if env is None:
         return []
-    subs = getattr(vec, "envs", None) or getattr(vec.unwrapped, "envs", [])
+    subs = getattr(env, "envs", None) or getattr(env.unwrapped, "envs", None) or [env]
     found = []
     for e in subs:
         while e is not None and not isinstance(e, SkipMDPWrapper):
@@ -76,6 +81,12 @@ class TTE(Algorithm):
         self._last_eval = {"eval_return_mean": math.nan, "eval_return_min": math.nan,
                            "eval_return_max": math.nan, "eval_at_steps": -1}
         self._losses = {"critic_loss": math.nan, "actor_loss": math.nan, "skip_critic_loss": math.nan}
+        self._shared_module = False
+        learner = getattr(self.learner_group, "_learner", None)  # None: remote learners
+        if isinstance(self.env_runner, TTEEnvRunner) and learner is not None \
+                and self.env_runner_group.num_remote_env_runners() == 0:
+            self.env_runner.share_module(learner.module[DEFAULT_MODULE_ID])
+            self._shared_module = True
 
     # -- one iteration -----------------------------------------------------------
     def training_step(self) -> None:
@@ -87,12 +98,7 @@ class TTE(Algorithm):
         while self.real_steps < target:
             if self.real_steps >= self._next_eval:
                 self._evaluate()
-            episodes, runner_metrics = synchronous_parallel_sample(
-                worker_set=self.env_runner_group, concat=True,
-                sample_timeout_s=cfg.sample_timeout_s,
-                _uses_new_env_runners=True, _return_metrics=True)
-            self.metrics.aggregate(runner_metrics, key=ENV_RUNNER_RESULTS)
-            n_new = self._ingest(episodes, it)
+            n_new = self._ingest(self._sample(min(target, self._next_eval) - self.real_steps), it)
             self.real_steps += n_new
             if self.real_steps >= cfg.learning_starts:
                 self._update_debt += n_new * cfg.updates_per_step
@@ -108,23 +114,41 @@ class TTE(Algorithm):
             "mean_skip_length": it["steps"] / max(it["decisions"], 1),
         }
 
-    def _ingest(self, episodes: list, it: dict) -> int:
+    def _sample(self, max_steps: int) -> list[dict]:
+        """One chunk of decisions from every env runner: the skip env's ``info`` of each.
+
+        The local ``TTEEnvRunner`` stops early at ``max_steps`` real steps (the next
+        evaluation or the end of the iteration), so evaluations land at most J - 1 steps late.
+        """
+        if self.env_runner_group.num_remote_env_runners() > 0:
+            chunks = self.env_runner_group.foreach_env_runner(lambda r: r.sample(), local_env_runner=False)
+        elif isinstance(self.env_runner, TTEEnvRunner):
+            chunks = [self.env_runner.sample(max_steps=max(max_steps, 1))]
+        else:
+            chunks = [self.env_runner.sample()]
+        infos: list[dict] = []
+        for chunk in chunks:
+            for item in chunk:  # TTEEnvRunner: info dicts; SingleAgentEnvRunner: episodes
+                if isinstance(item, dict):
+                    infos.append(item)
+                else:  # an episode's infos has len + 1 entries; infos[t + 1] belongs to step t
+                    infos.extend(item.get_infos()[1:])
+        return infos
+
+    def _ingest(self, infos: list[dict], it: dict) -> int:
         """Adds the inner transitions of every sampled decision; returns new real steps."""
         n_total = 0
-        for ep in episodes:
-            infos = ep.get_infos()  # len(ep) + 1 entries; infos[t + 1] belongs to step t
-            for t in range(len(ep)):
-                info = infos[t + 1]
-                obs, act, rew, next_obs, term, by_expert, labels = info["tte_inner"]
-                n = self.buffer.add_skip(obs, act, rew, next_obs, term, labels)
-                n_total += n
-                it["steps"] += n
-                it["decisions"] += 1
-                it["expert_steps"] += int(by_expert.sum())
-                self.expert_fallbacks += int(info.get("tte_fallbacks", 0))
-                if "tte_episode_return" in info:
-                    it["returns"].append(float(info["tte_episode_return"]))
-                    self.episodes += 1
+        for info in infos:
+            obs, act, rew, next_obs, term, by_expert, labels = info["tte_inner"]
+            n = self.buffer.add_skip(obs, act, rew, next_obs, term, labels)
+            n_total += n
+            it["steps"] += n
+            it["decisions"] += 1
+            it["expert_steps"] += int(by_expert.sum())
+            self.expert_fallbacks += int(info.get("tte_fallbacks", 0))
+            if "tte_episode_return" in info:
+                it["returns"].append(float(info["tte_episode_return"]))
+                self.episodes += 1
         return n_total
 
     def _learn(self, n_updates: int) -> None:
@@ -134,8 +158,9 @@ class TTE(Algorithm):
         batch = MultiAgentBatch({DEFAULT_MODULE_ID: SampleBatch(cols)}, env_steps=B * n_updates)
         results = self.learner_group.update(batch=batch)  # the learner steps through it in B-row slices
         self.metrics.aggregate(results, key=LEARNER_RESULTS)
-        self.env_runner_group.sync_weights(from_worker_or_learner_group=self.learner_group,
-                                           inference_only=True)
+        if not self._shared_module:
+            self.env_runner_group.sync_weights(from_worker_or_learner_group=self.learner_group,
+                                               inference_only=True)
 
     # -- evaluation of the low-level policy alone -----------------------------------
     def actor(self) -> torch.nn.Module:

@@ -94,7 +94,11 @@ class TTEConfig(AlgorithmConfig):
         self.torch_num_threads = 1
         self.fused_adam = True  # one fused kernel per optimizer step (same maths as Adam)
         self.bf16_autocast = False  # bf16 matmuls in the losses (AMX CPUs); off: fp32 as the paper
-        # RLlib plumbing: one CPU per trial, one skip decision per sample call
+        self.compile_losses = False  # torch.compile the three losses (~30-50 s at start-up)
+        # RLlib plumbing: one CPU per trial, the skip env's own lean EnvRunner
+        from tte.algorithms.env_runner import TTEEnvRunner
+
+        self.env_runner_cls = TTEEnvRunner
         self.num_env_runners = 0
         self.rollout_fragment_length = 1
         self.min_sample_timesteps_per_iteration = 0
@@ -122,6 +126,7 @@ class TTEConfig(AlgorithmConfig):
         torch_num_threads: int = NotProvided,
         fused_adam: bool = NotProvided,
         bf16_autocast: bool = NotProvided,
+        compile_losses: bool = NotProvided,
         **kwargs: Any,
     ) -> TTEConfig:
         super().training(**kwargs)

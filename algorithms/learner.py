@@ -29,6 +29,9 @@ class TTETorchLearner(TorchLearner):
         self.module.foreach_module(lambda mid, m: m.make_target_networks())
         self._num_updates: dict[str, int] = {}
         self._pending: dict[str, dict[str, torch.Tensor]] = {}
+        self._loss_fns = {"critic": critic_loss, "skip": skip_loss, "actor": actor_loss, "imitation": imitation_loss}
+        if self.config.compile_losses:  # forward + backward graphs fused by inductor (C++ on CPU)
+            self._loss_fns = {k: torch.compile(f, dynamic=False) for k, f in self._loss_fns.items()}
 
     def configure_optimizers_for_module(self, module_id: str, config: Any = None) -> None:
         m = self._module[module_id]
@@ -53,21 +56,21 @@ class TTETorchLearner(TorchLearner):
         self._num_updates[module_id] = step
         losses: dict[str, torch.Tensor] = {}
         with torch.autocast("cpu", dtype=torch.bfloat16, enabled=config.bf16_autocast):
-            self._losses_into(losses, m, config, batch, step)
+            self._losses_into(losses, self._loss_fns, m, config, batch, step)
         self._pending[module_id] = losses
         return sum(losses.values())
 
     @staticmethod
-    def _losses_into(losses: dict, m: Any, config: Any, batch: dict, step: int) -> None:
+    def _losses_into(losses: dict, fns: dict, m: Any, config: Any, batch: dict, step: int) -> None:
         if config.imitation:
-            losses["actor"] = imitation_loss(m, batch)
+            losses["actor"] = fns["imitation"](m, batch)
         else:
-            losses["critic"] = critic_loss(m, batch, config.gamma, config.target_noise, config.noise_clip)
+            losses["critic"] = fns["critic"](m, batch, config.gamma, config.target_noise, config.noise_clip)
             if m.skip_q is not None and "skip_obs" in batch:
-                losses["skip_critic"] = skip_loss(m, batch, config.skip_target, config.target_noise,
-                                                  config.noise_clip)
+                losses["skip_critic"] = fns["skip"](m, batch, config.skip_target, config.target_noise,
+                                                    config.noise_clip)
             if step % config.policy_delay == 0:
-                losses["actor"] = actor_loss(m, batch)
+                losses["actor"] = fns["actor"](m, batch)
 
     def _uncompiled_update(self, batch: dict, **kwargs: Any) -> tuple[dict, dict, dict]:
         """Several gradient steps per call: ``batch`` holds ``n`` minibatches back to back.

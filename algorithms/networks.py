@@ -2,6 +2,10 @@
 
 Shapes: ``obs [B, obs_dim]``, ``act [B, act_dim]``; critics return ``[B]`` (twin: ``[2, B]``),
 the skip critic ``[B, J]`` (column ``j - 1`` is ``Q̄(s, a, j)``).
+
+Under bf16 autocast (``bf16_autocast=True``) the hidden layers run in bf16 but every output
+layer runs in fp32: a bf16 Q-value of 100 is only resolved to ±0.25, as coarse as a
+CartPole reward, while the output layers cost < 1 % of the FLOPs.
 """
 
 from __future__ import annotations
@@ -13,6 +17,21 @@ import torch
 from torch import nn
 
 
+class FP32Linear(nn.Linear):
+    """``nn.Linear`` that stays fp32 under autocast (same parameters and state-dict keys)."""
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        with torch.autocast("cpu", enabled=False):
+            return super().forward(x.float())
+
+
+def _fp32_affine(b: torch.Tensor, x: torch.Tensor, w: torch.Tensor) -> torch.Tensor:
+    """``b + x @ w`` in fp32 whatever the autocast state (``baddbmm`` or ``addmm`` by rank)."""
+    with torch.autocast("cpu", enabled=False):
+        x = x.float()
+        return torch.baddbmm(b, x, w) if x.dim() == 3 else torch.addmm(b, x, w)
+
+
 def mlp(in_dim: int, out_dim: int, hidden: Sequence[int], out_act: nn.Module | None = None) -> nn.Sequential:
     """``Linear -> ReLU`` for each hidden width, then a linear output (optionally ``out_act``)."""
     layers: list[nn.Module] = []
@@ -20,7 +39,7 @@ def mlp(in_dim: int, out_dim: int, hidden: Sequence[int], out_act: nn.Module | N
     for h in hidden:
         layers += [nn.Linear(d, h), nn.ReLU()]
         d = h
-    layers.append(nn.Linear(d, out_dim))
+    layers.append(FP32Linear(d, out_dim))
     if out_act is not None:
         layers.append(out_act)
     return nn.Sequential(*layers)
@@ -59,9 +78,10 @@ class TwinCritic(nn.Module):
         x = torch.cat([obs, act], dim=-1).expand(self.n, -1, -1)
         last = len(self.weights) - 1
         for i, (w, b) in enumerate(zip(self.weights, self.biases, strict=True)):
-            x = torch.baddbmm(b, x, w)
             if i < last:
-                x = torch.relu(x)
+                x = torch.relu(torch.baddbmm(b, x, w))
+            else:
+                x = _fp32_affine(b, x, w)
         return x.squeeze(-1)
 
     def q1(self, obs: torch.Tensor, act: torch.Tensor) -> torch.Tensor:
@@ -69,9 +89,10 @@ class TwinCritic(nn.Module):
         x = torch.cat([obs, act], dim=-1)
         last = len(self.weights) - 1
         for i, (w, b) in enumerate(zip(self.weights, self.biases, strict=True)):
-            x = torch.addmm(b[0], x, w[0])
             if i < last:
-                x = torch.relu(x)
+                x = torch.relu(torch.addmm(b[0], x, w[0]))
+            else:
+                x = _fp32_affine(b[0], x, w[0])
         return x.squeeze(-1)
 
 

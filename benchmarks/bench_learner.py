@@ -1,11 +1,14 @@
 """Learner throughput: real env steps/s of one 1-CPU trial on LunarLander (no wind).
 
 Side by side in one run, pinned to one core with one torch thread:
-- the RLlib algorithm (``tte.algorithms``) for ``td3`` and ``ours`` (sample chunks 1 and 8, and
-  chunk 8 with bf16 autocast in the losses),
-- the project's raw-PyTorch loop doing the same updates (``benchmarks/raw_loop.py``),
+- the RLlib algorithm (``tte.algorithms``) for ``td3`` and ``ours``: the default (fp32, the
+  project's ``TTEEnvRunner``, chunks of 8 decisions), the same with RLlib's stock
+  ``SingleAgentEnvRunner``, and with bf16 autocast (+ ``torch.compile`` of the losses),
+- the project's raw-PyTorch loop doing the same updates (``benchmarks/raw_loop.py``), in fp32
+  and with bf16 + compile,
 - Stable-Baselines3 TD3 with the same nets and Table 2 settings.
-After 1000 warm-up steps each (no updates), the entries run round-robin in segments of
+After a warm-up of 1000 steps without updates and 200 with (compiled entries compile
+there), the entries run round-robin in segments of
 ``--segment`` real steps (one update per step) until each has run ``--steps``, so all of them
 see the same machine load; each entry's steps/s is its steps over its own time.
 Writes results/bench.json.  ``make bench-learner``.
@@ -28,6 +31,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(Path(__file__).parent))
 ENV = "lunarlander-nowind"
 LEARNING_STARTS = 1000
+WARMUP = LEARNING_STARTS + 200  # the last 200 with updates: torch.compile compiles here
 
 
 def lunar_expert():
@@ -64,10 +68,10 @@ class SB3Entry:
 
 
 class RawEntry:
-    def __init__(self, method: str, expert) -> None:
+    def __init__(self, method: str, expert, fast: bool = False) -> None:
         from raw_loop import RawLoop
 
-        self.loop = RawLoop(method, ENV, expert, learning_starts=LEARNING_STARTS)
+        self.loop = RawLoop(method, ENV, expert, learning_starts=LEARNING_STARTS, bf16=fast, compile_losses=fast)
         self.advance = self.loop.advance
 
     @property
@@ -78,12 +82,18 @@ class RawEntry:
 class RLlibEntry:
     """The RLlib algorithm; one ``train()`` call per segment."""
 
-    def __init__(self, method: str, expert, chunk: int, bf16: bool = False, segment: int = 100) -> None:
+    def __init__(self, method: str, expert, chunk: int = 8, bf16: bool = False, compile_losses: bool = False,
+                 stock_runner: bool = False, segment: int = 100) -> None:
+        from ray.rllib.env.single_agent_env_runner import SingleAgentEnvRunner
+
         from tte.algorithms import build_config
 
-        self.algo = build_config(method, ENV, expert, steps_per_iteration=segment, eval_interval=10**9,
-                                 eval_episodes=1, sample_chunk=chunk, learning_starts=LEARNING_STARTS,
-                                 bf16_autocast=bf16).build_algo()
+        config = build_config(method, ENV, expert, steps_per_iteration=segment, eval_interval=10**9,
+                              eval_episodes=1, sample_chunk=chunk, learning_starts=LEARNING_STARTS,
+                              bf16_autocast=bf16, compile_losses=compile_losses)
+        if stock_runner:
+            config.env_runners(env_runner_cls=SingleAgentEnvRunner)
+        self.algo = config.build_algo()
 
     @property
     def real_steps(self) -> int:
@@ -93,6 +103,26 @@ class RLlibEntry:
         target = self.algo.real_steps + n
         while self.algo.real_steps < target:
             self.algo.train()
+
+
+def raw_counterpart(name: str) -> str | None:
+    """The raw loop with the same method and precision (``rllib_ours_bf16_compile`` ->
+    ``raw_ours_bf16_compile``); None for SB3 and the raw entries themselves."""
+    if not name.startswith("rllib_"):
+        return None
+    method = "ours" if "_ours" in name else "td3"
+    if name.endswith("bf16_compile"):
+        return f"raw_{method}_bf16_compile"
+    return None if "bf16" in name else f"raw_{method}"
+
+
+def add_ratios(results: dict) -> None:
+    """``vs_sb3`` and ``vs_raw`` (steps/s ratios) for every entry, in place."""
+    sb3 = results.get("sb3_td3", {}).get("steps_per_s")
+    for name, r in results.items():
+        raw = results.get(raw_counterpart(name) or "", {}).get("steps_per_s")
+        r["vs_sb3"] = r["steps_per_s"] / sb3 if sb3 else None
+        r["vs_raw"] = r["steps_per_s"] / raw if raw else None
 
 
 def main() -> None:
@@ -111,24 +141,28 @@ def main() -> None:
 
     ray.init(num_cpus=1, include_dashboard=False, log_to_driver=False, configure_logging=False)
     expert, expert_name = lunar_expert()
+    seg = args.segment
     makers = {
         "sb3_td3": lambda: SB3Entry(),
         "raw_td3": lambda: RawEntry("td3", None),
-        "rllib_td3_chunk1": lambda: RLlibEntry("td3", None, 1, segment=args.segment),
-        "rllib_td3_chunk8": lambda: RLlibEntry("td3", None, 8, segment=args.segment),
-        "rllib_td3_chunk8_bf16": lambda: RLlibEntry("td3", None, 8, bf16=True, segment=args.segment),
+        "rllib_td3": lambda: RLlibEntry("td3", None, segment=seg),
+        "rllib_td3_stock_runner": lambda: RLlibEntry("td3", None, stock_runner=True, segment=seg),
+        "rllib_td3_bf16": lambda: RLlibEntry("td3", None, bf16=True, segment=seg),
+        "raw_td3_bf16_compile": lambda: RawEntry("td3", None, fast=True),
+        "rllib_td3_bf16_compile": lambda: RLlibEntry("td3", None, bf16=True, compile_losses=True, segment=seg),
         "raw_ours": lambda: RawEntry("ours", expert),
-        "rllib_ours_chunk8": lambda: RLlibEntry("ours", expert, 8, segment=args.segment),
-        "rllib_ours_chunk8_bf16": lambda: RLlibEntry("ours", expert, 8, bf16=True, segment=args.segment),
+        "rllib_ours": lambda: RLlibEntry("ours", expert, segment=seg),
+        "raw_ours_bf16_compile": lambda: RawEntry("ours", expert, fast=True),
+        "rllib_ours_bf16_compile": lambda: RLlibEntry("ours", expert, bf16=True, compile_losses=True, segment=seg),
     }
     entries = {}
     for name, make in makers.items():
         if args.only and name not in args.only:
             continue
-        print(f"[bench] {name}: building and warming up ({LEARNING_STARTS} steps, no updates)", flush=True)
+        print(f"[bench] {name}: building and warming up ({WARMUP} steps)", flush=True)
         entries[name] = make()
-        while entries[name].real_steps < LEARNING_STARTS:
-            entries[name].advance(LEARNING_STARTS - entries[name].real_steps)
+        while entries[name].real_steps < WARMUP:
+            entries[name].advance(WARMUP - entries[name].real_steps)
     # Round-robin: every entry runs one segment per round, so all see the same machine load.
     timing = {name: {"steps": 0, "seconds": 0.0} for name in entries}
     rounds = max(args.steps // args.segment, 1)
@@ -146,16 +180,13 @@ def main() -> None:
             e.algo.stop()
     ray.shutdown()
 
-    sb3 = results.get("sb3_td3", {}).get("steps_per_s")
-    print(f"\n{'entry':<20} {'steps/s':>9} {'× SB3':>7} {'× raw':>7}")
+    add_ratios(results)
+    print(f"\n{'entry':<26} {'steps/s':>9} {'× SB3':>7} {'× raw':>7}   (raw: same method and precision)")
+    fmt = lambda x: f"{x:7.2f}" if x else "      -"  # noqa: E731
     for name, r in results.items():
-        raw = results.get("raw_ours" if "ours" in name else "raw_td3", {}).get("steps_per_s")
-        r["vs_sb3"] = r["steps_per_s"] / sb3 if sb3 else None
-        r["vs_raw"] = r["steps_per_s"] / raw if raw else None
-        fmt = lambda x: f"{x:7.2f}" if x else "      -"  # noqa: E731
-        print(f"{name:<20} {r['steps_per_s']:9.1f} {fmt(r['vs_sb3'])} {fmt(r['vs_raw'])}")
+        print(f"{name:<26} {r['steps_per_s']:9.1f} {fmt(r['vs_sb3'])} {fmt(r['vs_raw'])}")
     out = {"env": ENV, "expert": expert_name, "timed_steps": args.steps, "segment": args.segment,
-           "method": "round-robin segments after warm-up", "learning_starts": LEARNING_STARTS,
+           "method": "round-robin segments after warm-up", "learning_starts": LEARNING_STARTS, "warmup_steps": WARMUP,
            "cpu": platform.processor() or platform.machine(), "torch": torch.__version__,
            "date": time.strftime("%Y-%m-%d %H:%M"), "load_avg_at_end": os.getloadavg(), "results": results}
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)

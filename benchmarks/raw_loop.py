@@ -21,7 +21,8 @@ class RawLoop:
     """``method`` on ``env_name``; ``advance(n)`` runs at least ``n`` more real env steps."""
 
     def __init__(self, method: str, env_name: str, expert=None, *, learning_starts: int = 1000,
-                 batch_size: int = 256, seed: int = 0, total_steps: int = 100_000) -> None:
+                 batch_size: int = 256, seed: int = 0, total_steps: int = 100_000,
+                 bf16: bool = False, compile_losses: bool = False) -> None:
         torch.manual_seed(seed)
         spec = METHODS[method]
         self.skip_target = spec.get("skip_target", "eq4")
@@ -41,6 +42,11 @@ class RawLoop:
         self.learning_starts, self.batch_size = learning_starts, batch_size
         self.obs, _ = self.env.reset(seed=seed)
         self.n_updates = 0
+        self.bf16 = bf16
+        fns = (critic_loss, skip_loss, actor_loss)
+        if compile_losses:
+            fns = tuple(torch.compile(f, dynamic=False) for f in fns)
+        self.critic_loss, self.skip_loss, self.actor_loss = fns
 
     @property
     def real_steps(self) -> int:
@@ -66,20 +72,24 @@ class RawLoop:
                 self._update()
 
     def _update(self) -> None:
+        with torch.autocast("cpu", dtype=torch.bfloat16, enabled=self.bf16):
+            self._gradient_step()
+
+    def _gradient_step(self) -> None:
         m = self.m
         batch = {k: torch.from_numpy(v) for k, v in self.buffer.sample(self.batch_size).items()}
         self.n_updates += 1
-        loss = critic_loss(m, batch, 0.99, 0.2, 0.5)
+        loss = self.critic_loss(m, batch, 0.99, 0.2, 0.5)
         self.opt_q.zero_grad(set_to_none=True)
         loss.backward()
         self.opt_q.step()
         if self.opt_skip is not None and "skip_obs" in batch:
-            loss = skip_loss(m, batch, self.skip_target, 0.2, 0.5)
+            loss = self.skip_loss(m, batch, self.skip_target, 0.2, 0.5)
             self.opt_skip.zero_grad(set_to_none=True)
             loss.backward()
             self.opt_skip.step()
         if self.n_updates % 2 == 0:
-            loss = actor_loss(m, batch)
+            loss = self.actor_loss(m, batch)
             self.opt_pi.zero_grad(set_to_none=True)
             loss.backward()  # also fills Q's grads; they are zeroed before Q's next step
             self.opt_pi.step()

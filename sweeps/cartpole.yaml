@@ -6,7 +6,7 @@ description: >
   CartPole (moving constraints): Ours, Ours_O, TempoRL, TD3 with the MPC expert and the
   mismatched MPC expert (paper Fig. 2, 3, 6).
 grid:
-  method: [ours, ours_o, temporl, td3]
+  method: [ours, td3, temporl, ours_o]
   expert: [mpc, mpc_mismatched]
   env: [cartpole]
 seeds: 10

@@ -5,7 +5,7 @@ description: >
   LunarLander: Ours, Ours_O, TempoRL, TD3, DAgger with the PPO expert (trained without
   wind) on lunarlander-nowind and lunarlander-wind (paper Fig. 2, 3).
 grid:
-  method: [ours, ours_o, temporl, td3, dagger]
+  method: [ours, td3, temporl, dagger, ours_o]
   expert: [ppo]
   env: [lunarlander-nowind, lunarlander-wind]
 seeds: 10

@@ -191,7 +191,13 @@ class SweepSpec:
                             if p.name not in seen:
                                 seen.add(p.name)
                                 out.append(p)
-        return out
+        # Seed-major order (Tune starts trials in this order): a sweep stopped part-way has
+        # every method on its first seeds rather than every seed of its first method; within
+        # a seed, the first expert's trials (and the expert-free ones) come first.
+        seed_rank = {s: i for i, s in enumerate(self.seed_list)}
+        expert_rank = {label_of(e): i for i, e in enumerate(self.experts)}
+        return sorted(out, key=lambda p: (seed_rank[p.seed],
+                                          expert_rank.get(label_of(p.expert), 0)))
 
     def service_expert_names(self) -> list[str]:
         """Registered experts of this sweep that run as shared services."""

@@ -67,3 +67,22 @@ class ConstantExpert:
 
 
 from tte.envs.point_reach import PointReachEnv, PointReachExpert, make_point_reach  # noqa: E402,F401
+
+# -- the learner on PointReach, small and fast (shared by the learner tests) ---------------
+SMALL = dict(hidden=(64, 64), train_batch_size_per_learner=64, learning_starts=200,
+             eval_interval=500, eval_episodes=5, steps_per_iteration=500)
+
+
+def small_config(method="ours", seed=0, **kw):
+    """``build_config`` on PointReach with small nets; ``kw`` override ``SMALL``."""
+    from tte.algorithms import build_config
+
+    expert = PointReachExpert() if method in ("ours", "ours_o", "dagger") else None
+    return build_config(method, make_point_reach, expert, seed=seed, total_steps=4000, max_skip=3,
+                        **(SMALL | kw))
+
+
+def module_state(algo):
+    """A detached copy of the learner module's state dict."""
+    m = algo.learner_group._learner.module["default_policy"]
+    return {k: v.detach().clone() for k, v in m.state_dict().items()}

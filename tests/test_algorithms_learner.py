@@ -11,21 +11,7 @@ import torch
 from tte.algorithms import build_config
 from tte.algorithms.algorithm import _skip_wrappers
 
-from conftest import PointReachExpert, make_point_reach
-
-SMALL = dict(hidden=(64, 64), train_batch_size_per_learner=64, learning_starts=200,
-             eval_interval=500, eval_episodes=5, steps_per_iteration=500)
-
-
-def small_config(method="ours", seed=0, **kw):
-    expert = PointReachExpert() if method in ("ours", "ours_o", "dagger") else None
-    return build_config(method, make_point_reach, expert, seed=seed, total_steps=4000, max_skip=3,
-                        **(SMALL | kw))
-
-
-def module_state(algo):
-    m = algo.learner_group._learner.module["default_policy"]
-    return {k: v.detach().clone() for k, v in m.state_dict().items()}
+from conftest import PointReachExpert, module_state, small_config
 
 
 def test_unknown_method_and_missing_expert_are_clear_errors():
@@ -108,9 +94,15 @@ def test_metrics_are_reported_against_real_steps(ray_local):
 
 
 @pytest.mark.slow
-def test_td3_learns_point_reach(ray_local):
-    """Fails if the TD3 update is wrong: a random policy scores about -14, a good one about -2."""
-    algo = small_config("td3", seed=1, steps_per_iteration=1000, eval_interval=1000).build_algo()
+@pytest.mark.parametrize("fast", [False, True], ids=["fp32", "bf16_compile"])
+def test_td3_learns_point_reach(ray_local, fast):
+    """Fails if the TD3 update is wrong: a random policy scores about -14, a good one about -2.
+
+    ``bf16_compile``: the same with bf16 autocast and compiled losses (the fast mode of
+    ``make bench-learner``) must learn as well.
+    """
+    algo = small_config("td3", seed=1, steps_per_iteration=1000, eval_interval=1000,
+                        bf16_autocast=fast, compile_losses=fast).build_algo()
     for _ in range(3):
         r = algo.train()["tte"]
     final = r["eval_return_mean"]

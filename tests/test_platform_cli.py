@@ -79,7 +79,7 @@ def test_list_shows_every_sweep_and_grid(capsys):
     out = capsys.readouterr().out
     for name in ("cartpole", "lunarlander", "beta", "half"):
         assert f"{name}: " in out
-    assert "cartpole [paper]: methods=ours,ours_o,temporl,td3 experts=mpc,mpc_mismatched" in out
+    assert "cartpole [paper]: methods=ours,td3,temporl,ours_o experts=mpc,mpc_mismatched" in out
     assert "-> 60 trials" in out and "-> 12 trials" in out
 
 

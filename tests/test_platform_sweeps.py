@@ -64,6 +64,18 @@ def test_expert_free_methods_run_once_per_seed():
     assert sweeps.load("lunarlander").service_expert_names() == []
 
 
+def test_trials_start_seed_major():
+    """A sweep stopped part-way has every method on seed 0 before any method on seed 1."""
+    names = [p.name for p in sweeps.load("cartpole", "paper", seeds=2).points()]
+    assert names == [
+        "ours-mpc-cartpole-s0", "td3-cartpole-s0", "temporl-cartpole-s0",
+        "ours_o-mpc-cartpole-s0", "ours-mpc_mismatched-cartpole-s0",
+        "ours_o-mpc_mismatched-cartpole-s0",
+        "ours-mpc-cartpole-s1", "td3-cartpole-s1", "temporl-cartpole-s1",
+        "ours_o-mpc-cartpole-s1", "ours-mpc_mismatched-cartpole-s1",
+        "ours_o-mpc_mismatched-cartpole-s1"]
+
+
 def test_overrides_and_params():
     spec = sweeps.load("cartpole", "paper", seeds=3, steps=4000)
     assert spec.seed_list == [0, 1, 2] and spec.steps == 4000 and spec.eval_interval <= 4000

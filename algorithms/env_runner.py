@@ -1,0 +1,128 @@
+"""``TTEEnvRunner``: RLlib's ``EnvRunner`` for the skip MDP, without connectors or episodes.
+
+The learner needs from sampling only what the skip env already puts in ``info``: the inner
+transitions of every decision (``info["tte_inner"]``), fallbacks and finished-episode
+returns.  RLlib's ``SingleAgentEnvRunner`` builds a ``SingleAgentEpisode`` per step and runs
+two connector pipelines around the module (about 0.7 ms per decision on one core, measured
+by ``make bench-learner``); this runner steps one ``SkipMDPWrapper`` with the module's
+exploration forward directly.  ``sample()`` returns one ``info`` dict per decision.
+
+Weights: the algorithm's ``sync_weights`` reaches ``set_state`` as with any EnvRunner; when the
+runner lives in the learner's process the algorithm may instead call :meth:`share_module`
+so that acting always uses the learner's current actor (no copies).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import ray
+import torch
+from ray.rllib.core import COMPONENT_RL_MODULE, DEFAULT_MODULE_ID
+from ray.rllib.core.columns import Columns
+from ray.rllib.env import INPUT_ENV_SINGLE_SPACES, INPUT_ENV_SPACES
+from ray.rllib.env.env_runner import EnvRunner
+from ray.rllib.utils.checkpoints import Checkpointable
+from ray.rllib.utils.metrics import NUM_ENV_STEPS_SAMPLED_LIFETIME, WEIGHTS_SEQ_NO
+
+from tte.algorithms.skip_env import SkipMDPWrapper
+
+
+class TTEEnvRunner(EnvRunner, Checkpointable):
+    """One skip-wrapped env and one inference-only ``TTETorchRLModule``."""
+
+    def __init__(self, *, config: Any, **kwargs: Any) -> None:
+        super().__init__(config=config, **kwargs)
+        self._weights_seq_no = 0
+        self._obs: np.ndarray | None = None
+        self._first_reset = True
+        self._shared = False
+        self.make_env()
+        self.make_module()
+
+    # -- construction --------------------------------------------------------------
+    def make_env(self) -> None:
+        from tte.algorithms.config import make_skip_env
+
+        if self.env is not None:
+            self.env.close()
+        self.env: SkipMDPWrapper = make_skip_env(self.config.env_config)
+        self._obs, self._first_reset = None, True
+
+    def make_module(self) -> None:
+        spec = self.config.get_rl_module_spec(spaces=self.get_spaces(), inference_only=True)
+        self.module = spec.build()
+
+    def share_module(self, module: Any) -> None:
+        """Act with ``module`` itself (the learner's, same process) instead of a synced copy."""
+        self.module, self._shared = module, True
+
+    def get_spaces(self) -> dict:
+        spaces = (self.env.observation_space, self.env.action_space)
+        return {INPUT_ENV_SPACES: spaces, INPUT_ENV_SINGLE_SPACES: spaces, DEFAULT_MODULE_ID: spaces}
+
+    def assert_healthy(self) -> None:
+        assert self.env is not None and self.module is not None
+
+    # -- sampling ------------------------------------------------------------------
+    def sample(self, *, num_decisions: int | None = None, max_steps: int | None = None,
+               **kwargs: Any) -> list[dict]:
+        """Takes ``num_decisions`` (default ``rollout_fragment_length``) skip decisions, or
+        fewer once ``max_steps`` real env steps are done (a skip may end up to J - 1 past it).
+
+        Returns one ``info`` dict per decision, as the skip env returned it.
+        """
+        n = num_decisions or int(self.config.rollout_fragment_length)
+        infos: list[dict] = []
+        steps = 0
+        for _ in range(n):
+            if max_steps is not None and steps >= max_steps:
+                break
+            if self._obs is None:
+                self._obs, _ = self.env.reset(seed=self._seed if self._first_reset else None)
+                self._first_reset = False
+            obs = torch.from_numpy(np.asarray(self._obs, dtype=np.float32)[None])
+            a, j = self.module._forward_exploration({Columns.OBS: obs})[Columns.ACTIONS]
+            next_obs, _, terminated, truncated, info = self.env.step((a[0].numpy(), int(j[0])))
+            self._obs = None if (terminated or truncated) else next_obs
+            infos.append(info)
+            steps += len(info["tte_inner"][2])
+        self.num_env_steps_sampled_lifetime += steps
+        return infos
+
+    def get_metrics(self) -> dict:
+        return self.metrics.reduce()
+
+    # -- state: the module's weights and the step counter -------------------------------
+    def get_state(self, components: Any = None, *, not_components: Any = None, **kwargs: Any) -> dict:
+        state: dict = {NUM_ENV_STEPS_SAMPLED_LIFETIME: self.num_env_steps_sampled_lifetime}
+        if self._check_component(COMPONENT_RL_MODULE, components, not_components):
+            state[COMPONENT_RL_MODULE] = self.module.get_state(inference_only=True)
+            state[WEIGHTS_SEQ_NO] = self._weights_seq_no
+        return state
+
+    def set_state(self, state: dict) -> None:
+        if COMPONENT_RL_MODULE in state:
+            seq_no = state.get(WEIGHTS_SEQ_NO, 0)
+            if seq_no == 0 or self._weights_seq_no < seq_no:
+                weights = state[COMPONENT_RL_MODULE]
+                if isinstance(weights, ray.ObjectRef):
+                    weights = ray.get(weights)
+                weights = weights.get(DEFAULT_MODULE_ID, weights)
+                if weights is not None and not self._shared:  # shared: already the learner's
+                    self.module.set_state(weights)
+            if seq_no > 0:
+                self._weights_seq_no = seq_no
+        if NUM_ENV_STEPS_SAMPLED_LIFETIME in state:
+            self.num_env_steps_sampled_lifetime = state[NUM_ENV_STEPS_SAMPLED_LIFETIME]
+
+    def get_ctor_args_and_kwargs(self) -> tuple:
+        return (), {"config": self.config}
+
+    def get_checkpointable_components(self) -> list:
+        return [(COMPONENT_RL_MODULE, self.module)]
+
+    def stop(self) -> None:
+        if self.env is not None:
+            self.env.close()

@@ -334,8 +334,8 @@ def plot_eval(data: SweepData, out: Path, scores: dict | None, notes: list[str])
         ax.set_ylabel("evaluation return")
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7, loc="best")
-    fig.suptitle(f"{data.name} [{data.scale}]: evaluation without the expert "
-                 f"(median, min–max over seeds)", fontsize=10)
+    fig.suptitle(f"{data.name} [{data.scale}]\nevaluation without the expert "
+                 f"(median, min–max over seeds)", fontsize=10)  # two lines: fits one panel
     fig.tight_layout()
     path = out / "eval_return.png"
     fig.savefig(path, dpi=120)

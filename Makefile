@@ -14,7 +14,7 @@ EPISODES ?= 50
 
 SWEEP_ARGS = --scale $(SCALE) $(if $(SEEDS),--seeds $(SEEDS)) $(if $(STEPS),--steps $(STEPS)) $(if $(RESUME),--resume)
 
-.PHONY: help install test lint sweep repro plot mlflow-ui expert band-configs experts-table \
+.PHONY: help install test lint sweep repro plot skipmap mlflow-ui expert band-configs experts-table \
         bench bench-expert bench-learner bench-services clean
 
 help:  ## list the targets
@@ -47,6 +47,9 @@ repro: $(STAMP)  ## paper-scale sweeps (long: hours per sweep on 2 cores), then 
 
 plot: $(STAMP)  ## figures + markdown table from the tracked runs: make plot EXP=cartpole
 	$(PY) -m tte.platform.cli plot $(EXP)
+
+skipmap: $(STAMP)  ## Fig. 4: skip lengths along trajectories of a sweep's agents: make skipmap EXP=half
+	$(PY) -m tte.platform.cli skipmap $(EXP)
 
 mlflow-ui: $(STAMP)  ## MLflow UI on http://127.0.0.1:5000
 	$(PY) -m tte.platform.cli mlflow-ui

@@ -4,6 +4,7 @@
     tte plot cartpole                    # results/cartpole/*.png + summary.md from MLflow
     tte mlflow-ui                        # http://127.0.0.1:5000 on the SQLite store
     tte list                             # sweeps, scales and their grids
+    tte skipmap half                     # Fig. 4: skip lengths along trajectories
 
 Bad input (unknown sweep/scale/method, malformed definition, non-integer seeds) gives
 one line on stderr and exit code 2, before anything (Ray, MLflow) starts.
@@ -64,6 +65,13 @@ def build_parser() -> argparse.ArgumentParser:
     ui.add_argument("--port", type=_positive_int, default=5000)
 
     sub.add_parser("list", help="the sweeps, their scales and grids")
+
+    sm = sub.add_parser("skipmap", help="Fig. 4: chosen skip lengths along trajectories")
+    sm.add_argument("targets", nargs="+", help="a sweep name (its newest run) or trial/checkpoint dirs")
+    sm.add_argument("--episodes", type=_positive_int, default=5, help="episodes per agent (default 5)")
+    sm.add_argument("--env", help="env name (default: from the trial's params.json)")
+    sm.add_argument("--expert", help="expert name (default: from the trial's params.json)")
+    sm.add_argument("--out", help="output directory (default results/<sweep>)")
     return p
 
 
@@ -136,7 +144,17 @@ def cmd_list(args: argparse.Namespace) -> int:
     return 0
 
 
-COMMANDS = {"sweep": cmd_sweep, "plot": cmd_plot, "mlflow-ui": cmd_mlflow_ui, "list": cmd_list}
+def cmd_skipmap(args: argparse.Namespace) -> int:
+    from tte.platform.skipmap import skipmap
+
+    for path in skipmap(args.targets, out_dir=args.out, episodes=args.episodes, env=args.env,
+                        expert=args.expert):
+        print(path)
+    return 0
+
+
+COMMANDS = {"sweep": cmd_sweep, "plot": cmd_plot, "mlflow-ui": cmd_mlflow_ui, "list": cmd_list,
+            "skipmap": cmd_skipmap}
 
 
 def main(argv: Sequence[str] | None = None) -> int:

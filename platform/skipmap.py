@@ -1,0 +1,206 @@
+"""Fig. 4: where does the learned skip policy trust the expert?
+
+Rolls out trained agents *with* their expert (β = 1, deterministic: ``a = π(s)``,
+``j = argmax_j Q̄(s, a, j)``) and draws every decision at its state, coloured by the skip
+length chosen, over the path the episode took.  With the "half" expert (random where
+``x < 0``) a skip policy that learned when to trust the expert picks longer skips where
+``x > 0``; :func:`skip_stats` puts a number on it (mean j on each side of the split).
+
+    tte skipmap half                       # newest `half` sweep: one panel per trial
+    tte skipmap runs/ray_results/half/paper-.../ours-ppo-...   # or trial / checkpoint dirs
+
+Writes ``results/<name>/skip_map.png`` and ``skip_map.json``.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from tte.platform.plots import PlotError
+
+MODULE_PATH = Path("learner_group") / "learner" / "rl_module" / "default_policy"
+#: env name prefix -> (obs indices drawn, axis names); LunarLander: position x, y.
+AXES: dict[str, tuple[tuple[int, int], tuple[str, str]]] = {
+    "cartpole": ((0, 2), ("cart x (m)", "pole angle θ (rad)")),
+    "lunarlander": ((0, 1), ("x", "y")),
+}
+
+
+def axes_for(env_name: str) -> tuple[tuple[int, int], tuple[str, str]]:
+    for prefix, value in AXES.items():
+        if env_name.lower().startswith(prefix):
+            return value
+    return (0, 1), ("obs[0]", "obs[1]")
+
+
+@dataclass
+class Trajectory:
+    """One episode in the skip MDP: ``decisions [n, obs_dim]`` with ``skips [n]`` (j), and
+    ``path [m, obs_dim]``: every real state visited (``m = Σ j`` up to termination)."""
+
+    decisions: np.ndarray
+    skips: np.ndarray
+    path: np.ndarray
+    episode_return: float
+
+
+def skip_stats(trajectories: Sequence[Trajectory], index: int = 0, threshold: float = 0.0) -> dict[str, Any]:
+    """Mean chosen j where ``obs[index] < threshold`` and where it is ``>=``, and counts."""
+    obs = np.concatenate([t.decisions[:, index] for t in trajectories]) if trajectories else np.zeros(0)
+    j = np.concatenate([t.skips for t in trajectories]) if trajectories else np.zeros(0)
+    below, above = obs < threshold, obs >= threshold
+    return {
+        "decisions_below": int(below.sum()), "decisions_above": int(above.sum()),
+        "mean_skip_below": float(j[below].mean()) if below.any() else float("nan"),
+        "mean_skip_above": float(j[above].mean()) if above.any() else float("nan"),
+        "mean_return": float(np.mean([t.episode_return for t in trajectories])) if trajectories else float("nan"),
+    }
+
+
+# ------------------------------------------------------------------ loading agents
+
+def find_checkpoint(path: Path) -> Path:
+    """A checkpoint dir from a checkpoint, a trial dir (its newest checkpoint) or a module dir."""
+    path = Path(path)
+    if (path / MODULE_PATH).is_dir():
+        return path
+    ckpts = sorted(path.glob("checkpoint_*"), key=lambda p: p.name)
+    if ckpts and (ckpts[-1] / MODULE_PATH).is_dir():
+        return ckpts[-1]
+    raise PlotError(f"no RLlib checkpoint with a learner module under {path}")
+
+
+def trial_params(checkpoint: Path) -> dict[str, Any]:
+    """The trial's grid point (``params.json`` next to the checkpoint), or {}."""
+    for candidate in (checkpoint / "params.json", checkpoint.parent / "params.json"):
+        if candidate.is_file():
+            return json.loads(candidate.read_text()).get("tte", {})
+    return {}
+
+
+def load_module(checkpoint: Path) -> Any:
+    """The trained ``TTETorchRLModule`` (actor, skip critic) of a checkpoint."""
+    from ray.rllib.core.rl_module.rl_module import RLModule
+
+    module = RLModule.from_checkpoint(str((Path(checkpoint) / MODULE_PATH).resolve()))  # pyarrow: absolute
+    module.eval()
+    return module
+
+
+# ------------------------------------------------------------------ rollouts
+
+def rollout(module: Any, env_name: str, expert: Any, episodes: int = 5, seed: int = 0) -> list[Trajectory]:
+    """``episodes`` deterministic episodes of the skip MDP with the expert always available."""
+    from tte.algorithms.config import make_base_env
+    from tte.algorithms.skip_env import SkipMDPWrapper
+
+    env = SkipMDPWrapper(make_base_env(env_name), expert=expert, mode="expert",
+                         max_skip=int(module.max_skip), beta=lambda t: 1.0, random_steps=0, seed=seed)
+    out = []
+    for k in range(episodes):
+        obs, _ = env.reset(seed=seed + k)
+        decisions, skips, path, ret = [], [], [np.asarray(obs)], 0.0
+        done = False
+        while not done:
+            with torch.no_grad():
+                a, j = module._forward_inference({"obs": torch.as_tensor(obs[None], dtype=torch.float32)})["actions"]
+            decisions.append(np.asarray(obs))
+            obs, r, term, trunc, info = env.step((a[0].numpy(), int(j[0])))
+            skips.append(int(j[0]) + 1)  # the chosen j (a skip may end early on termination)
+            path.extend(np.asarray(info["tte_inner"][3]))
+            ret += float(r)  # the plain sum of the skip's rewards
+            done = term or trunc
+        out.append(Trajectory(np.array(decisions), np.array(skips), np.array(path), ret))
+    env.close()
+    return out
+
+
+# ------------------------------------------------------------------ figure
+
+def plot_skip_maps(panels: dict[str, list[Trajectory]], out: Path, axes: tuple[int, int] = (0, 1),
+                   split: float | None = 0.0, max_skip: int | None = None,
+                   axis_names: tuple[str, str] = ("x", "y")) -> Path:
+    """One panel per agent: path in grey, decisions coloured by j; the split as a line."""
+    import matplotlib.pyplot as plt
+    from matplotlib.colors import BoundaryNorm
+
+    J = max_skip or max(int(t.skips.max()) for ts in panels.values() for t in ts if len(t.skips))
+    cmap = plt.get_cmap("viridis", J)
+    norm = BoundaryNorm(np.arange(0.5, J + 1.5), J)
+    n = len(panels)
+    fig, axs = plt.subplots(1, n, figsize=(5.0 * n, 4.2), squeeze=False, sharex=True, sharey=True)
+    sc = None
+    for ax, (title, trajs) in zip(axs[0], panels.items(), strict=True):
+        for t in trajs:
+            ax.plot(t.path[:, axes[0]], t.path[:, axes[1]], color="0.75", lw=0.8, zorder=1)
+            sc = ax.scatter(t.decisions[:, axes[0]], t.decisions[:, axes[1]], c=t.skips, cmap=cmap,
+                            norm=norm, s=14, zorder=2)
+        if split is not None:
+            ax.axvline(split, color="k", ls=":", lw=1)
+        st = skip_stats(trajs, axes[0], split if split is not None else 0.0)
+        ax.set_title(f"{title}\nmean j: {st['mean_skip_below']:.2f} ({axis_names[0]} < {split:g}), "
+                     f"{st['mean_skip_above']:.2f} (≥)", fontsize=9)
+        ax.set_xlabel(axis_names[0])
+        ax.set_ylabel(axis_names[1])
+        ax.grid(alpha=0.3)
+    if sc is not None:
+        fig.colorbar(sc, ax=axs[0].tolist(), ticks=range(1, J + 1), label="chosen skip length j")
+    path = out / "skip_map.png"
+    fig.savefig(path, dpi=120, bbox_inches="tight")
+    plt.close(fig)
+    return path
+
+
+def skipmap(targets: Sequence[str], out_dir: str | None = None, episodes: int = 5,
+            env: str | None = None, expert: str | None = None, seed: int = 0) -> list[Path]:
+    """Fig. 4 for a sweep name (its newest experiment, every trial) or trial/checkpoint dirs.
+
+    ``env`` / ``expert`` (names) override what the trial's ``params.json`` says.
+    """
+    import tte.experts
+    from tte.platform.runner import latest_experiment
+
+    dirs: list[Path] = []
+    name = "skipmap"
+    for target in targets:
+        if Path(target).exists():
+            dirs.append(Path(target))
+            continue
+        exp = latest_experiment(target)
+        if exp is None:
+            raise PlotError(f"{target!r} is neither a path nor a sweep with runs under runs/ray_results")
+        name = target
+        dirs += sorted(d for d in exp.iterdir() if d.is_dir() and list(d.glob("checkpoint_*")))
+    if not dirs:
+        raise PlotError(f"no trials with checkpoints in {', '.join(targets)}")
+    out = Path(out_dir) if out_dir else Path("results") / name
+    out.mkdir(parents=True, exist_ok=True)
+    panels: dict[str, list[Trajectory]] = {}
+    stats: dict[str, Any] = {}
+    J = 1
+    for d in dirs:
+        ckpt = find_checkpoint(d)
+        params = trial_params(ckpt)
+        env_name = env or params.get("env")
+        expert_name = expert or params.get("params", {}).get("expert")
+        if not env_name or not expert_name or expert_name == "none":
+            raise PlotError(f"{d}: cannot tell the env and the expert; pass env= and expert=")
+        module = load_module(ckpt)
+        J = max(J, int(module.max_skip))
+        title = params.get("name", d.name)
+        print(f"[skipmap] {title}: {episodes} episodes with expert {expert_name!r}", flush=True)
+        panels[title] = rollout(module, env_name, tte.experts.make(expert_name), episodes, seed)
+        stats[title] = {"checkpoint": str(ckpt), "env": env_name, "expert": expert_name,
+                        **skip_stats(panels[title])}
+    axes, names = axes_for(next(iter(stats.values()))["env"])
+    png = plot_skip_maps(panels, out, axes=axes, max_skip=J, axis_names=names)
+    js = out / "skip_map.json"
+    js.write_text(json.dumps(stats, indent=2))
+    return [png, js]

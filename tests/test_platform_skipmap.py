@@ -1,0 +1,45 @@
+"""Fig. 4 tooling: skip statistics by region, and the map from a real checkpoint."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from tte.platform.plots import PlotError
+from tte.platform.skipmap import Trajectory, skip_stats, skipmap
+
+from conftest import small_config
+
+
+def test_skip_stats_split_by_region_hand_computed():
+    t1 = Trajectory(np.array([[-1.0, 0], [-0.5, 0], [0.5, 0]]), np.array([1, 2, 4]), np.zeros((7, 2)), 3.0)
+    t2 = Trajectory(np.array([[0.0, 0], [2.0, 0]]), np.array([3, 3]), np.zeros((6, 2)), 5.0)
+    st = skip_stats([t1, t2], index=0, threshold=0.0)
+    assert (st["decisions_below"], st["decisions_above"]) == (2, 3)
+    assert st["mean_skip_below"] == pytest.approx(1.5)  # (1 + 2) / 2
+    assert st["mean_skip_above"] == pytest.approx(10 / 3)  # (4 + 3 + 3) / 3; x = 0 counts as above
+    assert st["mean_return"] == pytest.approx(4.0)
+
+
+def test_skipmap_from_a_checkpoint(ray_local, tmp_path):
+    algo = small_config("ours", steps_per_iteration=300).build_algo()
+    algo.train()
+    ckpt = tmp_path / "trial" / "checkpoint_000000"
+    algo.save_to_path(str(ckpt))
+    algo.stop()
+    (tmp_path / "trial" / "params.json").write_text(json.dumps(
+        {"tte": {"name": "ours-point_reach-s0", "env": "pointreach", "params": {"expert": "point_reach"}}}))
+    png, js = skipmap([str(tmp_path / "trial")], out_dir=str(tmp_path / "out"), episodes=2)
+    assert png.stat().st_size > 10_000
+    stats = json.loads(js.read_text())["ours-point_reach-s0"]
+    assert stats["decisions_below"] + stats["decisions_above"] > 0
+    assert 1.0 <= np.nanmax([stats["mean_skip_below"], stats["mean_skip_above"]]) <= 3.0  # J = 3
+
+
+def test_skipmap_bad_target_is_a_clear_error(tmp_path):
+    with pytest.raises(PlotError, match="neither a path nor a sweep"):
+        skipmap(["no-such-sweep"], out_dir=str(tmp_path))
+    with pytest.raises(PlotError, match="no RLlib checkpoint"):
+        skipmap([str(tmp_path)], out_dir=str(tmp_path))

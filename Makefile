@@ -41,9 +41,12 @@ lint: $(STAMP)  ## ruff
 sweep: $(STAMP)  ## run a sweep: make sweep EXP=cartpole [SCALE=smoke|paper] [SEEDS=] [STEPS=] [RESUME=1]
 	$(PY) -m tte.platform.cli sweep $(EXP) $(SWEEP_ARGS)
 
-repro: $(STAMP)  ## paper-scale sweeps (long: hours per sweep on 2 cores), then plots
-	$(PY) -m tte.platform.cli sweep cartpole --scale paper $(if $(SEEDS),--seeds $(SEEDS)) $(if $(RESUME),--resume)
+repro: $(STAMP)  ## the reproduction runs of docs/results.md (days on 2 cores); re-run to continue them
+	$(PY) -m tte.platform.cli sweep cartpole --scale paper --seeds 3 --resume-or-start
 	$(PY) -m tte.platform.cli plot cartpole
+	$(PY) -m tte.platform.cli sweep lunarlander --scale paper --seeds 3 --steps 300000 \
+	    --methods ours,td3,temporl,dagger --resume-or-start
+	$(PY) -m tte.platform.cli plot lunarlander
 
 plot: $(STAMP)  ## figures + markdown table from the tracked runs: make plot EXP=cartpole
 	$(PY) -m tte.platform.cli plot $(EXP)

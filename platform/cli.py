@@ -1,6 +1,7 @@
 """The ``tte`` command: ``sweep``, ``plot``, ``mlflow-ui``, ``list``.
 
     tte sweep cartpole --scale smoke [--seeds 3] [--steps 5000] [--resume] [--dry-run]
+    tte sweep cartpole --scale paper --seeds 3 --resume-or-start   # re-run to continue
     tte plot cartpole                    # results/cartpole/*.png + summary.md from MLflow
     tte mlflow-ui                        # http://127.0.0.1:5000 on the SQLite store
     tte list                             # sweeps, scales and their grids
@@ -49,6 +50,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--steps", type=_positive_int, help="real env steps per trial")
     s.add_argument("--methods", help="comma-separated methods replacing the grid's")
     s.add_argument("--resume", action="store_true", help="continue the newest interrupted run")
+    s.add_argument("--resume-or-start", action="store_true",
+                   help="continue the newest run of this sweep and scale if there is one, else start")
     s.add_argument("--dry-run", action="store_true",
                    help="a synthetic stand-in learner: checks Ray/Tune/MLflow/plots in seconds")
     s.add_argument("--max-concurrent", type=_positive_int, help="trials at once (default: CPUs)")
@@ -92,12 +95,14 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         sweep_root,
     )
 
-    if args.resume and latest_experiment(spec.name, spec.scale) is None:
+    existing = latest_experiment(spec.name, spec.scale)
+    if args.resume and existing is None:
         raise sweeps.SweepError(f"nothing to resume for sweep {spec.name!r} at scale "
                                 f"{spec.scale!r} under {sweep_root(spec.name)}")
+    resume = args.resume or (args.resume_or_start and existing is not None)
 
     try:
-        run_sweep(spec, resume=args.resume,
+        run_sweep(spec, resume=resume,
                   trainable=SyntheticTrainable if args.dry_run else None,
                   dashboard=not args.no_dashboard, max_concurrent=args.max_concurrent)
     except SweepInterrupted as exc:

@@ -19,7 +19,7 @@ scales:
     steps: 100000
     eval_interval: 5000
     checkpoint_every: 10
-  smoke:                               # whole cartpole smoke sweep: < 10 min on 2 cores
+  smoke:                               # plumbing check: minutes on 2 cores
     steps: 1000
     seeds: 2
     eval_interval: 250

@@ -14,7 +14,7 @@ scales:
     steps: 1000000
     eval_interval: 10000
     checkpoint_every: 25
-  smoke:                               # whole cartpole smoke sweep: < 10 min on 2 cores
+  smoke:                               # plumbing check: minutes on 2 cores
     steps: 1000
     seeds: 2
     eval_interval: 250

@@ -208,12 +208,16 @@ def _checkpoints(exp_root: Path) -> list[Path]:
 
 @pytest.mark.slow
 def test_interrupted_sweep_resumes_with_nothing_lost(tmp_path):
-    """Ctrl-C midway, then --resume: both trials finish, no run lost or duplicated."""
+    """Ctrl-C midway, then resume: both trials finish, no run lost or duplicated.
+
+    Both calls use ``--resume-or-start`` (what ``make repro`` does): the first finds nothing
+    and starts, the second continues the interrupted run in place.
+    """
     path = _definition(tmp_path, "resume", steps=3000, per_iter=250,
                        overrides="synthetic_sleep_s: 0.3")
     env = _env(tmp_path)
     cmd = [sys.executable, "-m", "tte.platform.cli", "sweep", str(path), "--dry-run",
-           "--no-dashboard"]
+           "--no-dashboard", "--resume-or-start"]
     exp_root = tmp_path / "runs" / "ray_results" / "resume"
     proc = subprocess.Popen(cmd, cwd=REPO, env=env, stdout=subprocess.PIPE,
                             stderr=subprocess.STDOUT, text=True)
@@ -232,7 +236,7 @@ def test_interrupted_sweep_resumes_with_nothing_lost(tmp_path):
     assert proc.returncode == 1, out
     assert "resume with" in out
 
-    res = subprocess.run(cmd + ["--resume"], cwd=REPO, env=env, capture_output=True,
+    res = subprocess.run(cmd, cwd=REPO, env=env, capture_output=True,
                          text=True, timeout=240)
     assert res.returncode == 0, res.stdout[-3000:] + res.stderr[-3000:]
     assert "2 terminated" in res.stdout + res.stderr

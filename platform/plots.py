@@ -9,8 +9,9 @@
   panel with every method × expert variant.
 - ``summary.md``: per line, final eval return (median [min, max]), real env steps to
   reach the threshold (median, range over the seeds that reached it, "not reached"),
-  normalised area under the eval curve, speed-up over TD3 with a bootstrap CI, the
-  expert's score.
+  normalised area under the eval curve, speed-ups over TD3 and TempoRL with bootstrap
+  CIs, the expert's score, the real steps each trial has run (partial sweeps) and its wall
+  time.
 
 The metric maths are the small pure functions at the top (exact tests in
 tests/test_platform_plots.py).
@@ -150,6 +151,8 @@ class RunData:
     params: dict[str, str]
     eval: Curve
     train: Curve
+    steps_done: float = math.nan  # real env steps run so far (last tte/real_env_steps)
+    wall_s: float = math.nan  # the trial's time_total_s so far
 
     def get(self, key: str) -> str:
         return self.params.get(key, "none")
@@ -194,7 +197,9 @@ def load_sweep(name: str, scale: str | None = None, run_id: str | None = None,
     children = tracking.child_runs(parent.info.run_id, parent.info.experiment_id, tracking_uri)
     runs = [RunData(dict(r.data.params),
                     tracking.metric_curve(r.info.run_id, EVAL_KEY, mlflow_client=c),
-                    tracking.metric_curve(r.info.run_id, TRAIN_KEY, mlflow_client=c))
+                    tracking.metric_curve(r.info.run_id, TRAIN_KEY, mlflow_client=c),
+                    steps_done=float(r.data.metrics.get("tte/real_env_steps", math.nan)),
+                    wall_s=float(r.data.metrics.get("time_total_s", math.nan)))
             for r in children]
     plot = json.loads(parent.data.tags.get("tte.plot", "{}"))
     return SweepData(
@@ -409,16 +414,25 @@ def summary_rows(data: SweepData, scores: dict | None) -> list[dict[str, Any]]:
                 "auc": median_min_max(aucs)[0],
                 "expert_score": (scores or {}).get((expert, env)),
                 "total_steps": total,
+                "steps_done": _nanmedian([r.steps_done for r in rs]),
+                "wall_s": _nanmedian([r.wall_s for r in rs]),
+                "steps_per_s": _nanmedian([r.steps_done / r.wall_s for r in rs if r.wall_s > 0]),
             })
-        base = next((lab for lab, rs in per_line.items() if rs[0].get("method") == "td3"), None)
-        for row in rows:
-            if row["env"] != env or base is None or thr is None:
-                continue
-            b = [math.inf if h is None else h for h in reach[base]]
-            a = [math.inf if h is None else h for h in row["hits"]]
-            if row["label"] != base and a and b and censored_median(row["hits"]) is not None:
-                row["speedup"] = bootstrap_ratio_ci(b, a)
+        for base_method, key in (("td3", "speedup"), ("temporl", "speedup_temporl")):
+            base = next((lab for lab, rs in per_line.items() if rs[0].get("method") == base_method), None)
+            for row in rows:
+                if row["env"] != env or base is None or thr is None:
+                    continue
+                b = [math.inf if h is None else h for h in reach[base]]
+                a = [math.inf if h is None else h for h in row["hits"]]
+                if row["label"] != base and a and b and censored_median(row["hits"]) is not None:
+                    row[key] = bootstrap_ratio_ci(b, a)
     return rows
+
+
+def _nanmedian(values: Sequence[float]) -> float:
+    finite = [v for v in values if not math.isnan(v)]
+    return float(np.median(finite)) if finite else math.nan
 
 
 def summary_markdown(data: SweepData, rows: list[dict[str, Any]], notes: list[str]) -> str:
@@ -432,8 +446,9 @@ def summary_markdown(data: SweepData, rows: list[dict[str, Any]], notes: list[st
         lines += [f"## {env}", "",
                   f"| method | seeds | final eval return: median [min, max] | steps to "
                   f"{_fmt(thr, 0) if thr is not None else 'threshold'}: median [range] "
-                  f"(reached) | AUC (norm.) | speed-up vs TD3 [95% CI] | expert score |",
-                  "|---|---|---|---|---|---|---|"]
+                  f"(reached) | AUC (norm.) | speed-up vs TD3 [95% CI] | vs TempoRL [95% CI] | "
+                  f"expert score | steps run (median) | wall time per trial: median h (steps/s) |",
+                  "|---|---|---|---|---|---|---|---|---|---|"]
         for r in env_rows:
             med, lo, hi = r["final"]
             reached = [h for h in r["hits"] if h is not None]
@@ -444,18 +459,23 @@ def summary_markdown(data: SweepData, rows: list[dict[str, Any]], notes: list[st
             else:
                 hit = (f"{_fmt(r['hit_median'], 0)} [{_fmt(min(reached), 0)}–"
                        f"{_fmt(max(reached), 0)}] ({len(reached)}/{r['n']})")
-            sp = r.get("speedup")
-            speed = f"{sp[0]:.2f}× [{_fmt(sp[1], 2)}, {_fmt(sp[2], 2)}]" if sp else "–"
+            speeds = [f"{sp[0]:.2f}× [{_fmt(sp[1], 2)}, {_fmt(sp[2], 2)}]" if sp else "–"
+                      for sp in (r.get("speedup"), r.get("speedup_temporl"))]
+            done = _fmt(r["steps_done"], 0) if not math.isnan(r["steps_done"]) else "–"
+            wall = (f"{r['wall_s'] / 3600:.2f} ({_fmt(r['steps_per_s'], 1)})"
+                    if not math.isnan(r["wall_s"]) else "–")
             expert = r["expert"] if r["expert"] != "none" else ""
             score = (f"{_fmt(r['expert_score'])} ({expert})" if r["expert_score"] is not None
                      else ("–" if not expert else f"n/a ({expert})"))
             lines.append(f"| {r['label']} | {r['n']} | {_fmt(med)} [{_fmt(lo)}, {_fmt(hi)}] | "
-                         f"{hit} | {_fmt(r['auc'], 3)} | {speed} | {score} |")
+                         f"{hit} | {_fmt(r['auc'], 3)} | {speeds[0]} | {speeds[1]} | {score} | "
+                         f"{done} | {wall} |")
         lines.append("")
     lines += ["AUC (norm.): the eval curve's trapezoid area over its step span, divided by "
               "that span and by the threshold (1.0 = at the threshold on average); median "
-              "over seeds. Speed-up vs TD3: median steps-to-threshold of TD3 / of the "
-              "method (unreached seeds count as ∞), percentile bootstrap over seeds.", ""]
+              "over seeds. Speed-up vs TD3 (vs TempoRL): median steps-to-threshold of TD3 (TempoRL) / "
+              "of the method (unreached seeds count as ∞), percentile bootstrap over seeds. "
+              "Final eval is the last evaluation so far: compare it with the steps run.", ""]
     if notes:
         lines += ["Notes:", ""] + [f"- {n}" for n in sorted(set(notes))] + [""]
     return "\n".join(lines)

@@ -22,7 +22,7 @@ import torch
 from ray.rllib.algorithms.algorithm import Algorithm
 from ray.rllib.core import DEFAULT_MODULE_ID
 from ray.rllib.policy.sample_batch import MultiAgentBatch, SampleBatch
-from ray.rllib.utils.metrics import LEARNER_RESULTS
+from ray.rllib.utils.metrics import ENV_RUNNER_RESULTS, LEARNER_RESULTS
 
 from tte.algorithms.buffer import SkipReplayBuffer
 from tte.algorithms.config import TTEConfig, make_base_env
@@ -81,12 +81,12 @@ class TTE(Algorithm):
         self._last_eval = {"eval_return_mean": math.nan, "eval_return_min": math.nan,
                            "eval_return_max": math.nan, "eval_at_steps": -1}
         self._losses = {"critic_loss": math.nan, "actor_loss": math.nan, "skip_critic_loss": math.nan}
-        self._shared_module = False
+        self._acts_with_learner_module = False
         learner = getattr(self.learner_group, "_learner", None)  # None: remote learners
         if isinstance(self.env_runner, TTEEnvRunner) and learner is not None \
                 and self.env_runner_group.num_remote_env_runners() == 0:
             self.env_runner.share_module(learner.module[DEFAULT_MODULE_ID])
-            self._shared_module = True
+            self._acts_with_learner_module = True
 
     # -- one iteration -----------------------------------------------------------
     def training_step(self) -> None:
@@ -124,8 +124,11 @@ class TTE(Algorithm):
             chunks = self.env_runner_group.foreach_env_runner(lambda r: r.sample(), local_env_runner=False)
         elif isinstance(self.env_runner, TTEEnvRunner):
             chunks = [self.env_runner.sample(max_steps=max(max_steps, 1))]
-        else:
+        else:  # RLlib's runner keeps finished episodes until get_metrics() is called
             chunks = [self.env_runner.sample()]
+            self.metrics.aggregate([self.env_runner.get_metrics()], key=ENV_RUNNER_RESULTS)
+        if not any(chunks):
+            raise RuntimeError("the env runners returned no samples (none healthy?)")
         infos: list[dict] = []
         for chunk in chunks:
             for item in chunk:  # TTEEnvRunner: info dicts; SingleAgentEnvRunner: episodes
@@ -158,7 +161,7 @@ class TTE(Algorithm):
         batch = MultiAgentBatch({DEFAULT_MODULE_ID: SampleBatch(cols)}, env_steps=B * n_updates)
         results = self.learner_group.update(batch=batch)  # the learner steps through it in B-row slices
         self.metrics.aggregate(results, key=LEARNER_RESULTS)
-        if not self._shared_module:
+        if not self._acts_with_learner_module:
             self.env_runner_group.sync_weights(from_worker_or_learner_group=self.learner_group,
                                                inference_only=True)
 

@@ -100,7 +100,7 @@ class TTEConfig(AlgorithmConfig):
 
         self.env_runner_cls = TTEEnvRunner
         self.num_env_runners = 0
-        self.rollout_fragment_length = 1
+        self.rollout_fragment_length = 1  # skip decisions per sample() (build_config: sample_chunk)
         self.min_sample_timesteps_per_iteration = 0
         self.min_time_s_per_iteration = 0
         self.min_train_timesteps_per_iteration = 0
@@ -149,6 +149,14 @@ class TTEConfig(AlgorithmConfig):
         super().validate()
         if self.skip_target not in ("eq4", "critic"):
             raise ValueError(f"skip_target must be 'eq4' or 'critic', got {self.skip_target!r}")
+        from tte.algorithms.env_runner import TTEEnvRunner
+
+        if self.env_runner_cls is TTEEnvRunner and self.num_envs_per_env_runner != 1:
+            raise ValueError("TTEEnvRunner steps one env: use num_env_runners for more, not "
+                             "num_envs_per_env_runner")
+        if self.evaluation_interval:
+            raise ValueError("RLlib's evaluation_interval is not used: the algorithm evaluates the "
+                             "policy alone every eval_interval real env steps")
 
 
 def build_config(

@@ -52,7 +52,7 @@ class TTEEnvRunner(EnvRunner, Checkpointable):
 
     def make_module(self) -> None:
         spec = self.config.get_rl_module_spec(spaces=self.get_spaces(), inference_only=True)
-        self.module = spec.build()
+        self.module, self._shared = spec.build(), False
 
     def share_module(self, module: Any) -> None:
         """Act with ``module`` itself (the learner's, same process) instead of a synced copy."""
@@ -121,7 +121,8 @@ class TTEEnvRunner(EnvRunner, Checkpointable):
         return (), {"config": self.config}
 
     def get_checkpointable_components(self) -> list:
-        return [(COMPONENT_RL_MODULE, self.module)]
+        # Shared: the module is the learner's, which checkpoints (and restores) it itself.
+        return [] if self._shared else [(COMPONENT_RL_MODULE, self.module)]
 
     def stop(self) -> None:
         if self.env is not None:

@@ -16,7 +16,14 @@ from typing import Any
 import torch
 from ray.rllib.core.learner.torch.torch_learner import TorchLearner
 
-from tte.algorithms.losses import actor_loss, critic_loss, imitation_loss, polyak_update, skip_loss
+from tte.algorithms.losses import (
+    actor_loss,
+    compile_loss,
+    critic_loss,
+    imitation_loss,
+    polyak_update,
+    skip_loss,
+)
 
 NUM_UPDATES = "tte_num_updates"
 
@@ -31,7 +38,7 @@ class TTETorchLearner(TorchLearner):
         self._pending: dict[str, dict[str, torch.Tensor]] = {}
         self._loss_fns = {"critic": critic_loss, "skip": skip_loss, "actor": actor_loss, "imitation": imitation_loss}
         if self.config.compile_losses:  # forward + backward graphs fused by inductor (C++ on CPU)
-            self._loss_fns = {k: torch.compile(f, dynamic=False) for k, f in self._loss_fns.items()}
+            self._loss_fns = {k: compile_loss(f) for k, f in self._loss_fns.items()}
 
     def configure_optimizers_for_module(self, module_id: str, config: Any = None) -> None:
         m = self._module[module_id]

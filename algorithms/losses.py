@@ -66,6 +66,20 @@ def imitation_loss(m: Any, batch: dict) -> torch.Tensor:
     return F.mse_loss(m.pi(batch["obs"]), batch["expert_actions"])
 
 
+def compile_loss(fn: Any) -> Any:
+    """``torch.compile(fn)`` whose backward keeps eager autocast semantics.
+
+    By default (torch 2.13) a compiled region's backward is traced under the forward's
+    autocast, so the fp32 output layers (``networks.FP32Linear``) would get bf16 backward
+    matmuls (relative gradient error ~2e-3 instead of ~1e-7; tested).  ``"off"`` traces the
+    backward without autocast, as eager autograd runs it.
+    """
+    import torch._functorch.config as functorch_config
+
+    functorch_config.backward_pass_autocast = "off"
+    return torch.compile(fn, dynamic=False)
+
+
 def polyak_update(main: torch.nn.Module, target: torch.nn.Module, tau: float) -> None:
     """``θ~ ← τ θ + (1 - τ) θ~`` in place."""
     with torch.no_grad():

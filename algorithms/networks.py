@@ -18,7 +18,8 @@ from torch import nn
 
 
 class FP32Linear(nn.Linear):
-    """``nn.Linear`` that stays fp32 under autocast (same parameters and state-dict keys)."""
+    """``nn.Linear`` that stays fp32 under CPU autocast (same parameters and state-dict keys;
+    the nets here are fp32, so the input is cast to fp32)."""
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         with torch.autocast("cpu", enabled=False):

@@ -11,7 +11,7 @@ import torch
 
 from tte.algorithms.buffer import SkipReplayBuffer
 from tte.algorithms.config import METHODS, default_max_skip, make_base_env
-from tte.algorithms.losses import actor_loss, critic_loss, polyak_update, skip_loss
+from tte.algorithms.losses import actor_loss, compile_loss, critic_loss, polyak_update, skip_loss
 from tte.algorithms.rl_module import TTETorchRLModule
 from tte.algorithms.schedules import make_beta_schedule
 from tte.algorithms.skip_env import SkipMDPWrapper
@@ -45,7 +45,7 @@ class RawLoop:
         self.bf16 = bf16
         fns = (critic_loss, skip_loss, actor_loss)
         if compile_losses:
-            fns = tuple(torch.compile(f, dynamic=False) for f in fns)
+            fns = tuple(compile_loss(f) for f in fns)
         self.critic_loss, self.skip_loss, self.actor_loss = fns
 
     @property

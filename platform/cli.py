@@ -74,6 +74,7 @@ def build_parser() -> argparse.ArgumentParser:
     sm.add_argument("--episodes", type=_positive_int, default=5, help="episodes per agent (default 5)")
     sm.add_argument("--env", help="env name (default: from the trial's params.json)")
     sm.add_argument("--expert", help="expert name (default: from the trial's params.json)")
+    sm.add_argument("--scale", help="with a sweep name: its newest run at this scale")
     sm.add_argument("--out", help="output directory (default results/<sweep>)")
     return p
 
@@ -91,6 +92,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         SweepInterrupted,
         SyntheticTrainable,
         latest_experiment,
+        load_saved_spec,
         run_sweep,
         sweep_root,
     )
@@ -99,7 +101,10 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     if args.resume and existing is None:
         raise sweeps.SweepError(f"nothing to resume for sweep {spec.name!r} at scale "
                                 f"{spec.scale!r} under {sweep_root(spec.name)}")
-    resume = args.resume or (args.resume_or_start and existing is not None)
+    resume = args.resume or (args.resume_or_start and existing is not None
+                             and _same_grid(load_saved_spec(existing), spec))
+    if args.resume_or_start and existing is not None and not resume:
+        print(f"[tte] {existing.name} has another grid or budget: starting a new run", flush=True)
 
     try:
         run_sweep(spec, resume=resume,
@@ -109,6 +114,11 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         print(f"tte: {exc}", file=sys.stderr)
         return 1
     return 0
+
+
+def _same_grid(a, b) -> bool:
+    """Same trials and the same real-step budget (what ``--resume-or-start`` continues)."""
+    return {p.name for p in a.points()} == {p.name for p in b.points()} and a.steps == b.steps
 
 
 def cmd_plot(args: argparse.Namespace) -> int:
@@ -153,7 +163,7 @@ def cmd_skipmap(args: argparse.Namespace) -> int:
     from tte.platform.skipmap import skipmap
 
     for path in skipmap(args.targets, out_dir=args.out, episodes=args.episodes, env=args.env,
-                        expert=args.expert):
+                        expert=args.expert, scale=args.scale):
         print(path)
     return 0
 

@@ -415,6 +415,7 @@ def summary_rows(data: SweepData, scores: dict | None) -> list[dict[str, Any]]:
                 "expert_score": (scores or {}).get((expert, env)),
                 "total_steps": total,
                 "steps_done": _nanmedian([r.steps_done for r in rs]),
+                "running": sum(1 for r in rs if _unfinished(r)),
                 "wall_s": _nanmedian([r.wall_s for r in rs]),
                 "steps_per_s": _nanmedian([r.steps_done / r.wall_s for r in rs if r.wall_s > 0]),
             })
@@ -428,6 +429,12 @@ def summary_rows(data: SweepData, scores: dict | None) -> list[dict[str, Any]]:
                 if row["label"] != base and a and b and censored_median(row["hits"]) is not None:
                     row[key] = bootstrap_ratio_ci(b, a)
     return rows
+
+
+def _unfinished(run: RunData) -> bool:
+    """The trial has run fewer real steps than its budget (still running, or stopped)."""
+    target = run.get("steps")
+    return target != "none" and not math.isnan(run.steps_done) and run.steps_done < float(target)
 
 
 def _nanmedian(values: Sequence[float]) -> float:
@@ -459,6 +466,8 @@ def summary_markdown(data: SweepData, rows: list[dict[str, Any]], notes: list[st
             else:
                 hit = (f"{_fmt(r['hit_median'], 0)} [{_fmt(min(reached), 0)}–"
                        f"{_fmt(max(reached), 0)}] ({len(reached)}/{r['n']})")
+            if r["running"] and thr is not None:
+                hit += f"; {r['running']} unfinished"
             speeds = [f"{sp[0]:.2f}× [{_fmt(sp[1], 2)}, {_fmt(sp[2], 2)}]" if sp else "–"
                       for sp in (r.get("speedup"), r.get("speedup_temporl"))]
             done = _fmt(r["steps_done"], 0) if not math.isnan(r["steps_done"]) else "–"
@@ -475,7 +484,9 @@ def summary_markdown(data: SweepData, rows: list[dict[str, Any]], notes: list[st
               "that span and by the threshold (1.0 = at the threshold on average); median "
               "over seeds. Speed-up vs TD3 (vs TempoRL): median steps-to-threshold of TD3 (TempoRL) / "
               "of the method (unreached seeds count as ∞), percentile bootstrap over seeds. "
-              "Final eval is the last evaluation so far: compare it with the steps run.", ""]
+              "Final eval is the last evaluation so far: compare it with the steps run. "
+              "Unfinished: trials that have run fewer steps than their budget (a sweep in "
+              "progress); their \"not reached\" may still change.", ""]
     if notes:
         lines += ["Notes:", ""] + [f"- {n}" for n in sorted(set(notes))] + [""]
     return "\n".join(lines)

@@ -42,8 +42,8 @@ def axes_for(env_name: str) -> tuple[tuple[int, int], tuple[str, str]]:
 
 @dataclass
 class Trajectory:
-    """One episode in the skip MDP: ``decisions [n, obs_dim]`` with ``skips [n]`` (j), and
-    ``path [m, obs_dim]``: every real state visited (``m = Σ j`` up to termination)."""
+    """One episode in the skip MDP: ``decisions [n, obs_dim]`` with ``skips [n]`` (the j the
+    skip policy chose), and ``path [m, obs_dim]``: every real state visited after the start."""
 
     decisions: np.ndarray
     skips: np.ndarray
@@ -66,15 +66,16 @@ def skip_stats(trajectories: Sequence[Trajectory], index: int = 0, threshold: fl
 
 # ------------------------------------------------------------------ loading agents
 
-def find_checkpoint(path: Path) -> Path:
-    """A checkpoint dir from a checkpoint, a trial dir (its newest checkpoint) or a module dir."""
+def find_checkpoints(path: Path) -> list[Path]:
+    """Checkpoint dirs, newest first: the path itself, or a trial dir's ``checkpoint_*``."""
     path = Path(path)
     if (path / MODULE_PATH).is_dir():
-        return path
-    ckpts = sorted(path.glob("checkpoint_*"), key=lambda p: p.name)
-    if ckpts and (ckpts[-1] / MODULE_PATH).is_dir():
-        return ckpts[-1]
-    raise PlotError(f"no RLlib checkpoint with a learner module under {path}")
+        return [path]
+    ckpts = sorted((p for p in path.glob("checkpoint_*") if (p / MODULE_PATH).is_dir()),
+                   key=lambda p: p.name, reverse=True)
+    if not ckpts:
+        raise PlotError(f"no RLlib checkpoint with a learner module under {path}")
+    return ckpts
 
 
 def trial_params(checkpoint: Path) -> dict[str, Any]:
@@ -85,13 +86,21 @@ def trial_params(checkpoint: Path) -> dict[str, Any]:
     return {}
 
 
-def load_module(checkpoint: Path) -> Any:
-    """The trained ``TTETorchRLModule`` (actor, skip critic) of a checkpoint."""
+def load_module(checkpoints: Sequence[Path]) -> tuple[Any, Path]:
+    """The trained ``TTETorchRLModule`` of the newest readable checkpoint (a running sweep
+    may be writing or rotating the newest one) and that checkpoint."""
     from ray.rllib.core.rl_module.rl_module import RLModule
 
-    module = RLModule.from_checkpoint(str((Path(checkpoint) / MODULE_PATH).resolve()))  # pyarrow: absolute
-    module.eval()
-    return module
+    errors = []
+    for ckpt in checkpoints:
+        try:  # pyarrow wants an absolute path
+            module = RLModule.from_checkpoint(str((Path(ckpt) / MODULE_PATH).resolve()))
+        except Exception as exc:  # noqa: BLE001 - fall back to the previous checkpoint
+            errors.append(f"{ckpt.name}: {exc}")
+            continue
+        module.eval()
+        return module, ckpt
+    raise PlotError(f"no readable checkpoint: {'; '.join(errors)}")
 
 
 # ------------------------------------------------------------------ rollouts
@@ -144,9 +153,11 @@ def plot_skip_maps(panels: dict[str, list[Trajectory]], out: Path, axes: tuple[i
                             norm=norm, s=14, zorder=2)
         if split is not None:
             ax.axvline(split, color="k", ls=":", lw=1)
-        st = skip_stats(trajs, axes[0], split if split is not None else 0.0)
-        ax.set_title(f"{title}\nmean j: {st['mean_skip_below']:.2f} ({axis_names[0]} < {split:g}), "
-                     f"{st['mean_skip_above']:.2f} (≥)", fontsize=9)
+            st = skip_stats(trajs, axes[0], split)
+            ax.set_title(f"{title}\nmean j: {st['mean_skip_below']:.2f} ({axis_names[0]} < {split:g}), "
+                         f"{st['mean_skip_above']:.2f} (≥)", fontsize=9)
+        else:
+            ax.set_title(title, fontsize=9)
         ax.set_xlabel(axis_names[0])
         ax.set_ylabel(axis_names[1])
         ax.grid(alpha=0.3)
@@ -159,46 +170,52 @@ def plot_skip_maps(panels: dict[str, list[Trajectory]], out: Path, axes: tuple[i
 
 
 def skipmap(targets: Sequence[str], out_dir: str | None = None, episodes: int = 5,
-            env: str | None = None, expert: str | None = None, seed: int = 0) -> list[Path]:
-    """Fig. 4 for a sweep name (its newest experiment, every trial) or trial/checkpoint dirs.
-
-    ``env`` / ``expert`` (names) override what the trial's ``params.json`` says.
-    """
+            env: str | None = None, expert: str | None = None, seed: int = 0,
+            scale: str | None = None) -> list[Path]:
+    """Fig. 4 for a sweep name (its newest experiment at ``scale``: every trial that has an
+    expert) or for trial/checkpoint dirs.  ``env`` / ``expert`` (names) override what the
+    trial's ``params.json`` says.  Returns the PNG and JSON written."""
     import tte.experts
+    from tte.platform.plots import RESULTS_DIR
     from tte.platform.runner import latest_experiment
 
-    dirs: list[Path] = []
+    dirs: list[tuple[Path, bool]] = []  # (dir, named explicitly)
     name = "skipmap"
     for target in targets:
         if Path(target).exists():
-            dirs.append(Path(target))
+            dirs.append((Path(target), True))
             continue
-        exp = latest_experiment(target)
+        exp = latest_experiment(target, scale)
         if exp is None:
             raise PlotError(f"{target!r} is neither a path nor a sweep with runs under runs/ray_results")
         name = target
-        dirs += sorted(d for d in exp.iterdir() if d.is_dir() and list(d.glob("checkpoint_*")))
+        dirs += [(d, False) for d in sorted(exp.iterdir()) if d.is_dir() and list(d.glob("checkpoint_*"))]
     if not dirs:
         raise PlotError(f"no trials with checkpoints in {', '.join(targets)}")
-    out = Path(out_dir) if out_dir else Path("results") / name
-    out.mkdir(parents=True, exist_ok=True)
     panels: dict[str, list[Trajectory]] = {}
     stats: dict[str, Any] = {}
     J = 1
-    for d in dirs:
-        ckpt = find_checkpoint(d)
-        params = trial_params(ckpt)
+    for d, explicit in dirs:
+        checkpoints = find_checkpoints(d)
+        params = trial_params(checkpoints[0])
         env_name = env or params.get("env")
         expert_name = expert or params.get("params", {}).get("expert")
         if not env_name or not expert_name or expert_name == "none":
-            raise PlotError(f"{d}: cannot tell the env and the expert; pass env= and expert=")
-        module = load_module(ckpt)
+            if explicit:
+                raise PlotError(f"{d}: cannot tell the env and the expert; pass --env and --expert")
+            print(f"[skipmap] {d.name}: no expert, skipped", flush=True)
+            continue
+        module, ckpt = load_module(checkpoints)
         J = max(J, int(module.max_skip))
         title = params.get("name", d.name)
         print(f"[skipmap] {title}: {episodes} episodes with expert {expert_name!r}", flush=True)
         panels[title] = rollout(module, env_name, tte.experts.make(expert_name), episodes, seed)
         stats[title] = {"checkpoint": str(ckpt), "env": env_name, "expert": expert_name,
-                        **skip_stats(panels[title])}
+                        **skip_stats(panels[title], index=axes_for(env_name)[0][0])}
+    if not panels:
+        raise PlotError(f"no trial with an expert in {', '.join(targets)}")
+    out = Path(out_dir) if out_dir else RESULTS_DIR / name
+    out.mkdir(parents=True, exist_ok=True)
     axes, names = axes_for(next(iter(stats.values()))["env"])
     png = plot_skip_maps(panels, out, axes=axes, max_skip=J, axis_names=names)
     js = out / "skip_map.json"

@@ -193,7 +193,8 @@ class SweepSpec:
                                 out.append(p)
         # Seed-major order (Tune starts trials in this order): a sweep stopped part-way has
         # every method on its first seeds rather than every seed of its first method; within
-        # a seed, the first expert's trials (and the expert-free ones) come first.
+        # a seed, the first expert's trials (and the expert-free ones) come first, then the
+        # grid's own order (method, env, ...: the sort is stable).
         seed_rank = {s: i for i, s in enumerate(self.seed_list)}
         expert_rank = {label_of(e): i for i, e in enumerate(self.experts)}
         return sorted(out, key=lambda p: (seed_rank[p.seed],

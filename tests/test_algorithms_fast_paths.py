@@ -9,8 +9,8 @@ import torch
 from ray.rllib.env.single_agent_env_runner import SingleAgentEnvRunner
 
 from tte.algorithms.env_runner import TTEEnvRunner
-from tte.algorithms.losses import critic_loss
-from tte.algorithms.networks import Actor, SkipCritic, TwinCritic
+from tte.algorithms.losses import compile_loss, critic_loss
+from tte.algorithms.networks import Actor, SkipCritic, TwinCritic, _fp32_affine
 from tte.algorithms.rl_module import TTETorchRLModule
 
 from conftest import module_state, small_config
@@ -43,6 +43,30 @@ def _module(seed: int = 0) -> TTETorchRLModule:
 
 
 @pytest.mark.slow
+def test_compiled_backward_of_an_fp32_output_layer_stays_fp32_under_autocast():
+    """Gradient of an fp32 head after a bf16 layer, compiled, against a float64 reference.
+
+    Plain ``torch.compile`` runs this backward matmul in bf16 (relative error 2.4e-3 measured);
+    ``compile_loss`` keeps it fp32 (1.2e-7).
+    """
+    g = torch.Generator().manual_seed(0)
+    x, c = torch.randn(64, 32, generator=g), torch.randn(64, 3, generator=g)
+    w = torch.randn(32, 3, generator=g, requires_grad=True)
+    b = torch.zeros(3, requires_grad=True)
+    eye = torch.eye(32)
+
+    def loss(b, x, w, c):
+        return (_fp32_affine(b, torch.relu(x @ eye), w) * c).sum()  # bf16 layer, fp32 head
+
+    with torch.autocast("cpu", dtype=torch.bfloat16):
+        value = compile_loss(loss)(b, x, w, c)
+    (grad_w,) = torch.autograd.grad(value, [w])
+    hidden = torch.relu(x.bfloat16() @ eye.bfloat16()).double()
+    reference = hidden.T @ c.double()
+    assert float((grad_w.double() - reference).abs().max() / reference.abs().max()) < 1e-5
+
+
+@pytest.mark.slow
 def test_compiled_critic_loss_equals_eager():
     """``torch.compile`` of a loss: same value and gradients (no target noise, so no RNG)."""
     g = torch.Generator().manual_seed(1)
@@ -50,7 +74,7 @@ def test_compiled_critic_loss_equals_eager():
              "rewards": torch.randn(64, generator=g), "new_obs": torch.randn(64, 4, generator=g),
              "terminateds": (torch.rand(64, generator=g) < 0.2).float()}
     eager, compiled = _module(), _module()
-    fn = torch.compile(critic_loss, dynamic=False)
+    fn = compile_loss(critic_loss)
     l_eager = critic_loss(eager, batch, 0.99, 0.0, 0.5)
     l_comp = fn(compiled, batch, 0.99, 0.0, 0.5)
     assert torch.allclose(l_eager, l_comp, rtol=1e-5, atol=1e-6)
@@ -63,7 +87,7 @@ def test_compiled_critic_loss_equals_eager():
 def test_lean_runner_stops_at_max_steps_and_acts_with_the_learner_module(ray_local):
     algo = small_config("ours").build_algo()
     runner = algo.env_runner
-    assert isinstance(runner, TTEEnvRunner) and algo._shared_module
+    assert isinstance(runner, TTEEnvRunner) and algo._acts_with_learner_module
     assert runner.module is algo.learner_group._learner.module["default_policy"]
     infos = runner.sample(num_decisions=50, max_steps=5)
     steps = [len(i["tte_inner"][2]) for i in infos]
@@ -79,7 +103,7 @@ def test_remote_runner_gets_synced_weights_and_fills_the_buffer(ray_local):
 
     config = build_config("ours", "pointreach", "point_reach", max_skip=3, **(SMALL | {"steps_per_iteration": 300}))
     algo = config.env_runners(num_env_runners=1).build_algo()  # names only: the worker imports tte
-    assert not algo._shared_module
+    assert not algo._acts_with_learner_module
     r = algo.train()["tte"]
     assert r["real_env_steps"] >= 300 and len(algo.buffer) == algo.real_steps
     remote = algo.env_runner_group.foreach_env_runner(

@@ -98,3 +98,13 @@ def test_makefile_targets_call_this_cli(target):
     text = (REPO / "Makefile").read_text()
     block = text.split(f"\n{target}:", 1)[1].split("\n\n", 1)[0]
     assert "-m tte.platform.cli" in block
+
+
+def test_resume_or_start_continues_only_the_same_grid():
+    import tte.sweeps as sweeps
+    from tte.platform.cli import _same_grid
+
+    three = sweeps.load("cartpole", "paper", seeds=3)
+    assert _same_grid(three, sweeps.load("cartpole", "paper", seeds=3))
+    assert not _same_grid(three, sweeps.load("cartpole", "paper", seeds=2))  # other trials
+    assert not _same_grid(three, sweeps.load("cartpole", "paper", seeds=3, steps=5000))  # budget

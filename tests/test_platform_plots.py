@@ -118,8 +118,10 @@ def _log_sweep(uri: str) -> None:
                        for i, v in enumerate(values)]
             metrics += [Metric("tte/train_return_mean", float(v) + 1, 0, 1000 * (i + 1))
                         for i, v in enumerate(values)]
+            unfinished = method == "td3" and seed == 2  # stopped 500 steps short of its 3000
             for i in range(len(values)):  # wall time: 1000 s per 1000 steps, seed 2 twice as slow
-                metrics += [Metric("tte/real_env_steps", 1000.0 * (i + 1), 0, 1000 * (i + 1)),
+                done = 1000.0 * (i + 1) - (500 if unfinished and i == len(values) - 1 else 0)
+                metrics += [Metric("tte/real_env_steps", done, 0, 1000 * (i + 1)),
                             Metric("time_total_s", 1000.0 * (i + 1) * (2 if seed == 2 else 1), 0,
                                    1000 * (i + 1))]
             c.log_batch(run.info.run_id, metrics=metrics,
@@ -145,9 +147,10 @@ def test_plot_and_summary_from_a_tiny_store(tmp_path):
     # Ours_M: finals 500, 500, 300; reached at 3000, 2000, never -> median 3000
     assert "| Ours_M | 3 | 500.0 [300.0, 500.0] | 3,000 [2,000–3,000] (2/3) |" in md
     # TD3: reached only by seed 0 -> not reached
-    assert "| TD3 | 3 | 300.0 [200.0, 500.0] | not reached (1/3) |" in md
+    assert "| TD3 | 3 | 300.0 [200.0, 500.0] | not reached (1/3); 1 unfinished |" in md
     # steps run 3000; wall time median 3000 s = 0.83 h, steps/s median of (1, 1, 0.5) = 1.0
     assert "| 3,000 | 0.83 (1.0) |" in md
+    assert md.split("Unfinished:")[0].count("unfinished") == 1  # only TD3 seed 2
     assert "498.5 (mpc)" in md and "120.0 (mpc_mismatched)" in md
     # Ours (mpc) AUC per seed: ((v1+v2)/2 + (v2+v3)/2) * 1000 / 2000 / 500 = 0.8, 0.75, 0.9
     assert "| 0.800 |" in md  # their median

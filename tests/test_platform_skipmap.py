@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import shutil
 
 import numpy as np
 import pytest
@@ -23,7 +24,7 @@ def test_skip_stats_split_by_region_hand_computed():
     assert st["mean_return"] == pytest.approx(4.0)
 
 
-def test_skipmap_from_a_checkpoint(ray_local, tmp_path):
+def test_skipmap_from_a_checkpoint(ray_local, tmp_path, monkeypatch):
     algo = small_config("ours", steps_per_iteration=300).build_algo()
     algo.train()
     ckpt = tmp_path / "trial" / "checkpoint_000000"
@@ -36,6 +37,17 @@ def test_skipmap_from_a_checkpoint(ray_local, tmp_path):
     stats = json.loads(js.read_text())["ours-point_reach-s0"]
     assert stats["decisions_below"] + stats["decisions_above"] > 0
     assert 1.0 <= np.nanmax([stats["mean_skip_below"], stats["mean_skip_above"]]) <= 3.0  # J = 3
+
+    # By sweep name: the newest experiment's trials; one without an expert (TD3) is skipped.
+    exp = tmp_path / "store" / "demo" / "paper-20260101-000000"
+    shutil.copytree(tmp_path / "trial", exp / "ours-trial")
+    shutil.copytree(tmp_path / "trial", exp / "td3-trial")
+    (exp / "td3-trial" / "params.json").write_text(json.dumps(
+        {"tte": {"name": "td3-s0", "env": "pointreach", "params": {"expert": "none"}}}))
+    (exp / "tte_sweep.pkl").write_bytes(b"")
+    monkeypatch.setenv("TTE_STORAGE_PATH", str(tmp_path / "store"))
+    _, js = skipmap(["demo"], out_dir=str(tmp_path / "out2"), episodes=1, scale="paper")
+    assert list(json.loads(js.read_text())) == ["ours-point_reach-s0"]
 
 
 def test_skipmap_bad_target_is_a_clear_error(tmp_path):

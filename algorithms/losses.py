@@ -67,16 +67,16 @@ def imitation_loss(m: Any, batch: dict) -> torch.Tensor:
 
 
 def compile_loss(fn: Any) -> Any:
-    """``torch.compile(fn)`` whose backward keeps eager autocast semantics.
+    """``torch.compile(fn)`` for the losses (``compile_losses=True``).
 
-    By default (torch 2.13) a compiled region's backward is traced under the forward's
-    autocast, so the fp32 output layers (``networks.FP32Linear``) would get bf16 backward
-    matmuls (relative gradient error ~2e-3 instead of ~1e-7; tested).  ``"off"`` traces the
-    backward without autocast, as eager autograd runs it.
+    Under bf16 autocast the compiled forward keeps the output layers in fp32 (tested), but
+    torch 2.13 traces the compiled backward under the forward's autocast, so the output
+    layers' weight gradients are bf16 matmuls like every hidden layer's (relative error
+    2.4e-3 against 1.2e-7 in eager, measured).  Tracing the backward without autocast
+    (``torch._functorch.config.backward_pass_autocast = "off"``) avoids that but made the
+    whole compiled update slower than eager bf16 (``make bench-learner``: 60.7 against
+    70.2 steps/s for td3), so it is not used.
     """
-    import torch._functorch.config as functorch_config
-
-    functorch_config.backward_pass_autocast = "off"
     return torch.compile(fn, dynamic=False)
 
 

@@ -152,6 +152,7 @@ def main() -> None:
         "rllib_td3_bf16_compile": lambda: RLlibEntry("td3", None, bf16=True, compile_losses=True, segment=seg),
         "raw_ours": lambda: RawEntry("ours", expert),
         "rllib_ours": lambda: RLlibEntry("ours", expert, segment=seg),
+        "rllib_ours_bf16": lambda: RLlibEntry("ours", expert, bf16=True, segment=seg),
         "raw_ours_bf16_compile": lambda: RawEntry("ours", expert, fast=True),
         "rllib_ours_bf16_compile": lambda: RLlibEntry("ours", expert, bf16=True, compile_losses=True, segment=seg),
     }

@@ -10,7 +10,7 @@ from ray.rllib.env.single_agent_env_runner import SingleAgentEnvRunner
 
 from tte.algorithms.env_runner import TTEEnvRunner
 from tte.algorithms.losses import compile_loss, critic_loss
-from tte.algorithms.networks import Actor, SkipCritic, TwinCritic, _fp32_affine
+from tte.algorithms.networks import Actor, SkipCritic, TwinCritic
 from tte.algorithms.rl_module import TTETorchRLModule
 
 from conftest import module_state, small_config
@@ -43,27 +43,16 @@ def _module(seed: int = 0) -> TTETorchRLModule:
 
 
 @pytest.mark.slow
-def test_compiled_backward_of_an_fp32_output_layer_stays_fp32_under_autocast():
-    """Gradient of an fp32 head after a bf16 layer, compiled, against a float64 reference.
-
-    Plain ``torch.compile`` runs this backward matmul in bf16 (relative error 2.4e-3 measured);
-    ``compile_loss`` keeps it fp32 (1.2e-7).
-    """
-    g = torch.Generator().manual_seed(0)
-    x, c = torch.randn(64, 32, generator=g), torch.randn(64, 3, generator=g)
-    w = torch.randn(32, 3, generator=g, requires_grad=True)
-    b = torch.zeros(3, requires_grad=True)
-    eye = torch.eye(32)
-
-    def loss(b, x, w, c):
-        return (_fp32_affine(b, torch.relu(x @ eye), w) * c).sum()  # bf16 layer, fp32 head
-
+def test_compiled_forward_keeps_fp32_output_layers_under_autocast():
+    """A Q-value of 100.1 through a bf16 hidden layer and the fp32 head, compiled."""
+    twin = TwinCritic(3, 1, (16, 16))
+    with torch.no_grad():
+        twin.weights[-1].zero_()
+        twin.biases[-1].fill_(100.1)
+    obs, act = torch.randn(5, 3), torch.rand(5, 1)
     with torch.autocast("cpu", dtype=torch.bfloat16):
-        value = compile_loss(loss)(b, x, w, c)
-    (grad_w,) = torch.autograd.grad(value, [w])
-    hidden = torch.relu(x.bfloat16() @ eye.bfloat16()).double()
-    reference = hidden.T @ c.double()
-    assert float((grad_w.double() - reference).abs().max() / reference.abs().max()) < 1e-5
+        q = compile_loss(lambda o, a: twin(o, a))(obs, act)
+    assert q.dtype == torch.float32 and torch.allclose(q, torch.full_like(q, 100.1), atol=1e-5)
 
 
 @pytest.mark.slow

@@ -6,6 +6,7 @@
     tte mlflow-ui                        # http://127.0.0.1:5000 on the SQLite store
     tte list                             # sweeps, scales and their grids
     tte skipmap half                     # Fig. 4: skip lengths along trajectories
+    tte evaluate cartpole --episodes 20  # trained agents alone, on more episodes
 
 Bad input (unknown sweep/scale/method, malformed definition, non-integer seeds) gives
 one line on stderr and exit code 2, before anything (Ray, MLflow) starts.
@@ -76,6 +77,14 @@ def build_parser() -> argparse.ArgumentParser:
     sm.add_argument("--expert", help="expert name (default: from the trial's params.json)")
     sm.add_argument("--scale", help="with a sweep name: its newest run at this scale")
     sm.add_argument("--out", help="output directory (default results/<sweep>)")
+
+    ev = sub.add_parser("evaluate", help="trained agents without the expert, on N seeded episodes")
+    ev.add_argument("targets", nargs="+", help="a sweep name (its newest run) or trial/checkpoint dirs")
+    ev.add_argument("--episodes", type=_positive_int, default=20, help="episodes per agent (default 20)")
+    ev.add_argument("--seed", type=int, default=10_000, help="seed of the first episode (default 10000)")
+    ev.add_argument("--env", help="env name (default: from the trial's params.json)")
+    ev.add_argument("--scale", help="with a sweep name: its newest run at this scale")
+    ev.add_argument("--out", help="output directory (default results/<sweep>)")
     return p
 
 
@@ -159,6 +168,14 @@ def cmd_list(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_evaluate(args: argparse.Namespace) -> int:
+    from tte.platform.evaluate import evaluate
+
+    print(evaluate(args.targets, episodes=args.episodes, seed=args.seed, scale=args.scale,
+                   env=args.env, out_dir=args.out))
+    return 0
+
+
 def cmd_skipmap(args: argparse.Namespace) -> int:
     from tte.platform.skipmap import skipmap
 
@@ -169,7 +186,7 @@ def cmd_skipmap(args: argparse.Namespace) -> int:
 
 
 COMMANDS = {"sweep": cmd_sweep, "plot": cmd_plot, "mlflow-ui": cmd_mlflow_ui, "list": cmd_list,
-            "skipmap": cmd_skipmap}
+            "skipmap": cmd_skipmap, "evaluate": cmd_evaluate}
 
 
 def main(argv: Sequence[str] | None = None) -> int:

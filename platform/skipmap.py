@@ -23,9 +23,9 @@ from typing import Any
 import numpy as np
 import torch
 
+from tte.platform.checkpoints import find_checkpoints, load_module, trial_dirs, trial_params
 from tte.platform.plots import PlotError
 
-MODULE_PATH = Path("learner_group") / "learner" / "rl_module" / "default_policy"
 #: env name prefix -> (obs indices drawn, axis names); LunarLander: position x, y.
 AXES: dict[str, tuple[tuple[int, int], tuple[str, str]]] = {
     "cartpole": ((0, 2), ("cart x (m)", "pole angle θ (rad)")),
@@ -62,45 +62,6 @@ def skip_stats(trajectories: Sequence[Trajectory], index: int = 0, threshold: fl
         "mean_skip_above": float(j[above].mean()) if above.any() else float("nan"),
         "mean_return": float(np.mean([t.episode_return for t in trajectories])) if trajectories else float("nan"),
     }
-
-
-# ------------------------------------------------------------------ loading agents
-
-def find_checkpoints(path: Path) -> list[Path]:
-    """Checkpoint dirs, newest first: the path itself, or a trial dir's ``checkpoint_*``."""
-    path = Path(path)
-    if (path / MODULE_PATH).is_dir():
-        return [path]
-    ckpts = sorted((p for p in path.glob("checkpoint_*") if (p / MODULE_PATH).is_dir()),
-                   key=lambda p: p.name, reverse=True)
-    if not ckpts:
-        raise PlotError(f"no RLlib checkpoint with a learner module under {path}")
-    return ckpts
-
-
-def trial_params(checkpoint: Path) -> dict[str, Any]:
-    """The trial's grid point (``params.json`` next to the checkpoint), or {}."""
-    for candidate in (checkpoint / "params.json", checkpoint.parent / "params.json"):
-        if candidate.is_file():
-            return json.loads(candidate.read_text()).get("tte", {})
-    return {}
-
-
-def load_module(checkpoints: Sequence[Path]) -> tuple[Any, Path]:
-    """The trained ``TTETorchRLModule`` of the newest readable checkpoint (a running sweep
-    may be writing or rotating the newest one) and that checkpoint."""
-    from ray.rllib.core.rl_module.rl_module import RLModule
-
-    errors = []
-    for ckpt in checkpoints:
-        try:  # pyarrow wants an absolute path
-            module = RLModule.from_checkpoint(str((Path(ckpt) / MODULE_PATH).resolve()))
-        except Exception as exc:  # noqa: BLE001 - fall back to the previous checkpoint
-            errors.append(f"{ckpt.name}: {exc}")
-            continue
-        module.eval()
-        return module, ckpt
-    raise PlotError(f"no readable checkpoint: {'; '.join(errors)}")
 
 
 # ------------------------------------------------------------------ rollouts
@@ -177,21 +138,8 @@ def skipmap(targets: Sequence[str], out_dir: str | None = None, episodes: int = 
     trial's ``params.json`` says.  Returns the PNG and JSON written."""
     import tte.experts
     from tte.platform.plots import RESULTS_DIR
-    from tte.platform.runner import latest_experiment
 
-    dirs: list[tuple[Path, bool]] = []  # (dir, named explicitly)
-    name = "skipmap"
-    for target in targets:
-        if Path(target).exists():
-            dirs.append((Path(target), True))
-            continue
-        exp = latest_experiment(target, scale)
-        if exp is None:
-            raise PlotError(f"{target!r} is neither a path nor a sweep with runs under runs/ray_results")
-        name = target
-        dirs += [(d, False) for d in sorted(exp.iterdir()) if d.is_dir() and list(d.glob("checkpoint_*"))]
-    if not dirs:
-        raise PlotError(f"no trials with checkpoints in {', '.join(targets)}")
+    dirs, name = trial_dirs(targets, scale)
     panels: dict[str, list[Trajectory]] = {}
     stats: dict[str, Any] = {}
     J = 1
@@ -214,7 +162,7 @@ def skipmap(targets: Sequence[str], out_dir: str | None = None, episodes: int = 
                         **skip_stats(panels[title], index=axes_for(env_name)[0][0])}
     if not panels:
         raise PlotError(f"no trial with an expert in {', '.join(targets)}")
-    out = Path(out_dir) if out_dir else RESULTS_DIR / name
+    out = Path(out_dir) if out_dir else RESULTS_DIR / (name or "skipmap")
     out.mkdir(parents=True, exist_ok=True)
     axes, names = axes_for(next(iter(stats.values()))["env"])
     png = plot_skip_maps(panels, out, axes=axes, max_skip=J, axis_names=names)

@@ -55,3 +55,26 @@ def test_skipmap_bad_target_is_a_clear_error(tmp_path):
         skipmap(["no-such-sweep"], out_dir=str(tmp_path))
     with pytest.raises(PlotError, match="no RLlib checkpoint"):
         skipmap([str(tmp_path)], out_dir=str(tmp_path))
+
+
+def test_evaluate_a_checkpoint(ray_local, tmp_path):
+    """``tte evaluate``: the policy alone on N seeded episodes, the same numbers twice."""
+    from tte.platform.cli import main
+
+    algo = small_config("td3", steps_per_iteration=300).build_algo()
+    algo.train()
+    algo._evaluate()  # the training-time evaluation: 5 episodes from seed 10000, current weights
+    in_training = algo._last_eval["eval_return_mean"]
+    algo.save_to_path(str(tmp_path / "trial" / "checkpoint_000000"))
+    algo.stop()
+    (tmp_path / "trial" / "params.json").write_text(json.dumps({"tte": {"name": "td3-s0", "env": "pointreach"}}))
+    main(["evaluate", str(tmp_path / "trial"), "--episodes", "5", "--out", str(tmp_path / "o5")])
+    five = json.loads((tmp_path / "o5" / "evaluation.json").read_text())["td3-s0"]
+    assert five["mean"] == pytest.approx(in_training, abs=1e-9)  # same episodes, same policy
+    args = ["evaluate", str(tmp_path / "trial"), "--episodes", "3", "--out", str(tmp_path / "o")]
+    assert main(args) == 0
+    first = json.loads((tmp_path / "o" / "evaluation.json").read_text())["td3-s0"]
+    assert first["episodes"] == 3 and len(first["returns"]) == 3
+    assert first["min"] <= first["median"] <= first["max"] and 0 <= first["ran_to_time_limit"] <= 3
+    assert main(args) == 0
+    assert json.loads((tmp_path / "o" / "evaluation.json").read_text())["td3-s0"]["returns"] == first["returns"]

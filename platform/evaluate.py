@@ -1,0 +1,70 @@
+"""Evaluate trained agents without the expert on more episodes than during training.
+
+    tte evaluate cartpole --episodes 20        # every trial of the newest cartpole run
+    tte evaluate runs/ray_results/cartpole/paper-.../ours-mpc-cartpole-s0_...
+
+The low-level policy alone (deterministic, no expert, no skips), as the training-time
+evaluation runs it, on episodes seeded ``seed, seed + 1, ...``: mean, median, min and max
+return, and how many episodes ran to the time limit (truncated, not terminated).  Writes
+``results/<sweep>/evaluation.json``.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from tte.platform.checkpoints import find_checkpoints, load_module, trial_dirs, trial_params
+from tte.platform.plots import RESULTS_DIR, PlotError
+
+
+def evaluate_module(module: Any, env_name: str, episodes: int, seed: int) -> dict[str, Any]:
+    """Returns and time-limit count of ``module.pi`` on ``episodes`` seeded episodes."""
+    from tte.algorithms.config import make_base_env
+    from tte.algorithms.skip_env import unit_action_env
+
+    env = unit_action_env(make_base_env(env_name))
+    returns, full = np.zeros(episodes), 0
+    with torch.no_grad():
+        for i in range(episodes):
+            obs, _ = env.reset(seed=seed + i)
+            done = False
+            while not done:
+                a = module.pi(torch.as_tensor(obs, dtype=torch.float32).unsqueeze(0))[0].numpy()
+                obs, r, terminated, truncated, _ = env.step(a)
+                returns[i] += float(r)
+                done = terminated or truncated
+            full += int(truncated and not terminated)
+    env.close()
+    return {"episodes": episodes, "first_seed": seed, "mean": float(returns.mean()),
+            "median": float(np.median(returns)), "min": float(returns.min()),
+            "max": float(returns.max()), "ran_to_time_limit": full, "returns": returns.tolist()}
+
+
+def evaluate(targets: Sequence[str], episodes: int = 20, seed: int = 10_000, scale: str | None = None,
+             env: str | None = None, out_dir: str | None = None) -> Path:
+    """Every trial of ``targets`` (sweep names or trial/checkpoint dirs); returns the JSON."""
+    dirs, name = trial_dirs(targets, scale)
+    out: dict[str, Any] = {}
+    for d, _ in dirs:
+        checkpoints = find_checkpoints(d)
+        params = trial_params(checkpoints[0])
+        env_name = env or params.get("env")
+        if not env_name:
+            raise PlotError(f"{d}: cannot tell the env; pass --env")
+        module, ckpt = load_module(checkpoints)
+        title = params.get("name", d.name)
+        res = evaluate_module(module, env_name, episodes, seed)
+        print(f"[evaluate] {title:<36} mean {res['mean']:8.1f}  median {res['median']:8.1f}  "
+              f"[{res['min']:.1f}, {res['max']:.1f}]  {res['ran_to_time_limit']}/{episodes} to the "
+              f"time limit", flush=True)
+        out[title] = {"checkpoint": str(ckpt), "env": env_name, **res}
+    path = (Path(out_dir) if out_dir else RESULTS_DIR / (name or "evaluate")) / "evaluation.json"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(out, indent=2))
+    return path

@@ -230,8 +230,12 @@ class ConstrainedCartPoleEnv(gym.Env):
         self.t += self.dt
         lo, up, _ = self.bounds()
         x, theta = self.state[0], self.state[2]
-        terminated = bool(abs(theta) > self.theta_limit or x < lo or x > up)
-        return self._obs(), 1.0, terminated, False, self._info()
+        dropped, outside = abs(theta) > self.theta_limit, bool(x < lo or x > up)
+        terminated = bool(dropped or outside)
+        info = self._info()
+        if terminated:  # why the episode ended (the pole wins if both happen at once)
+            info["termination"] = "pole_angle" if dropped else "band"
+        return self._obs(), 1.0, terminated, False, info
 
     # -- rendering (numpy only) --------------------------------------------------------
     def render(self) -> np.ndarray | None:

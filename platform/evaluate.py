@@ -5,7 +5,8 @@
 
 The low-level policy alone (deterministic, no expert, no skips), as the training-time
 evaluation runs it, on episodes seeded ``seed, seed + 1, ...``: mean, median, min and max
-return, and how many episodes ran to the time limit (truncated, not terminated).  Writes
+return, how many episodes ran to the time limit (truncated, not terminated) and why the
+others ended (the env's ``info["termination"]`` where it has one).  Writes
 ``results/<sweep>/evaluation.json``.
 """
 
@@ -29,21 +30,25 @@ def evaluate_module(module: Any, env_name: str, episodes: int, seed: int) -> dic
     from tte.algorithms.skip_env import unit_action_env
 
     env = unit_action_env(make_base_env(env_name))
-    returns, full = np.zeros(episodes), 0
+    returns, full, causes = np.zeros(episodes), 0, {}
     with torch.no_grad():
         for i in range(episodes):
             obs, _ = env.reset(seed=seed + i)
             done = False
             while not done:
                 a = module.pi(torch.as_tensor(obs, dtype=torch.float32).unsqueeze(0))[0].numpy()
-                obs, r, terminated, truncated, _ = env.step(a)
+                obs, r, terminated, truncated, info = env.step(a)
                 returns[i] += float(r)
                 done = terminated or truncated
             full += int(truncated and not terminated)
+            if terminated:  # the env's reason if it gives one (ConstrainedCartPole: band, pole_angle)
+                cause = str(info.get("termination", "terminated"))
+                causes[cause] = causes.get(cause, 0) + 1
     env.close()
     return {"episodes": episodes, "first_seed": seed, "mean": float(returns.mean()),
             "median": float(np.median(returns)), "min": float(returns.min()),
-            "max": float(returns.max()), "ran_to_time_limit": full, "returns": returns.tolist()}
+            "max": float(returns.max()), "ran_to_time_limit": full, "terminations": causes,
+            "returns": returns.tolist()}
 
 
 def evaluate(targets: Sequence[str], episodes: int = 20, seed: int = 10_000, scale: str | None = None,
@@ -62,7 +67,7 @@ def evaluate(targets: Sequence[str], episodes: int = 20, seed: int = 10_000, sca
         res = evaluate_module(module, env_name, episodes, seed)
         print(f"[evaluate] {title:<36} mean {res['mean']:8.1f}  median {res['median']:8.1f}  "
               f"[{res['min']:.1f}, {res['max']:.1f}]  {res['ran_to_time_limit']}/{episodes} to the "
-              f"time limit", flush=True)
+              f"time limit {res['terminations'] or ''}", flush=True)
         out[title] = {"checkpoint": str(ckpt), "env": env_name, **res}
     path = (Path(out_dir) if out_dir else RESULTS_DIR / (name or "evaluate")) / "evaluation.json"
     path.parent.mkdir(parents=True, exist_ok=True)

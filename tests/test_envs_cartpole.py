@@ -119,9 +119,16 @@ def test_leaving_the_band_terminates(env: ConstrainedCartPoleEnv) -> None:
         lo, up, _ = env.bounds()
         edge = up if side > 0 else lo
         env.state = np.array([edge - side * 0.005, side * 2.0, 0.0, 0.0])
-        obs, r, term, trunc, _ = env.step(np.array([side], dtype=np.float32))
-        assert term and not trunc and r == 1.0
+        obs, r, term, trunc, info = env.step(np.array([side], dtype=np.float32))
+        assert term and not trunc and r == 1.0 and info["termination"] == "band"
         assert (obs[0] > obs[5]) if side > 0 else (obs[0] < obs[4])
+    env.reset(seed=0, options=band)  # centred cart, pole past 12 degrees
+    lo, up, _ = env.bounds()
+    env.state = np.array([(lo + up) / 2, 0.0, 0.25, 1.0])
+    _, _, term, _, info = env.step(np.zeros(1, dtype=np.float32))
+    assert term and info["termination"] == "pole_angle"
+    env.reset(seed=0, options=band)
+    assert "termination" not in env.step(np.zeros(1, dtype=np.float32))[4]
     # constant force drives the cart out of a narrow, slow band (or drops the pole) quickly
     env.reset(seed=1, options={"speed": 0.3, "amplitude": 0.2, "width": 0.5})
     steps, term = 0, False

@@ -63,6 +63,7 @@ def build_parser() -> argparse.ArgumentParser:
     pl.add_argument("--scale", help="only runs of this scale (default: the newest run)")
     pl.add_argument("--run-id", help="a specific parent run")
     pl.add_argument("--out", help="output directory (default results/<name>)")
+    pl.add_argument("--threshold", type=float, help="return threshold instead of the sweep's")
 
     ui = sub.add_parser("mlflow-ui", help="serve the MLflow UI on the tracking store")
     ui.add_argument("--host", default="127.0.0.1")
@@ -133,7 +134,8 @@ def _same_grid(a, b) -> bool:
 def cmd_plot(args: argparse.Namespace) -> int:
     from tte.platform.plots import plot_sweep
 
-    written = plot_sweep(args.name, scale=args.scale, run_id=args.run_id, out_dir=args.out)
+    written = plot_sweep(args.name, scale=args.scale, run_id=args.run_id, out_dir=args.out,
+                         threshold=args.threshold)
     for path in written:
         print(path)
     return 0

@@ -496,12 +496,18 @@ def summary_markdown(data: SweepData, rows: list[dict[str, Any]], notes: list[st
 
 def plot_sweep(name: str, scale: str | None = None, run_id: str | None = None,
                out_dir: str | Path | None = None, tracking_uri: str | None = None,
-               experts_json: Path | None = None) -> list[Path]:
-    """Write ``eval_return.png``, ``train_eval.png`` and ``summary.md``; returns the paths."""
+               experts_json: Path | None = None, threshold: float | None = None) -> list[Path]:
+    """Write ``eval_return.png``, ``train_eval.png`` and ``summary.md``; returns the paths.
+
+    ``threshold`` replaces the sweep's return threshold (steps to threshold, speed-ups, AUC
+    normalisation), e.g. a lower bar while no method reaches the paper's yet.
+    """
     import matplotlib
 
     matplotlib.use("Agg")
     data = load_sweep(name, scale=scale, run_id=run_id, tracking_uri=tracking_uri)
+    if threshold is not None:
+        data.threshold = threshold
     if not data.runs:
         raise PlotError(f"parent run {data.parent_name!r} of sweep {name!r} has no trial runs")
     out = Path(out_dir) if out_dir else RESULTS_DIR / name

@@ -156,6 +156,16 @@ def test_plot_and_summary_from_a_tiny_store(tmp_path):
     assert "| 0.800 |" in md  # their median
 
 
+def test_plot_at_another_threshold(tmp_path):
+    uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
+    _log_sweep(uri)
+    plots.plot_sweep("tiny", out_dir=tmp_path / "t", tracking_uri=uri, threshold=300)
+    md = (tmp_path / "t" / "summary.md").read_text()
+    # TD3 reaches 300 at 3000 (seeds 0 and 2), never on seed 1 -> median 3000 over (3000, ∞, 3000)
+    assert "| TD3 | 3 | 300.0 [200.0, 500.0] | 3,000 [3,000–3,000] (2/3); 1 unfinished |" in md
+    assert "steps to 300" in md
+
+
 def test_plot_without_experts_json_notes_it(tmp_path):
     uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
     _log_sweep(uri)

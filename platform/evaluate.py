@@ -18,37 +18,25 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import torch
 
 from tte.platform.checkpoints import find_checkpoints, load_module, trial_dirs, trial_params
 from tte.platform.plots import RESULTS_DIR, PlotError
 
 
 def evaluate_module(module: Any, env_name: str, episodes: int, seed: int) -> dict[str, Any]:
-    """Returns and time-limit count of ``module.pi`` on ``episodes`` seeded episodes."""
+    """Returns, time-limit count and termination causes of ``module.pi`` on seeded episodes."""
     from tte.algorithms.config import make_base_env
+    from tte.algorithms.evaluation import evaluate_episodes
     from tte.algorithms.skip_env import unit_action_env
 
     env = unit_action_env(make_base_env(env_name))
-    returns, full, causes = np.zeros(episodes), 0, {}
-    with torch.no_grad():
-        for i in range(episodes):
-            obs, _ = env.reset(seed=seed + i)
-            done = False
-            while not done:
-                a = module.pi(torch.as_tensor(obs, dtype=torch.float32).unsqueeze(0))[0].numpy()
-                obs, r, terminated, truncated, info = env.step(a)
-                returns[i] += float(r)
-                done = terminated or truncated
-            full += int(truncated and not terminated)
-            if terminated:  # the env's reason if it gives one (ConstrainedCartPole: band, pole_angle)
-                cause = str(info.get("termination", "terminated"))
-                causes[cause] = causes.get(cause, 0) + 1
+    res = evaluate_episodes(module.pi, env, episodes, seed)
     env.close()
-    return {"episodes": episodes, "first_seed": seed, "mean": float(returns.mean()),
-            "median": float(np.median(returns)), "min": float(returns.min()),
-            "max": float(returns.max()), "ran_to_time_limit": full, "terminations": causes,
-            "returns": returns.tolist()}
+    r = res.returns
+    return {"episodes": episodes, "first_seed": seed, "mean": float(r.mean()),
+            "median": float(np.median(r)), "min": float(r.min()), "max": float(r.max()),
+            "ran_to_time_limit": res.ran_to_time_limit, "terminations": res.terminations,
+            "returns": r.tolist()}
 
 
 def evaluate(targets: Sequence[str], episodes: int = 20, seed: int = 10_000, scale: str | None = None,

@@ -193,11 +193,13 @@ class SweepSpec:
                                 out.append(p)
         # Seed-major order (Tune starts trials in this order): a sweep stopped part-way has
         # every method on its first seeds rather than every seed of its first method; within
-        # a seed, the first expert's trials (and the expert-free ones) come first, then the
-        # grid's own order (method, env, ...: the sort is stable).
+        # a seed, the first env's and then the first expert's trials (and the expert-free
+        # ones) come first, so the headline comparison (every method on the first env with
+        # the first expert) completes first; then the grid's own order (the sort is stable).
         seed_rank = {s: i for i, s in enumerate(self.seed_list)}
+        env_rank = {e: i for i, e in enumerate(self.envs)}
         expert_rank = {label_of(e): i for i, e in enumerate(self.experts)}
-        return sorted(out, key=lambda p: (seed_rank[p.seed],
+        return sorted(out, key=lambda p: (seed_rank[p.seed], env_rank[p.env],
                                           expert_rank.get(label_of(p.expert), 0)))
 
     def service_expert_names(self) -> list[str]:

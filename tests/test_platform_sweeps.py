@@ -76,6 +76,16 @@ def test_trials_start_seed_major():
         "ours_o-mpc_mismatched-cartpole-s1"]
 
 
+def test_trials_start_env_major_within_a_seed():
+    """Within a seed every method runs on the first env before any runs on the second."""
+    spec = sweeps.load("lunarlander", "paper", seeds=2)
+    envs = [(p.seed, p.env) for p in spec.points()]
+    assert envs == sorted(envs, key=lambda se: (se[0], spec.envs.index(se[1])))
+    first = [p.method for p in spec.points()[:len(spec.methods)]]
+    assert first == list(spec.methods)
+    assert {p.env for p in spec.points()[:len(spec.methods)]} == {"lunarlander-nowind"}
+
+
 def test_overrides_and_params():
     spec = sweeps.load("cartpole", "paper", seeds=3, steps=4000)
     assert spec.seed_list == [0, 1, 2] and spec.steps == 4000 and spec.eval_interval <= 4000

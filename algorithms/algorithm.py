@@ -122,11 +122,15 @@ class TTE(Algorithm):
         """
         if self.env_runner_group.num_remote_env_runners() > 0:
             chunks = self.env_runner_group.foreach_env_runner(lambda r: r.sample(), local_env_runner=False)
+            runner_metrics = self.env_runner_group.foreach_env_runner(
+                lambda r: r.get_metrics(), local_env_runner=False)
         elif isinstance(self.env_runner, TTEEnvRunner):
             chunks = [self.env_runner.sample(max_steps=max(max_steps, 1))]
+            runner_metrics = [self.env_runner.get_metrics()]
         else:  # RLlib's runner keeps finished episodes until get_metrics() is called
             chunks = [self.env_runner.sample()]
-            self.metrics.aggregate([self.env_runner.get_metrics()], key=ENV_RUNNER_RESULTS)
+            runner_metrics = [self.env_runner.get_metrics()]
+        self.metrics.aggregate(runner_metrics, key=ENV_RUNNER_RESULTS)  # RLlib's env_runners/*
         if not any(chunks):
             raise RuntimeError("the env runners returned no samples (none healthy?)")
         infos: list[dict] = []

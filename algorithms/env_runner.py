@@ -5,7 +5,9 @@ transitions of every decision (``info["tte_inner"]``), fallbacks and finished-ep
 returns.  RLlib's ``SingleAgentEnvRunner`` builds a ``SingleAgentEpisode`` per step and runs
 two connector pipelines around the module (about 0.7 ms per decision on one core, measured
 by ``make bench-learner``); this runner steps one ``SkipMDPWrapper`` with the module's
-exploration forward directly.  ``sample()`` returns one ``info`` dict per decision.
+exploration forward directly.  ``sample()`` returns one ``info`` dict per decision, and
+``get_metrics()`` gives RLlib's usual ``env_runners/*`` keys (real env steps sampled, training
+episode returns and lengths).
 
 Weights: the algorithm's ``sync_weights`` reaches ``set_state`` as with any EnvRunner; when the
 runner lives in the learner's process the algorithm may instead call :meth:`share_module`
@@ -24,7 +26,17 @@ from ray.rllib.core.columns import Columns
 from ray.rllib.env import INPUT_ENV_SINGLE_SPACES, INPUT_ENV_SPACES
 from ray.rllib.env.env_runner import EnvRunner
 from ray.rllib.utils.checkpoints import Checkpointable
-from ray.rllib.utils.metrics import NUM_ENV_STEPS_SAMPLED_LIFETIME, WEIGHTS_SEQ_NO
+from ray.rllib.utils.metrics import (
+    EPISODE_LEN_MEAN,
+    EPISODE_RETURN_MAX,
+    EPISODE_RETURN_MEAN,
+    EPISODE_RETURN_MIN,
+    NUM_ENV_STEPS_SAMPLED,
+    NUM_ENV_STEPS_SAMPLED_LIFETIME,
+    NUM_EPISODES,
+    NUM_EPISODES_LIFETIME,
+    WEIGHTS_SEQ_NO,
+)
 
 from tte.algorithms.skip_env import SkipMDPWrapper
 
@@ -38,6 +50,7 @@ class TTEEnvRunner(EnvRunner, Checkpointable):
         self._obs: np.ndarray | None = None
         self._first_reset = True
         self._shared = False
+        self._episode_len = 0  # real env steps of the running episode
         self.make_env()
         self.make_module()
 
@@ -48,7 +61,7 @@ class TTEEnvRunner(EnvRunner, Checkpointable):
         if self.env is not None:
             self.env.close()
         self.env: SkipMDPWrapper = make_skip_env(self.config.env_config)
-        self._obs, self._first_reset = None, True
+        self._obs, self._first_reset, self._episode_len = None, True, 0
 
     def make_module(self) -> None:
         spec = self.config.get_rl_module_spec(spaces=self.get_spaces(), inference_only=True)
@@ -87,9 +100,28 @@ class TTEEnvRunner(EnvRunner, Checkpointable):
             next_obs, _, terminated, truncated, info = self.env.step((a[0].numpy(), int(j[0])))
             self._obs = None if (terminated or truncated) else next_obs
             infos.append(info)
-            steps += len(info["tte_inner"][2])
+            n = len(info["tte_inner"][2])
+            steps += n
+            self._episode_len += n
+            if "tte_episode_return" in info:
+                self._log_episode(float(info["tte_episode_return"]), self._episode_len)
+                self._episode_len = 0
         self.num_env_steps_sampled_lifetime += steps
+        self.metrics.log_value(NUM_ENV_STEPS_SAMPLED, steps, reduce="sum")
+        self.metrics.log_value(NUM_ENV_STEPS_SAMPLED_LIFETIME, steps, reduce="lifetime_sum")
         return infos
+
+    def _log_episode(self, ret: float, length: int) -> None:
+        """RLlib's usual ``env_runners/*`` episode stats (skip-MDP training episodes, with
+        the expert's steps; real env steps for the length), smoothed like RLlib's own."""
+        win = max(1, int(np.ceil(self.config.metrics_num_episodes_for_smoothing
+                                 / (self.config.num_env_runners or 1))))
+        self.metrics.log_value(EPISODE_RETURN_MEAN, ret, window=win)
+        self.metrics.log_value(EPISODE_RETURN_MIN, ret, reduce="min", window=win)
+        self.metrics.log_value(EPISODE_RETURN_MAX, ret, reduce="max", window=win)
+        self.metrics.log_value(EPISODE_LEN_MEAN, length, window=win)
+        self.metrics.log_value(NUM_EPISODES, 1, reduce="sum")
+        self.metrics.log_value(NUM_EPISODES_LIFETIME, 1, reduce="lifetime_sum")
 
     def get_metrics(self) -> dict:
         return self.metrics.reduce()

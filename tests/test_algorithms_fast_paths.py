@@ -84,6 +84,22 @@ def test_lean_runner_stops_at_max_steps_and_acts_with_the_learner_module(ray_loc
     algo.stop()
 
 
+@pytest.mark.parametrize("remote", [False, True], ids=["local", "remote"])
+def test_lean_runner_reports_rllibs_env_runner_stats(ray_local, remote):
+    """``env_runners/*`` carries RLlib's usual keys: real steps and the training episodes."""
+    config = small_config("ours", steps_per_iteration=300)
+    algo = (config.env_runners(num_env_runners=1) if remote else config).build_algo()
+    result = algo.train()
+    stats, tte = result["env_runners"], result["tte"]
+    assert stats["num_env_steps_sampled"] == tte["real_env_steps"] == algo.real_steps
+    assert stats["num_episodes"] == algo.episodes > 0
+    # fewer episodes than the smoothing window so far: the same mean as tte's
+    assert stats["episode_return_mean"] == pytest.approx(tte["train_return_mean"], rel=1e-5)
+    assert stats["episode_return_min"] <= stats["episode_return_mean"] <= stats["episode_return_max"]
+    assert 1 <= stats["episode_len_mean"] <= tte["real_env_steps"]
+    algo.stop()
+
+
 def test_remote_runner_gets_synced_weights_and_fills_the_buffer(ray_local):
     """With a remote ``TTEEnvRunner`` the weights travel by ``sync_weights``; nothing is lost."""
     from tte.algorithms import build_config

@@ -494,10 +494,35 @@ def summary_markdown(data: SweepData, rows: list[dict[str, Any]], notes: list[st
 
 # ------------------------------------------------------------------------ entry point
 
+def _seed_number(run: RunData) -> int:
+    seed = run.get("seed")
+    return int(seed) if seed.isdigit() else -1
+
+
+CURVE_COLUMNS = ("method", "expert", "env", "beta_schedule", "seed", "curve", "step", "value")
+
+
+def write_curves_csv(data: SweepData, path: Path) -> Path:
+    """Every trial's curves in long format, one row per point (``curve``: ``eval`` or
+    ``train``; ``step``: real env steps; ``value``: undiscounted episode return)."""
+    import csv
+
+    with path.open("w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(CURVE_COLUMNS)
+        for run in sorted(data.runs, key=lambda r: (_sort_key(r), _seed_number(r))):
+            ids = [run.get(k) for k in CURVE_COLUMNS[:5]]
+            for curve, (steps, values) in (("eval", run.eval), ("train", run.train)):
+                for step, value in zip(steps, values, strict=True):
+                    w.writerow([*ids, curve, int(step), f"{value:.6g}"])
+    return path
+
+
 def plot_sweep(name: str, scale: str | None = None, run_id: str | None = None,
                out_dir: str | Path | None = None, tracking_uri: str | None = None,
                experts_json: Path | None = None, threshold: float | None = None) -> list[Path]:
-    """Write ``eval_return.png``, ``train_eval.png`` and ``summary.md``; returns the paths.
+    """Write ``eval_return.png``, ``train_eval.png``, ``summary.md`` and ``curves.csv``
+    (every trial's curves, for one's own analysis); returns the paths.
 
     ``threshold`` replaces the sweep's return threshold (steps to threshold, speed-ups, AUC
     normalisation), e.g. a lower bar while no method reaches the paper's yet.
@@ -522,6 +547,7 @@ def plot_sweep(name: str, scale: str | None = None, run_id: str | None = None,
     md = out / "summary.md"
     md.write_text(summary_markdown(data, rows, notes))
     paths.append(md)
+    paths.append(write_curves_csv(data, out / "curves.csv"))
     for n in sorted(set(notes)):
         print(f"[tte] note: {n}")
     return paths

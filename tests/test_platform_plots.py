@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import csv
 import json
 import math
 
@@ -137,9 +138,15 @@ def test_plot_and_summary_from_a_tiny_store(tmp_path):
     out = tmp_path / "out"
     paths = plots.plot_sweep("tiny", out_dir=out, tracking_uri=uri, experts_json=experts)
     names = sorted(p.name for p in paths)
-    assert names == ["eval_return.png", "summary.md", "train_eval.png"]
+    assert names == ["curves.csv", "eval_return.png", "summary.md", "train_eval.png"]
     for p in paths:
         assert p.stat().st_size > 1000
+    with (out / "curves.csv").open() as f:
+        rows = list(csv.DictReader(f))
+    assert len(rows) == 9 * 2 * 3  # 9 trials x (eval, train) x 3 points
+    ours_m_s2 = [(r["step"], r["value"]) for r in rows if r["expert"] == "mpc_mismatched"
+                 and r["seed"] == "2" and r["curve"] == "eval"]
+    assert ours_m_s2 == [("1000", "70"), ("2000", "200"), ("3000", "300")]
     assert (out / "eval_return.png").read_bytes()[:4] == b"\x89PNG"
     md = (out / "summary.md").read_text()
     # Ours (mpc): finals 500, 500, 500; reached 500 at 2000, 3000, 2000 -> median 2000

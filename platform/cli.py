@@ -20,6 +20,8 @@ import sys
 from collections.abc import Sequence
 from typing import NoReturn
 
+DRY_RUN_SUFFIX = "-dry-run"  # `tte sweep X --dry-run` runs as sweep "X-dry-run"
+
 
 class UsageError(Exception):
     """Bad input: printed as one line, exit code 2."""
@@ -54,7 +56,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--resume-or-start", action="store_true",
                    help="continue the newest run of this sweep and scale if there is one, else start")
     s.add_argument("--dry-run", action="store_true",
-                   help="a synthetic stand-in learner: checks Ray/Tune/MLflow/plots in seconds")
+                   help="a synthetic stand-in learner: checks Ray/Tune/MLflow/plots in seconds "
+                        f"(written as sweep <name>{DRY_RUN_SUFFIX})")
     s.add_argument("--max-concurrent", type=_positive_int, help="trials at once (default: CPUs)")
     s.add_argument("--no-dashboard", action="store_true", help="start local Ray without it")
 
@@ -98,6 +101,10 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     if args.methods:
         methods = [m.strip() for m in args.methods.split(",") if m.strip()]
         spec = replace(spec, methods=methods)  # validated again in __post_init__
+    if args.dry_run:  # its synthetic results must never mix with (or resume as) real ones
+        spec = replace(spec, name=f"{spec.name}{DRY_RUN_SUFFIX}")
+        print(f"[tte] dry run: writes to sweep {spec.name!r} (Tune dir and MLflow experiment)",
+              flush=True)
     from tte.platform.runner import (  # imports Ray; starts nothing
         SweepInterrupted,
         SyntheticTrainable,

@@ -39,7 +39,6 @@ REPO_ROOT = Path(__file__).resolve().parent.parent
 SPEC_FILE = "tte_sweep.pkl"  # the SweepSpec, for resume (cloudpickle: may hold objects)
 SPEC_JSON = "tte_sweep.json"  # the same, readable
 SERVICE_TIMEOUT_S = 2.0  # an expert call slower than this falls back to j = 1
-DASHBOARD_PORT = 8265
 PROGRESS_COLUMNS = {
     "tte/real_env_steps": "real steps",
     "tte/eval_return_mean": "eval return",
@@ -265,9 +264,8 @@ def init_ray(dashboard: bool = True, num_cpus: int | None = None) -> bool:
     else:
         # "local": always a new instance; None would join any `ray start` cluster found here
         kwargs: dict[str, Any] = {"address": "local", **({"num_cpus": num_cpus} if num_cpus else {})}
-        if dashboard:
-            kwargs.update(include_dashboard=True, dashboard_host="127.0.0.1",
-                          dashboard_port=DASHBOARD_PORT)
+        if dashboard:  # no port given: Ray takes 8265 or, if taken (another sweep), the next free
+            kwargs.update(include_dashboard=True, dashboard_host="127.0.0.1")
         else:
             kwargs["include_dashboard"] = False
         ctx = ray.init(**kwargs)

@@ -228,7 +228,7 @@ def test_interrupted_sweep_resumes_with_nothing_lost(tmp_path):
     env = _env(tmp_path)
     cmd = [sys.executable, "-m", "tte.platform.cli", "sweep", str(path), "--dry-run",
            "--no-dashboard", "--resume-or-start"]
-    exp_root = tmp_path / "runs" / "ray_results" / "resume"
+    exp_root = tmp_path / "runs" / "ray_results" / "resume-dry-run"  # never mixed with real runs
     proc = subprocess.Popen(cmd, cwd=REPO, env=env, stdout=subprocess.PIPE,
                             stderr=subprocess.STDOUT, text=True)
     try:
@@ -260,7 +260,8 @@ def test_interrupted_sweep_resumes_with_nothing_lost(tmp_path):
     analysis = ExperimentAnalysis(str(exp_dirs[0]))
     assert sorted(t.status for t in analysis.trials) == ["TERMINATED", "TERMINATED"]
     uri = env["MLFLOW_TRACKING_URI"]
-    parents = tracking.parent_runs("resume", uri)
+    assert not tracking.parent_runs("resume", uri)
+    parents = tracking.parent_runs("resume-dry-run", uri)
     assert len(parents) == 1 and parents[0].info.status == "FINISHED"
     children = tracking.child_runs(parents[0].info.run_id, parents[0].info.experiment_id, uri)
     assert len(children) == 2

@@ -12,9 +12,10 @@ STEPS ?=
 RESUME ?=
 EPISODES ?= 50
 
-SWEEP_ARGS = --scale $(SCALE) $(if $(SEEDS),--seeds $(SEEDS)) $(if $(STEPS),--steps $(STEPS)) $(if $(RESUME),--resume)
+SWEEP_ARGS = --scale $(SCALE) $(if $(SEEDS),--seeds $(SEEDS)) $(if $(STEPS),--steps $(STEPS)) \
+             $(if $(METHODS),--methods $(METHODS)) $(if $(RESUME),--resume)
 
-.PHONY: help install test lint sweep repro plot skipmap mlflow-ui expert band-configs experts-table \
+.PHONY: help install test lint sweep repro repro-cartpole repro-lunarlander plot skipmap mlflow-ui expert band-configs experts-table \
         bench bench-expert bench-learner bench-services clean
 
 help:  ## list the targets
@@ -38,12 +39,16 @@ test: $(STAMP)  ## run the test suite (what CI runs)
 lint: $(STAMP)  ## ruff
 	$(VENV)/bin/ruff check .
 
-sweep: $(STAMP)  ## run a sweep: make sweep EXP=cartpole [SCALE=smoke|paper] [SEEDS=] [STEPS=] [RESUME=1]
+sweep: $(STAMP)  ## run a sweep: make sweep EXP=cartpole [SCALE=smoke|paper] [SEEDS=] [STEPS=] [METHODS=a,b] [RESUME=1]
 	$(PY) -m tte.platform.cli sweep $(EXP) $(SWEEP_ARGS)
 
-repro: $(STAMP)  ## the reproduction runs of docs/results.md (days on 2 cores); re-run to continue them
+repro: repro-cartpole repro-lunarlander  ## the reproduction runs of docs/results.md (days on 2 cores); re-run to continue
+
+repro-cartpole: $(STAMP)  ## claims 1-2: CartPole, 3 seeds x 1e5 steps (continues where it stopped)
 	$(PY) -m tte.platform.cli sweep cartpole --scale paper --seeds 3 --resume-or-start
 	$(PY) -m tte.platform.cli plot cartpole
+
+repro-lunarlander: $(STAMP)  ## claims 3-4: LunarLander, 3 seeds x 3e5 steps (continues where it stopped)
 	$(PY) -m tte.platform.cli sweep lunarlander --scale paper --seeds 3 --steps 300000 \
 	    --methods ours,td3,temporl,dagger --resume-or-start
 	$(PY) -m tte.platform.cli plot lunarlander

@@ -89,7 +89,7 @@ class TTETrainable(tune.Trainable):
         torch.set_num_threads(1)
         from tte.algorithms import build_config
 
-        p = config["tte"]
+        p = check_resolved(config["tte"])
         kwargs: dict[str, Any] = dict(
             seed=p["seed"], total_steps=p["steps"], beta_schedule=p["beta_schedule"],
             beta_kwargs=p["beta_kwargs"] or None, eval_interval=p["eval_interval"],
@@ -120,6 +120,18 @@ class TTETrainable(tune.Trainable):
         self.algo.stop()
 
 
+def check_resolved(trial_config: dict[str, Any]) -> dict[str, Any]:
+    """``trial_config`` itself; raises if Tune left a placeholder where an object belongs
+    (Tune swaps non-primitive grid values for ``("__ref_ph", hash)`` tuples, and a restored
+    run whose ``param_space`` is not re-specified never swaps them back)."""
+    for key, value in trial_config.items():
+        if isinstance(value, tuple) and len(value) == 2 and str(value[0]).startswith("__") \
+                and str(value[0]).endswith("_ph"):
+            raise RuntimeError(f"trial config {key!r} is Tune's unresolved placeholder "
+                               f"{value!r}: restore the Tuner with its param_space")
+    return trial_config
+
+
 class SyntheticTrainable(tune.Trainable):
     """A stand-in learner (``tte sweep --dry-run``): no RL, same ``tte/...`` result keys.
 
@@ -131,7 +143,7 @@ class SyntheticTrainable(tune.Trainable):
     """
 
     def setup(self, config: dict[str, Any]) -> None:
-        self.p = config["tte"]
+        self.p = check_resolved(config["tte"])
         self.steps = 0
         self.episodes = 0
         self.eval_at = math.nan
@@ -216,9 +228,27 @@ def point_config(point: TrialPoint, service_experts: set[str]) -> dict[str, Any]
     }
 
 
-def param_space(spec: SweepSpec) -> dict[str, Any]:
+def param_space(spec: SweepSpec, order: list[str] | None = None) -> dict[str, Any]:
+    """Tune's grid: one ``point_config`` per trial, in ``order`` (trial names) if given.
+
+    A restore must pass the original order: Tune matches its placeholders for the objects
+    (expert factories) to grid entries by position.
+    """
     services = set(spec.service_expert_names())
-    return {"tte": tune.grid_search([point_config(p, services) for p in spec.points()])}
+    points = spec.points()
+    if order is not None:
+        by_name = {p.name: p for p in points}
+        if sorted(by_name) != sorted(order):
+            raise SweepError("the saved trial list does not match the saved sweep's grid")
+        points = [by_name[name] for name in order]
+    return {"tte": tune.grid_search([point_config(p, services) for p in points])}
+
+
+def saved_trial_order(exp_dir: Path) -> list[str] | None:
+    """The trial names in the order the experiment was started with (None: not saved)."""
+    path = exp_dir / SPEC_JSON
+    names = json.loads(path.read_text()).get("trial_names") if path.is_file() else None
+    return list(names) if isinstance(names, list) else None
 
 
 def _trial_name(trial: Any) -> str:
@@ -299,8 +329,8 @@ def _save_spec(spec: SweepSpec, exp_dir: Path) -> None:
 
     exp_dir.mkdir(parents=True, exist_ok=True)
     (exp_dir / SPEC_FILE).write_bytes(cloudpickle.dumps(spec))
-    summary = {"describe": spec.describe(), "trials": [p.name for p in spec.points()],
-               **parent_params(spec)}
+    summary = {"describe": spec.describe(), **parent_params(spec),
+               "trial_names": [p.name for p in spec.points()]}
     (exp_dir / SPEC_JSON).write_text(json.dumps(summary, indent=1))
 
 
@@ -357,7 +387,10 @@ def run_sweep(spec: SweepSpec, resume: bool = False, trainable: type | None = No
             start_services(spec)
         resources = tune.with_resources(trainable, {"cpu": 1})
         if resume and tune.Tuner.can_restore(str(exp_dir)):
+            # param_space again: trials created after the restore get their objects (the
+            # expert factories) instead of Tune's placeholders
             tuner = tune.Tuner.restore(str(exp_dir), trainable=resources,
+                                       param_space=param_space(spec, saved_trial_order(exp_dir)),
                                        resume_errored=True, restart_errored=False)
             callback = _find_callback(tuner)
         else:

@@ -184,12 +184,12 @@ def test_custom_spec_with_objects():
 # ------------------------------------------------------------------ orchestration
 
 def _definition(tmp_path: Path, name: str, steps: int, per_iter: int, overrides: str = "",
-                max_failures: int = 3) -> Path:
+                max_failures: int = 3, methods: str = "ours, td3") -> Path:
     path = tmp_path / f"{name}.yaml"
     path.write_text(textwrap.dedent(f"""\
         name: {name}
         grid:
-          method: [ours, td3]
+          method: [{methods}]
           expert: [heuristic]
           env: [lunarlander-nowind]
         seeds: 1
@@ -277,6 +277,35 @@ def test_interrupted_sweep_resumes_with_nothing_lost(tmp_path):
 
 
 @pytest.mark.slow
+def test_trials_that_start_after_a_resume_get_their_expert(tmp_path):
+    """One trial at a time, stopped during the first: after the resume the second trial is
+    created by the restored Tuner, and must get its expert factory, not Tune's placeholder."""
+    path = _definition(tmp_path, "later", steps=2000, per_iter=250, methods="td3, ours",
+                       overrides="synthetic_sleep_s: 0.3", max_failures=0)  # ours second
+    env = _env(tmp_path)
+    cmd = [sys.executable, "-m", "tte.platform.cli", "sweep", str(path), "--dry-run",
+           "--no-dashboard", "--resume-or-start", "--max-concurrent", "1"]
+    exp_root = tmp_path / "runs" / "ray_results" / "later-dry-run"
+    proc = subprocess.Popen(cmd, cwd=REPO, env=env, stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True)
+    try:
+        deadline = time.time() + 150
+        while time.time() < deadline and not _checkpoints(exp_root):
+            assert proc.poll() is None, proc.stdout.read()
+            time.sleep(0.5)
+        proc.send_signal(signal.SIGINT)
+        out, _ = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 1 and "resume with" in out, out[-3000:]
+    res = subprocess.run(cmd, cwd=REPO, env=env, capture_output=True, text=True, timeout=240)
+    out = res.stdout + res.stderr
+    assert "unresolved placeholder" not in out, out[-3000:]
+    assert res.returncode == 0 and "2 terminated" in out, out[-3000:]
+
+
+@pytest.mark.slow
 def test_crashed_trial_is_retried_from_its_checkpoint(tmp_path, ray_local, monkeypatch):
     """A trial that raises once at iteration 5 is restarted from checkpoint 4 (FailureConfig)."""
     marker = tmp_path / "failed-once"
@@ -302,3 +331,17 @@ def test_crashed_trial_is_retried_from_its_checkpoint(tmp_path, ray_local, monke
     _, restores = tracking.metric_curve(child.info.run_id, "tte/restores", uri)
     assert restores[-1] == 1  # restored once, from the checkpoint at 1000 steps
     assert exp_dir.parent.name == "retry"
+
+
+def test_param_space_keeps_the_saved_trial_order():
+    """A restore rebuilds the grid in the order the run started with (Tune matches its
+    object placeholders by position), whatever order today's code would give."""
+    from tte.platform.runner import param_space
+
+    spec = sweeps.load("cartpole", "paper", seeds=2)
+    names = [p.name for p in spec.points()]
+    grid = param_space(spec, order=names[::-1])["tte"]["grid_search"]
+    assert [c["name"] for c in grid] == names[::-1]
+    assert [c["name"] for c in param_space(spec)["tte"]["grid_search"]] == names
+    with pytest.raises(sweeps.SweepError, match="does not match"):
+        param_space(spec, order=names[:-1])

@@ -103,10 +103,13 @@ class TTETrainable(tune.Trainable):
         except TypeError:
             self.algo = algo_config.build_algo()
         self.total_steps = int(p["steps"])
+        self.attempt = {"attempt": time.time(), "restored_at_steps": 0}  # see tracking.metric_curve
 
     def step(self) -> dict[str, Any]:
         result = self.algo.train()
         out = {k: v for k, v in result.items() if k not in _TUNE_KEYS}
+        # which attempt this is (tracking.final_trajectory drops what abandoned ones logged)
+        out["tte"] = {**result["tte"], **self.attempt}
         out["done"] = result["tte"]["real_env_steps"] >= self.total_steps
         return out
 
@@ -115,6 +118,7 @@ class TTETrainable(tune.Trainable):
 
     def load_checkpoint(self, checkpoint: str) -> None:
         self.algo.load_checkpoint(checkpoint)
+        self.attempt["restored_at_steps"] = int(self.algo.real_steps)
 
     def cleanup(self) -> None:
         self.algo.stop()
@@ -149,6 +153,7 @@ class SyntheticTrainable(tune.Trainable):
         self.eval_at = math.nan
         self.eval = (math.nan, math.nan, math.nan)
         self.restores = 0
+        self.attempt = {"attempt": time.time(), "restored_at_steps": 0}
 
     def _curve(self, t: float) -> float:
         p = self.p
@@ -183,7 +188,7 @@ class SyntheticTrainable(tune.Trainable):
             "beta": 1.0 if uses_expert else 0.0, "expert_fallbacks": 0,
             "critic_loss": 1.0 / (1 + self.steps), "actor_loss": -self.steps / p["steps"],
             "skip_loss": math.nan if not uses_expert else 0.5, "episodes": self.episodes,
-            "restores": self.restores,
+            "restores": self.restores, **self.attempt,
         }
         return {"tte": tte, "done": self.steps >= p["steps"]}
 
@@ -196,6 +201,7 @@ class SyntheticTrainable(tune.Trainable):
         s = json.loads(Path(checkpoint, "state.json").read_text())
         self.steps, self.episodes, self.eval_at = s["steps"], s["episodes"], s["eval_at"]
         self.eval, self.restores = tuple(s["eval"]), s["restores"] + 1
+        self.attempt["restored_at_steps"] = self.steps
 
 
 # ------------------------------------------------------------------------ grid -> Tune

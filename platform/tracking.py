@@ -19,7 +19,7 @@ from __future__ import annotations
 import math
 import os
 import time
-from collections.abc import Callable, Iterable, Mapping
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -366,15 +366,54 @@ def child_runs(parent_run_id: str, experiment_id: str, tracking_uri: str | None 
 
 def metric_curve(run_id: str, key: str, tracking_uri: str | None = None,
                  mlflow_client: Any = None) -> tuple[list[int], list[float]]:
-    """``(steps, values)`` of one metric, sorted by step; a step logged twice (a trial
-    retried from a checkpoint re-reports it) keeps its latest value."""
+    """``(steps, values)`` of one metric along the trial's final trajectory, sorted by step.
+
+    A trial continued from a checkpoint re-reports the steps after it: what the abandoned
+    attempt logged after that checkpoint is dropped (see :func:`final_trajectory`), so the
+    curve is that of the run that produced the final agent.
+    """
     c = mlflow_client or client(tracking_uri)
-    latest: dict[int, tuple[int, float]] = {}
-    for m in c.get_metric_history(run_id, key):
-        if m.step not in latest or m.timestamp >= latest[m.step][0]:
-            latest[m.step] = (m.timestamp, m.value)
-    steps = sorted(latest)
-    return steps, [latest[s][1] for s in steps]
+    points = [(m.timestamp, m.step, m.value) for m in c.get_metric_history(run_id, key)]
+    return final_trajectory(points, attempts(run_id, mlflow_client=c))
+
+
+def attempts(run_id: str, tracking_uri: str | None = None,
+             mlflow_client: Any = None) -> list[tuple[int, int]] | None:
+    """``(first timestamp, restored-at real steps)`` of each attempt of a trial, from the
+    trainable's ``tte/attempt`` id and ``tte/restored_at_steps``; None if not logged."""
+    c = mlflow_client or client(tracking_uri)
+    ids = c.get_metric_history(run_id, "tte/attempt")
+    if not ids:
+        return None
+    restored = {(m.timestamp, m.step): int(m.value)
+                for m in c.get_metric_history(run_id, "tte/restored_at_steps")}
+    first: dict[float, tuple[int, int]] = {}
+    for m in sorted(ids, key=lambda m: m.timestamp):
+        if m.value not in first:
+            first[m.value] = (m.timestamp, restored.get((m.timestamp, m.step), 0))
+    return sorted(first.values())
+
+
+def final_trajectory(points: Sequence[tuple[int, int, float]],
+                     attempts: Sequence[tuple[int, int]] | None = None
+                     ) -> tuple[list[int], list[float]]:
+    """``(steps, values)`` from ``(timestamp, step, value)`` points of one metric.
+
+    With ``attempts`` (``(start timestamp, restored-at step)`` each), a point is dropped if
+    a later attempt restarted from a checkpoint before its step.  Without (runs logged
+    before attempts were), a point at or below an earlier point's step starts a new attempt.
+    Either way a step logged twice keeps its later value.
+    """
+    ordered = sorted(points, key=lambda p: (p[0], p[1]))
+    if attempts is not None:
+        ordered = [p for p in ordered
+                   if not any(start > p[0] and restored < p[1] for start, restored in attempts)]
+    kept: list[tuple[int, float]] = []
+    for _, step, value in ordered:
+        while kept and kept[-1][0] >= step:
+            kept.pop()
+        kept.append((step, value))
+    return [s for s, _ in kept], [v for _, v in kept]
 
 
 # ---------------------------------------------------------------------- benchmark

@@ -274,6 +274,8 @@ def test_interrupted_sweep_resumes_with_nothing_lost(tmp_path):
         assert eval_steps == list(range(500, 3001, 500))
         _, restores = tracking.metric_curve(c.info.run_id, "tte/restores", uri)
         assert restores[-1] == 1  # continued from its checkpoint, not from scratch
+        (_, first_from), (_, second_from) = tracking.attempts(c.info.run_id, uri)
+        assert first_from == 0 and second_from in range(500, 3000, 250)  # at a checkpoint
 
 
 @pytest.mark.slow

@@ -181,3 +181,22 @@ def test_benchmark_against_stock_callback(tmp_path):
     assert out["tte"]["eval_steps"] == [0]  # stepped on eval_at_steps (real env steps)
     assert out["stock"]["eval_steps"] == [1, 2, 3]  # stepped on iterations
     assert out["speedup"] > 1.0
+
+
+def test_final_trajectory_drops_what_an_abandoned_attempt_logged():
+    """Attempt 1 (from t = 1) logs steps 10..41 and is stopped; attempt 2 (from t = 5)
+    resumes from its checkpoint at step 20 and logs 31, 40, 50 (near, not equal steps:
+    evaluations may land a few steps late)."""
+    first = [(1, 10, 1.0), (2, 20, 2.0), (3, 30, 3.0), (4, 41, 4.0)]
+    second = [(5, 31, 30.0), (6, 40, 40.0), (7, 50, 50.0)]
+    both = [(1, 0), (5, 20)]
+    assert tracking.final_trajectory(second + first, both) == ([10, 20, 31, 40, 50],
+                                                               [1.0, 2.0, 30.0, 40.0, 50.0])
+    # without attempt info only exact re-reports are caught (attempt 1's 30 survives)
+    assert tracking.final_trajectory(second + first)[0] == [10, 20, 30, 31, 40, 50]
+    # a restart from scratch (restored at 0) replaces everything
+    assert tracking.final_trajectory(first + second, [(1, 0), (5, 0)]) == ([31, 40, 50],
+                                                                           [30.0, 40.0, 50.0])
+    # a step reported twice keeps the later value; one attempt is returned as is
+    assert tracking.final_trajectory([(1, 5, 1.0), (2, 5, 2.0)]) == ([5], [2.0])
+    assert tracking.final_trajectory(first, [(1, 0)]) == ([10, 20, 30, 41], [1.0, 2.0, 3.0, 4.0])

@@ -67,6 +67,8 @@ def build_parser() -> argparse.ArgumentParser:
     pl.add_argument("--run-id", help="a specific parent run")
     pl.add_argument("--out", help="output directory (default results/<name>)")
     pl.add_argument("--threshold", type=float, help="return threshold instead of the sweep's")
+    pl.add_argument("--finished-only", action="store_true",
+                    help="leave out trials that have not run their full budget yet")
 
     ui = sub.add_parser("mlflow-ui", help="serve the MLflow UI on the tracking store")
     ui.add_argument("--host", default="127.0.0.1")
@@ -142,7 +144,7 @@ def cmd_plot(args: argparse.Namespace) -> int:
     from tte.platform.plots import plot_sweep
 
     written = plot_sweep(args.name, scale=args.scale, run_id=args.run_id, out_dir=args.out,
-                         threshold=args.threshold)
+                         threshold=args.threshold, finished_only=args.finished_only)
     for path in written:
         print(path)
     return 0

@@ -520,12 +520,15 @@ def write_curves_csv(data: SweepData, path: Path) -> Path:
 
 def plot_sweep(name: str, scale: str | None = None, run_id: str | None = None,
                out_dir: str | Path | None = None, tracking_uri: str | None = None,
-               experts_json: Path | None = None, threshold: float | None = None) -> list[Path]:
+               experts_json: Path | None = None, threshold: float | None = None,
+               finished_only: bool = False) -> list[Path]:
     """Write ``eval_return.png``, ``train_eval.png``, ``summary.md`` and ``curves.csv``
     (every trial's curves, for one's own analysis); returns the paths.
 
     ``threshold`` replaces the sweep's return threshold (steps to threshold, speed-ups, AUC
     normalisation), e.g. a lower bar while no method reaches the paper's yet.
+    ``finished_only`` leaves out trials that have not run their full budget (a sweep in
+    progress), so that medians compare finished trials only.
     """
     import matplotlib
 
@@ -533,6 +536,8 @@ def plot_sweep(name: str, scale: str | None = None, run_id: str | None = None,
     data = load_sweep(name, scale=scale, run_id=run_id, tracking_uri=tracking_uri)
     if threshold is not None:
         data.threshold = threshold
+    if finished_only:
+        data.runs = [r for r in data.runs if not math.isnan(r.steps_done) and not _unfinished(r)]
     if not data.runs:
         raise PlotError(f"parent run {data.parent_name!r} of sweep {name!r} has no trial runs")
     out = Path(out_dir) if out_dir else RESULTS_DIR / name

@@ -173,6 +173,15 @@ def test_plot_at_another_threshold(tmp_path):
     assert "steps to 300" in md
 
 
+def test_plot_finished_only_leaves_out_unfinished_trials(tmp_path):
+    uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
+    _log_sweep(uri)
+    plots.plot_sweep("tiny", out_dir=tmp_path / "f", tracking_uri=uri, finished_only=True)
+    md = (tmp_path / "f" / "summary.md").read_text()
+    # TD3 seed 2 (stopped 500 steps short) is left out: seeds 0, 1 with finals 500, 200
+    assert "| TD3 | 2 | 350.0 [200.0, 500.0] |" in md and "unfinished |" not in md
+
+
 def test_plot_without_experts_json_notes_it(tmp_path):
     uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
     _log_sweep(uri)

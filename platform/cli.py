@@ -91,6 +91,8 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--env", help="env name (default: from the trial's params.json)")
     ev.add_argument("--scale", help="with a sweep name: its newest run at this scale")
     ev.add_argument("--out", help="output directory (default results/<sweep>)")
+    ev.add_argument("--with-experts", action="store_true",
+                    help="also run each trial's expert alone on the same episodes")
     return p
 
 
@@ -183,7 +185,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     from tte.platform.evaluate import evaluate
 
     print(evaluate(args.targets, episodes=args.episodes, seed=args.seed, scale=args.scale,
-                   env=args.env, out_dir=args.out))
+                   env=args.env, out_dir=args.out, with_experts=args.with_experts))
     return 0
 
 

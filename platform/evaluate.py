@@ -6,8 +6,9 @@
 The low-level policy alone (deterministic, no expert, no skips), as the training-time
 evaluation runs it, on episodes seeded ``seed, seed + 1, ...``: mean, median, min and max
 return, how many episodes ran to the time limit (truncated, not terminated) and why the
-others ended (the env's ``info["termination"]`` where it has one).  Writes
-``results/<sweep>/evaluation.json``.
+others ended (the env's ``info["termination"]`` where it has one).  With
+``--with-experts`` each trial's expert also runs alone on the same episodes (the fair
+comparison for "beats the expert").  Writes ``results/<sweep>/evaluation.json``.
 """
 
 from __future__ import annotations
@@ -39,11 +40,32 @@ def evaluate_module(module: Any, env_name: str, episodes: int, seed: int) -> dic
             "returns": r.tolist()}
 
 
+def evaluate_expert(expert: str, env_name: str, episodes: int, seed: int) -> dict[str, Any]:
+    """Returns of the registered ``expert`` alone on the same seeded episodes."""
+    from tte.envs import env_id
+    from tte.experts.table import evaluate as run_expert
+
+    r = np.asarray(run_expert(expert, env_id(env_name), list(range(seed, seed + episodes)), 1))
+    return {"episodes": episodes, "first_seed": seed, "mean": float(r.mean()),
+            "median": float(np.median(r)), "min": float(r.min()), "max": float(r.max()),
+            "returns": r.tolist()}
+
+
+def _print(title: str, res: dict[str, Any]) -> None:
+    tail = (f"  {res['ran_to_time_limit']}/{res['episodes']} to the time limit "
+            f"{res['terminations'] or ''}" if "ran_to_time_limit" in res else "")
+    print(f"[evaluate] {title:<36} mean {res['mean']:8.1f}  median {res['median']:8.1f}  "
+          f"[{res['min']:.1f}, {res['max']:.1f}]{tail}", flush=True)
+
+
 def evaluate(targets: Sequence[str], episodes: int = 20, seed: int = 10_000, scale: str | None = None,
-             env: str | None = None, out_dir: str | None = None) -> Path:
-    """Every trial of ``targets`` (sweep names or trial/checkpoint dirs); returns the JSON."""
+             env: str | None = None, out_dir: str | None = None,
+             with_experts: bool = False) -> Path:
+    """Every trial of ``targets`` (sweep names or trial/checkpoint dirs), and with
+    ``with_experts`` every expert they used (key ``expert <name> on <env>``); returns the JSON."""
     dirs, name = trial_dirs(targets, scale)
     out: dict[str, Any] = {}
+    experts: list[tuple[str, str]] = []
     for d, _ in dirs:
         checkpoints = find_checkpoints(d)
         params = trial_params(checkpoints[0])
@@ -53,10 +75,21 @@ def evaluate(targets: Sequence[str], episodes: int = 20, seed: int = 10_000, sca
         module, ckpt = load_module(checkpoints)
         title = params.get("name", d.name)
         res = evaluate_module(module, env_name, episodes, seed)
-        print(f"[evaluate] {title:<36} mean {res['mean']:8.1f}  median {res['median']:8.1f}  "
-              f"[{res['min']:.1f}, {res['max']:.1f}]  {res['ran_to_time_limit']}/{episodes} to the "
-              f"time limit {res['terminations'] or ''}", flush=True)
+        _print(title, res)
         out[title] = {"checkpoint": str(ckpt), "env": env_name, **res}
+        expert = params.get("params", {}).get("expert", params.get("expert"))
+        if isinstance(expert, str) and expert != "none" and (expert, env_name) not in experts:
+            experts.append((expert, env_name))
+    from tte.experts import names as registered
+
+    for expert, env_name in experts if with_experts else []:
+        if expert not in registered():  # an object of a custom sweep: nothing to rebuild it from
+            print(f"[evaluate] expert {expert!r} is not registered: not evaluated", flush=True)
+            continue
+        title = f"expert {expert} on {env_name}"
+        res = evaluate_expert(expert, env_name, episodes, seed)
+        _print(title, res)
+        out[title] = {"env": env_name, **res}
     path = (Path(out_dir) if out_dir else RESULTS_DIR / (name or "evaluate")) / "evaluation.json"
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(out, indent=2))

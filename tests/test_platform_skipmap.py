@@ -78,3 +78,24 @@ def test_evaluate_a_checkpoint(ray_local, tmp_path):
     assert first["min"] <= first["median"] <= first["max"] and 0 <= first["ran_to_time_limit"] <= 3
     assert main(args) == 0
     assert json.loads((tmp_path / "o" / "evaluation.json").read_text())["td3-s0"]["returns"] == first["returns"]
+
+
+def test_evaluate_with_the_expert_on_the_same_episodes(ray_local, tmp_path):
+    from tte.experts.table import evaluate as run_expert
+    from tte.platform.cli import main
+
+    algo = small_config("ours", steps_per_iteration=300).build_algo()
+    algo.train()
+    algo.save_to_path(str(tmp_path / "trial" / "checkpoint_000000"))
+    algo.stop()
+    (tmp_path / "trial" / "params.json").write_text(json.dumps(
+        {"tte": {"name": "ours-s0", "env": "pointreach", "params": {"expert": "point_reach"}}}))
+    assert main(["evaluate", str(tmp_path / "trial"), "--episodes", "3", "--seed", "7",
+                 "--with-experts", "--out", str(tmp_path / "o")]) == 0
+    out = json.loads((tmp_path / "o" / "evaluation.json").read_text())
+    assert list(out) == ["ours-s0", "expert point_reach on pointreach"]
+    expert = out["expert point_reach on pointreach"]
+    from tte.envs import env_id
+
+    assert expert["returns"] == pytest.approx(run_expert("point_reach", env_id("pointreach"), [7, 8, 9], 1))
+    assert expert["mean"] > out["ours-s0"]["mean"]  # the expert reaches; 300 steps of learning do not

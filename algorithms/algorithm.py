@@ -121,9 +121,10 @@ class TTE(Algorithm):
         evaluation or the end of the iteration), so evaluations land at most J - 1 steps late.
         """
         if self.env_runner_group.num_remote_env_runners() > 0:
-            chunks = self.env_runner_group.foreach_env_runner(lambda r: r.sample(), local_env_runner=False)
-            runner_metrics = self.env_runner_group.foreach_env_runner(
-                lambda r: r.get_metrics(), local_env_runner=False)
+            replies = self.env_runner_group.foreach_env_runner(  # one round trip per runner
+                lambda r: (r.sample(), r.get_metrics()), local_env_runner=False)
+            chunks = [chunk for chunk, _ in replies]
+            runner_metrics = [metrics for _, metrics in replies]
         elif isinstance(self.env_runner, TTEEnvRunner):
             chunks = [self.env_runner.sample(max_steps=max(max_steps, 1))]
             runner_metrics = [self.env_runner.get_metrics()]

@@ -33,11 +33,8 @@ def evaluate_module(module: Any, env_name: str, episodes: int, seed: int) -> dic
     env = unit_action_env(make_base_env(env_name))
     res = evaluate_episodes(module.pi, env, episodes, seed)
     env.close()
-    r = res.returns
-    return {"episodes": episodes, "first_seed": seed, "mean": float(r.mean()),
-            "median": float(np.median(r)), "min": float(r.min()), "max": float(r.max()),
-            "ran_to_time_limit": res.ran_to_time_limit, "terminations": res.terminations,
-            "returns": r.tolist()}
+    return {**_stats(res.returns, seed), "ran_to_time_limit": res.ran_to_time_limit,
+            "terminations": res.terminations}
 
 
 def evaluate_expert(expert: str, env_name: str, episodes: int, seed: int) -> dict[str, Any]:
@@ -45,8 +42,12 @@ def evaluate_expert(expert: str, env_name: str, episodes: int, seed: int) -> dic
     from tte.envs import env_id
     from tte.experts.table import evaluate as run_expert
 
-    r = np.asarray(run_expert(expert, env_id(env_name), list(range(seed, seed + episodes)), 1))
-    return {"episodes": episodes, "first_seed": seed, "mean": float(r.mean()),
+    return _stats(run_expert(expert, env_id(env_name), list(range(seed, seed + episodes)), 1), seed)
+
+
+def _stats(returns: Sequence[float], first_seed: int) -> dict[str, Any]:
+    r = np.asarray(returns, dtype=np.float64)
+    return {"episodes": len(r), "first_seed": first_seed, "mean": float(r.mean()),
             "median": float(np.median(r)), "min": float(r.min()), "max": float(r.max()),
             "returns": r.tolist()}
 

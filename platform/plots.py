@@ -195,12 +195,14 @@ def load_sweep(name: str, scale: str | None = None, run_id: str | None = None,
                             f"`make sweep EXP={name}` first")
         parent = parents[0]
     children = tracking.child_runs(parent.info.run_id, parent.info.experiment_id, tracking_uri)
-    runs = [RunData(dict(r.data.params),
-                    tracking.metric_curve(r.info.run_id, EVAL_KEY, mlflow_client=c),
-                    tracking.metric_curve(r.info.run_id, TRAIN_KEY, mlflow_client=c),
-                    steps_done=float(r.data.metrics.get("tte/real_env_steps", math.nan)),
-                    wall_s=float(r.data.metrics.get("time_total_s", math.nan)))
-            for r in children]
+    runs = []
+    for r in children:
+        tried = tracking.attempts(r.info.run_id, mlflow_client=c)  # once per run, both curves
+        curves = [tracking.metric_curve(r.info.run_id, key, mlflow_client=c, trial_attempts=tried)
+                  for key in (EVAL_KEY, TRAIN_KEY)]
+        runs.append(RunData(dict(r.data.params), *curves,
+                            steps_done=float(r.data.metrics.get("tte/real_env_steps", math.nan)),
+                            wall_s=float(r.data.metrics.get("time_total_s", math.nan))))
     plot = json.loads(parent.data.tags.get("tte.plot", "{}"))
     return SweepData(
         name=name, parent_id=parent.info.run_id, parent_name=parent.info.run_name,

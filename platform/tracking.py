@@ -364,17 +364,24 @@ def child_runs(parent_run_id: str, experiment_id: str, tracking_uri: str | None 
                               f"'{parent_run_id}'", max_results=50_000))
 
 
+_FETCH = object()  # metric_curve: read the trial's attempts from the store
+
+
 def metric_curve(run_id: str, key: str, tracking_uri: str | None = None,
-                 mlflow_client: Any = None) -> tuple[list[int], list[float]]:
+                 mlflow_client: Any = None, trial_attempts: Any = _FETCH
+                 ) -> tuple[list[int], list[float]]:
     """``(steps, values)`` of one metric along the trial's final trajectory, sorted by step.
 
     A trial continued from a checkpoint re-reports the steps after it: what the abandoned
     attempt logged after that checkpoint is dropped (see :func:`final_trajectory`), so the
-    curve is that of the run that produced the final agent.
+    curve is that of the run that produced the final agent.  ``trial_attempts``: the
+    run's :func:`attempts`, when the caller already has them (several curves of one run).
     """
     c = mlflow_client or client(tracking_uri)
+    if trial_attempts is _FETCH:
+        trial_attempts = attempts(run_id, mlflow_client=c)
     points = [(m.timestamp, m.step, m.value) for m in c.get_metric_history(run_id, key)]
-    return final_trajectory(points, attempts(run_id, mlflow_client=c))
+    return final_trajectory(points, trial_attempts)
 
 
 def attempts(run_id: str, tracking_uri: str | None = None,

@@ -13,7 +13,8 @@ RESUME ?=
 EPISODES ?= 50
 
 SWEEP_ARGS = --scale $(SCALE) $(if $(SEEDS),--seeds $(SEEDS)) $(if $(STEPS),--steps $(STEPS)) \
-             $(if $(METHODS),--methods $(METHODS)) $(if $(RESUME),--resume)
+             $(if $(METHODS),--methods $(METHODS)) \
+             $(if $(EXPERTS),--experts $(EXPERTS)) $(if $(BETAS),--betas $(BETAS)) $(if $(RESUME),--resume)
 
 .PHONY: help install test lint sweep repro repro-cartpole repro-lunarlander plot skipmap mlflow-ui expert band-configs experts-table \
         bench bench-expert bench-learner bench-services clean
@@ -39,7 +40,7 @@ test: $(STAMP)  ## run the test suite (what CI runs)
 lint: $(STAMP)  ## ruff
 	$(VENV)/bin/ruff check .
 
-sweep: $(STAMP)  ## run a sweep: make sweep EXP=cartpole [SCALE=smoke|paper] [SEEDS=] [STEPS=] [METHODS=a,b] [RESUME=1]
+sweep: $(STAMP)  ## run a sweep: make sweep EXP=cartpole [SCALE=smoke|paper] [SEEDS=] [STEPS=] [METHODS=a,b] [EXPERTS=] [BETAS=] [RESUME=1]
 	$(PY) -m tte.platform.cli sweep $(EXP) $(SWEEP_ARGS)
 
 repro: repro-cartpole repro-lunarlander  ## the reproduction runs of docs/results.md (days on 2 cores); re-run to continue

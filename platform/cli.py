@@ -18,7 +18,7 @@ import argparse
 import subprocess
 import sys
 from collections.abc import Sequence
-from typing import NoReturn
+from typing import Any, NoReturn
 
 DRY_RUN_SUFFIX = "-dry-run"  # `tte sweep X --dry-run` runs as sweep "X-dry-run"
 
@@ -42,6 +42,11 @@ def _positive_int(text: str) -> int:
     return value
 
 
+def _csv(text: str) -> list[str]:
+    """``"a, b,"`` -> ``["a", "b"]``."""
+    return [item.strip() for item in text.split(",") if item.strip()]
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="tte", description="trust-the-expert experiment platform")
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
@@ -52,6 +57,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--seeds", type=_positive_int, help="number of seeds (overrides the scale)")
     s.add_argument("--steps", type=_positive_int, help="real env steps per trial")
     s.add_argument("--methods", help="comma-separated methods replacing the grid's")
+    s.add_argument("--experts", help="comma-separated experts replacing the grid's")
+    s.add_argument("--betas", help="comma-separated beta schedules replacing the grid's")
     s.add_argument("--resume", action="store_true", help="continue the newest interrupted run")
     s.add_argument("--resume-or-start", action="store_true",
                    help="continue the newest run of this sweep and scale if there is one, else start")
@@ -96,15 +103,24 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-def cmd_sweep(args: argparse.Namespace) -> int:
+def sweep_spec(args: argparse.Namespace) -> Any:
+    """The :class:`~tte.sweeps.SweepSpec` that ``tte sweep`` args name (axes replaced)."""
     from dataclasses import replace
 
     import tte.sweeps as sweeps
 
     spec = sweeps.load(args.name, args.scale, seeds=args.seeds, steps=args.steps)
-    if args.methods:
-        methods = [m.strip() for m in args.methods.split(",") if m.strip()]
-        spec = replace(spec, methods=methods)  # validated again in __post_init__
+    axes = {"methods": args.methods, "experts": args.experts, "beta_schedules": args.betas}
+    chosen = {axis: _csv(text) for axis, text in axes.items() if text}
+    return replace(spec, **chosen) if chosen else spec  # replace() validates again
+
+
+def cmd_sweep(args: argparse.Namespace) -> int:
+    from dataclasses import replace
+
+    import tte.sweeps as sweeps
+
+    spec = sweep_spec(args)
     if args.dry_run:  # its synthetic results must never mix with (or resume as) real ones
         spec = replace(spec, name=f"{spec.name}{DRY_RUN_SUFFIX}")
         print(f"[tte] dry run: writes to sweep {spec.name!r} (Tune dir and MLflow experiment)",

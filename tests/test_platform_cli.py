@@ -19,6 +19,8 @@ BAD = {
     "zero seeds": (["sweep", "cartpole", "--seeds", "0"], "must be a positive integer"),
     "non-integer steps": (["sweep", "cartpole", "--steps", "1e3"], "must be a positive integer"),
     "unknown method": (["sweep", "cartpole", "--methods", "ours,sac"], "unknown method 'sac'"),
+    "unknown expert": (["sweep", "half", "--experts", "half,oracle"], "unknown expert 'oracle'"),
+    "unknown beta schedule": (["sweep", "beta", "--betas", "cosine"], "unknown beta schedule"),
     "malformed definition": (["sweep", "{bad_yaml}"], "unknown expert 'oracle'"),
     "missing definition": (["sweep", "{tmp}/absent.yaml"], "does not exist"),
     "nothing to resume": (["sweep", "cartpole", "--resume"], "nothing to resume"),
@@ -108,3 +110,16 @@ def test_resume_or_start_continues_only_the_same_grid():
     assert _same_grid(three, sweeps.load("cartpole", "paper", seeds=3))
     assert not _same_grid(three, sweeps.load("cartpole", "paper", seeds=2))  # other trials
     assert not _same_grid(three, sweeps.load("cartpole", "paper", seeds=3, steps=5000))  # budget
+
+
+def test_axis_options_replace_the_grids_axes():
+    """``--experts half`` runs only the half-expert trials of the half sweep, and so on."""
+    from tte.platform.cli import build_parser, sweep_spec
+
+    args = build_parser().parse_args(["sweep", "half", "--scale", "paper", "--seeds", "1",
+                                      "--experts", " half,", "--steps", "50000"])
+    spec = sweep_spec(args)
+    assert [(p.method, p.expert) for p in spec.points()] == [("ours", "half")]
+    args = build_parser().parse_args(["sweep", "beta", "--betas", "paper,linear",
+                                      "--methods", "ours"])
+    assert [p.beta_schedule for p in sweep_spec(args).points()] == ["paper", "linear"] * 2  # smoke: 2 seeds

@@ -381,9 +381,21 @@ def run_sweep(spec: SweepSpec, resume: bool = False, trainable: type | None = No
     print(f"[tte] Tune experiment: {exp_dir}", flush=True)
 
     os.environ["RAY_AIR_NEW_OUTPUT"] = "0"  # the new output engine ignores CLIReporter
-    if num_cpus is None and services:
+    restoring = resume and tune.Tuner.can_restore(str(exp_dir))
+    service_cpus = 0
+    if services:
         n_services = len(spec.service_expert_names()) * spec.service_replicas
-        num_cpus = (os.cpu_count() or 1) + math.ceil(n_services * spec.service_num_cpus)
+        service_cpus = math.ceil(n_services * spec.service_num_cpus)
+    if restoring and max_concurrent and os.environ.get("RAY_ADDRESS"):
+        print("[tte] note: a resumed sweep on a cluster keeps its first start's trials at "
+              "once (--max-concurrent applies to a local Ray only)", flush=True)
+    elif num_cpus is None and restoring and max_concurrent:
+        # a restored Tuner keeps the first start's max_concurrent_trials; the CPUs of the
+        # local Ray (one per trial) are what bounds the new value
+        num_cpus = max_concurrent + service_cpus
+        print(f"[tte] at most {max_concurrent} trial(s) at once", flush=True)
+    elif num_cpus is None and services:
+        num_cpus = (os.cpu_count() or 1) + service_cpus
     started = init_ray(dashboard=dashboard, num_cpus=num_cpus)
     if started and max_concurrent is None and not os.environ.get("RAY_ADDRESS"):
         max_concurrent = os.cpu_count() or 1  # the extra logical CPUs are the services'
@@ -392,7 +404,7 @@ def run_sweep(spec: SweepSpec, resume: bool = False, trainable: type | None = No
         if services:
             start_services(spec)
         resources = tune.with_resources(trainable, {"cpu": 1})
-        if resume and tune.Tuner.can_restore(str(exp_dir)):
+        if restoring:
             # param_space again: trials created after the restore get their objects (the
             # expert factories) instead of Tune's placeholders
             tuner = tune.Tuner.restore(str(exp_dir), trainable=resources,

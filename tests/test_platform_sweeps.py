@@ -6,12 +6,14 @@ reports the learner's ``tte/...`` keys without any RL, so they run in seconds.
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import subprocess
 import sys
 import textwrap
 import time
+from itertools import pairwise
 from pathlib import Path
 
 import pytest
@@ -276,6 +278,47 @@ def test_interrupted_sweep_resumes_with_nothing_lost(tmp_path):
         assert restores[-1] == 1  # continued from its checkpoint, not from scratch
         (_, first_from), (_, second_from) = tracking.attempts(c.info.run_id, uri)
         assert first_from == 0 and second_from in range(500, 3000, 250)  # at a checkpoint
+
+
+@pytest.mark.slow
+def test_max_concurrent_applies_to_a_resumed_sweep(tmp_path):
+    """Started 2 at a time, resumed with ``--max-concurrent 1``: the resumed run never has
+    2 trials running (a restored Tuner keeps its first TuneConfig; the CPUs bound it)."""
+    path = _definition(tmp_path, "narrow", steps=4000, per_iter=250, methods="td3, ours, temporl",
+                       overrides="synthetic_sleep_s: 0.3", max_failures=0)
+    env = _env(tmp_path)
+    cmd = [sys.executable, "-m", "tte.platform.cli", "sweep", str(path), "--dry-run",
+           "--no-dashboard", "--resume-or-start", "--max-concurrent"]
+    exp_root = tmp_path / "runs" / "ray_results" / "narrow-dry-run"
+    proc = subprocess.Popen(cmd + ["2"], cwd=REPO, env=env, stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True)
+    try:
+        deadline = time.time() + 150
+        while time.time() < deadline and not _checkpoints(exp_root):
+            assert proc.poll() is None, proc.stdout.read()
+            time.sleep(0.5)
+        proc.send_signal(signal.SIGINT)
+        out, _ = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 1 and "2 RUNNING" in out, out[-3000:]
+    resumed_at = time.time()
+    res = subprocess.run(cmd + ["1"], cwd=REPO, env=env, capture_output=True, text=True,
+                         timeout=240)
+    out = res.stdout + res.stderr
+    assert res.returncode == 0 and "3 terminated" in out, out[-3000:]
+    spans = []  # (first, last) report time of each trial after the resume, in s
+    for result in exp_root.glob("*/*/result.json"):
+        times = [r["timestamp"] for r in map(json.loads, result.read_text().splitlines())]
+        times = [t for t in times if t >= resumed_at]
+        if times:
+            spans.append((min(times), max(times)))
+    assert len(spans) >= 2, spans
+    spans.sort()
+    # one at a time: each starts after the one before ended (1 s: integer timestamps)
+    assert all(b[0] >= a[1] - 1 for a, b in pairwise(spans)), spans
+    assert "at most 1 trial(s) at once" in out, out[-3000:]
 
 
 @pytest.mark.slow

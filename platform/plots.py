@@ -142,6 +142,22 @@ def bootstrap_ratio_ci(a: Sequence[float], b: Sequence[float], n_boot: int = 200
     return point, float(lo), float(hi)
 
 
+def ratio_lower_bound(base_hits: Sequence[float | None], base_last_steps: Sequence[float],
+                      hits: Sequence[float | None]) -> float | None:
+    """A bound the speed-up median(base)/median(hits) exceeds when the base has not reached.
+
+    A base seed that has not reached the threshold by its last evaluation (step
+    ``base_last_steps[i]``) would reach it later, so its steps-to-threshold is more than
+    that step; the median is monotone, so replacing "not reached" with the last step gives
+    a strict lower bound.  None when ``hits`` has no median (at most half reached).
+    """
+    mine = censored_median(hits)
+    if mine is None or not base_hits:
+        return None
+    bounded = [last if h is None else h for h, last in zip(base_hits, base_last_steps, strict=True)]
+    return float(np.median(bounded)) / mine
+
+
 # ------------------------------------------------------------------------ data
 
 @dataclass
@@ -430,6 +446,9 @@ def summary_rows(data: SweepData, scores: dict | None) -> list[dict[str, Any]]:
                 a = [math.inf if h is None else h for h in row["hits"]]
                 if row["label"] != base and a and b and censored_median(row["hits"]) is not None:
                     row[key] = bootstrap_ratio_ci(b, a)
+                    if math.isinf(row[key][0]):  # the base has not reached (yet): a bound
+                        last = [float(r.eval[0][-1]) for r in per_line[base] if len(r.eval[0])]
+                        row[key + "_bound"] = ratio_lower_bound(reach[base], last, row["hits"])
     return rows
 
 
@@ -442,6 +461,15 @@ def _unfinished(run: RunData) -> bool:
 def _nanmedian(values: Sequence[float]) -> float:
     finite = [v for v in values if not math.isnan(v)]
     return float(np.median(finite)) if finite else math.nan
+
+
+def _speedup_cell(speedup: tuple[float, float, float] | None, bound: float | None) -> str:
+    """``1.56× [1.22, 1.89]``; ``> 5.75×`` when the base has not reached the threshold."""
+    if not speedup:
+        return "–"
+    if math.isinf(speedup[0]) and bound is not None:
+        return f"> {bound:.2f}× (base not reached)"
+    return f"{speedup[0]:.2f}× [{_fmt(speedup[1], 2)}, {_fmt(speedup[2], 2)}]"
 
 
 def summary_markdown(data: SweepData, rows: list[dict[str, Any]], notes: list[str]) -> str:
@@ -470,8 +498,8 @@ def summary_markdown(data: SweepData, rows: list[dict[str, Any]], notes: list[st
                        f"{_fmt(max(reached), 0)}] ({len(reached)}/{r['n']})")
             if r["running"] and thr is not None:
                 hit += f"; {r['running']} unfinished"
-            speeds = [f"{sp[0]:.2f}× [{_fmt(sp[1], 2)}, {_fmt(sp[2], 2)}]" if sp else "–"
-                      for sp in (r.get("speedup"), r.get("speedup_temporl"))]
+            speeds = [_speedup_cell(r.get(key), r.get(key + "_bound"))
+                      for key in ("speedup", "speedup_temporl")]
             done = _fmt(r["steps_done"], 0) if not math.isnan(r["steps_done"]) else "–"
             wall = (f"{r['wall_s'] / 3600:.2f} ({_fmt(r['steps_per_s'], 1)})"
                     if not math.isnan(r["wall_s"]) else "–")
@@ -485,7 +513,9 @@ def summary_markdown(data: SweepData, rows: list[dict[str, Any]], notes: list[st
     lines += ["AUC (norm.): the eval curve's trapezoid area over its step span, divided by "
               "that span and by the threshold (1.0 = at the threshold on average); median "
               "over seeds. Speed-up vs TD3 (vs TempoRL): median steps-to-threshold of TD3 (TempoRL) / "
-              "of the method (unreached seeds count as ∞), percentile bootstrap over seeds. "
+              "of the method (unreached seeds count as ∞), percentile bootstrap over seeds; "
+              "\"> x× (base not reached)\": the base has not reached the threshold, x uses "
+              "its last evaluated step instead, so the speed-up is larger than x. "
               "Final eval is the last evaluation so far: compare it with the steps run. "
               "Unfinished: trials that have run fewer steps than their budget (a sweep in "
               "progress); their \"not reached\" may still change.", ""]

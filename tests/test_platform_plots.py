@@ -18,6 +18,7 @@ from tte.platform.plots import (
     censored_median,
     common_grid,
     median_min_max,
+    ratio_lower_bound,
     ratio_of_medians,
     steps_to_threshold,
 )
@@ -86,6 +87,17 @@ def test_bootstrap_ratio_ci():
     # unreached seeds as +inf in the numerator: the ratio's upper end is infinite
     _, _, hi = bootstrap_ratio_ci([1000.0, math.inf, math.inf], [500.0, 500.0], n_boot=200)
     assert hi == math.inf
+
+
+def test_ratio_lower_bound_when_the_base_has_not_reached():
+    # TD3 not reached by 230k (1 seed); Ours at 40k: the speed-up exceeds 230k / 40k
+    assert ratio_lower_bound([None], [230_000.0], [40_000.0]) == 5.75
+    # seeds: reached at 90k, not by 300k, not by 250k -> median(90k, 300k, 250k) = 250k
+    assert ratio_lower_bound([90_000.0, None, None], [300_000, 300_000, 250_000],
+                             [50_000.0]) == 5.0
+    assert ratio_lower_bound([None], [1.0], [None]) is None  # the method has no median
+    assert plots._speedup_cell((math.inf, math.inf, math.inf), 5.75) == "> 5.75× (base not reached)"
+    assert plots._speedup_cell((1.5, 1.2, 1.9), None) == "1.50× [1.20, 1.90]"
 
 
 # ------------------------------------------------------------------ figures from a store

@@ -218,6 +218,25 @@ def _checkpoints(exp_root: Path) -> list[Path]:
     return list(exp_root.glob("*/*/checkpoint_*")) if exp_root.exists() else []
 
 
+def _interrupt_at_checkpoints(cmd: list[str], env: dict[str, str], exp_root: Path,
+                                   trials: int = 1) -> tuple[int, str]:
+    """Run ``cmd``, Ctrl-C it once ``trials`` trials have a checkpoint: ``(exit code, output)``."""
+    proc = subprocess.Popen(cmd, cwd=REPO, env=env, stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True)
+    try:
+        deadline = time.time() + 150
+        while time.time() < deadline and len({c.parent for c in _checkpoints(exp_root)}) < trials:
+            assert proc.poll() is None, proc.stdout.read()
+            time.sleep(0.5)
+        assert _checkpoints(exp_root), "no checkpoint before the deadline"
+        proc.send_signal(signal.SIGINT)
+        out, _ = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    return proc.returncode, out
+
+
 @pytest.mark.slow
 def test_interrupted_sweep_resumes_with_nothing_lost(tmp_path):
     """Ctrl-C midway, then resume: both trials finish, no run lost or duplicated.
@@ -231,21 +250,9 @@ def test_interrupted_sweep_resumes_with_nothing_lost(tmp_path):
     cmd = [sys.executable, "-m", "tte.platform.cli", "sweep", str(path), "--dry-run",
            "--no-dashboard", "--resume-or-start"]
     exp_root = tmp_path / "runs" / "ray_results" / "resume-dry-run"  # never mixed with real runs
-    proc = subprocess.Popen(cmd, cwd=REPO, env=env, stdout=subprocess.PIPE,
-                            stderr=subprocess.STDOUT, text=True)
-    try:
-        deadline = time.time() + 150
-        # interrupt once BOTH trials have a checkpoint (else one restarts from scratch)
-        while time.time() < deadline and len({c.parent for c in _checkpoints(exp_root)}) < 2:
-            assert proc.poll() is None, proc.stdout.read()
-            time.sleep(0.5)
-        assert _checkpoints(exp_root), "no checkpoint before the deadline"
-        proc.send_signal(signal.SIGINT)
-        out, _ = proc.communicate(timeout=120)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-    assert proc.returncode == 1, out
+    # interrupt once BOTH trials have a checkpoint (else one restarts from scratch)
+    rc, out = _interrupt_at_checkpoints(cmd, env, exp_root, trials=2)
+    assert rc == 1, out
     assert "resume with" in out
 
     res = subprocess.run(cmd, cwd=REPO, env=env, capture_output=True,
@@ -290,19 +297,8 @@ def test_max_concurrent_applies_to_a_resumed_sweep(tmp_path):
     cmd = [sys.executable, "-m", "tte.platform.cli", "sweep", str(path), "--dry-run",
            "--no-dashboard", "--resume-or-start", "--max-concurrent"]
     exp_root = tmp_path / "runs" / "ray_results" / "narrow-dry-run"
-    proc = subprocess.Popen(cmd + ["2"], cwd=REPO, env=env, stdout=subprocess.PIPE,
-                            stderr=subprocess.STDOUT, text=True)
-    try:
-        deadline = time.time() + 150
-        while time.time() < deadline and not _checkpoints(exp_root):
-            assert proc.poll() is None, proc.stdout.read()
-            time.sleep(0.5)
-        proc.send_signal(signal.SIGINT)
-        out, _ = proc.communicate(timeout=120)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-    assert proc.returncode == 1 and "2 RUNNING" in out, out[-3000:]
+    rc, out = _interrupt_at_checkpoints(cmd + ["2"], env, exp_root)
+    assert rc == 1 and "2 RUNNING" in out, out[-3000:]
     resumed_at = time.time()
     res = subprocess.run(cmd + ["1"], cwd=REPO, env=env, capture_output=True, text=True,
                          timeout=240)
@@ -331,19 +327,8 @@ def test_trials_that_start_after_a_resume_get_their_expert(tmp_path):
     cmd = [sys.executable, "-m", "tte.platform.cli", "sweep", str(path), "--dry-run",
            "--no-dashboard", "--resume-or-start", "--max-concurrent", "1"]
     exp_root = tmp_path / "runs" / "ray_results" / "later-dry-run"
-    proc = subprocess.Popen(cmd, cwd=REPO, env=env, stdout=subprocess.PIPE,
-                            stderr=subprocess.STDOUT, text=True)
-    try:
-        deadline = time.time() + 150
-        while time.time() < deadline and not _checkpoints(exp_root):
-            assert proc.poll() is None, proc.stdout.read()
-            time.sleep(0.5)
-        proc.send_signal(signal.SIGINT)
-        out, _ = proc.communicate(timeout=120)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-    assert proc.returncode == 1 and "resume with" in out, out[-3000:]
+    rc, out = _interrupt_at_checkpoints(cmd, env, exp_root)
+    assert rc == 1 and "resume with" in out, out[-3000:]
     res = subprocess.run(cmd, cwd=REPO, env=env, capture_output=True, text=True, timeout=240)
     out = res.stdout + res.stderr
     assert "unresolved placeholder" not in out, out[-3000:]

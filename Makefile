@@ -16,7 +16,7 @@ SWEEP_ARGS = --scale $(SCALE) $(if $(SEEDS),--seeds $(SEEDS)) $(if $(STEPS),--st
              $(if $(METHODS),--methods $(METHODS)) \
              $(if $(EXPERTS),--experts $(EXPERTS)) $(if $(BETAS),--betas $(BETAS)) $(if $(RESUME),--resume)
 
-.PHONY: help install test lint sweep repro repro-cartpole repro-lunarlander plot skipmap mlflow-ui expert band-configs experts-table \
+.PHONY: help install test lint sweep repro repro-cartpole repro-lunarlander repro-wind plot skipmap mlflow-ui expert band-configs experts-table \
         bench bench-expert bench-learner bench-services clean
 
 help:  ## list the targets
@@ -43,16 +43,20 @@ lint: $(STAMP)  ## ruff
 sweep: $(STAMP)  ## run a sweep: make sweep EXP=cartpole [SCALE=smoke|paper] [SEEDS=] [STEPS=] [METHODS=a,b] [EXPERTS=] [BETAS=] [RESUME=1]
 	$(PY) -m tte.platform.cli sweep $(EXP) $(SWEEP_ARGS)
 
-repro: repro-cartpole repro-lunarlander  ## the reproduction runs of docs/results.md (days on 2 cores); re-run to continue
+repro: repro-cartpole repro-lunarlander repro-wind  ## the reproduction runs of docs/results.md (days on 2 cores); re-run to continue
 
 repro-cartpole: $(STAMP)  ## claims 1-2: CartPole, 3 seeds x 1e5 steps (continues where it stopped)
 	$(PY) -m tte.platform.cli sweep cartpole --scale paper --seeds 3 --resume-or-start
 	$(PY) -m tte.platform.cli plot cartpole
 
-repro-lunarlander: $(STAMP)  ## claims 3-4: LunarLander, 3 seeds x 3e5 steps (continues where it stopped)
+repro-lunarlander: $(STAMP)  ## claim 3: LunarLander, 3 seeds x 3e5 steps (continues where it stopped)
 	$(PY) -m tte.platform.cli sweep lunarlander --scale paper --seeds 3 --steps 300000 \
 	    --methods ours,td3,temporl,dagger --resume-or-start
 	$(PY) -m tte.platform.cli plot lunarlander
+
+repro-wind: $(STAMP)  ## claim 4: LunarLander with wind, 3 seeds x 3e5 steps (continues where it stopped)
+	$(PY) -m tte.platform.cli sweep wind --scale paper --seeds 3 --steps 300000 --resume-or-start
+	$(PY) -m tte.platform.cli plot wind
 
 plot: $(STAMP)  ## figures + markdown table from the tracked runs: make plot EXP=cartpole
 	$(PY) -m tte.platform.cli plot $(EXP)

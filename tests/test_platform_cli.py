@@ -79,7 +79,7 @@ def test_list_shows_every_sweep_and_grid(capsys):
 
     assert main(["list"]) == 0
     out = capsys.readouterr().out
-    for name in ("cartpole", "lunarlander", "beta", "half"):
+    for name in ("cartpole", "lunarlander", "beta", "half", "wind"):
         assert f"{name}: " in out
     assert "cartpole [paper]: methods=ours,td3,temporl,ours_o experts=mpc,mpc_mismatched" in out
     assert "-> 60 trials" in out and "-> 12 trials" in out
@@ -95,7 +95,8 @@ def test_parser_accepts_the_makefile_arguments():
     assert build_parser().parse_args(["mlflow-ui"]).port == 5000
 
 
-@pytest.mark.parametrize("target", ["sweep", "plot", "mlflow-ui", "repro-cartpole", "repro-lunarlander"])
+@pytest.mark.parametrize("target", ["sweep", "plot", "mlflow-ui", "repro-cartpole",
+                                    "repro-lunarlander", "repro-wind"])
 def test_makefile_targets_call_this_cli(target):
     text = (REPO / "Makefile").read_text()
     block = text.split(f"\n{target}:", 1)[1].split("\n\n", 1)[0]

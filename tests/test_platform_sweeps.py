@@ -33,6 +33,7 @@ REPO = Path(__file__).resolve().parents[1]
     ("lunarlander", "paper", 5 * 2 * 10),         # 5 methods × 2 envs, expert ppo
     ("beta", "paper", 5 * 10),
     ("half", "paper", 2 * 10),
+    ("wind", "paper", 4 * 10),                    # ours, td3, temporl, dagger on the wind env
 ])
 def test_builtin_sweeps_grid_sizes(name, scale, n_trials):
     spec = sweeps.load(name, scale)
@@ -51,6 +52,11 @@ def test_builtin_sweeps_match_the_paper():
     assert set(beta.beta_schedules) == set(BETA_SCHEDULES)
     assert {p.beta_schedule for p in beta.points()} == set(BETA_SCHEDULES)
     assert set(sweeps.load("half", "paper").experts) == {"ppo", "half"}
+    # the wind sweep is the windy part of the lunarlander grid, trial for trial
+    wind = sweeps.load("wind", "paper")
+    windy = {p.name for p in ll.points()
+             if p.env == "lunarlander-wind" and p.method in wind.methods}
+    assert {p.name for p in wind.points()} == windy and wind.threshold == ll.threshold
     smoke = sweeps.load("cartpole", "smoke")
     assert len(smoke.seed_list) == 2 and smoke.steps < 10_000
     assert smoke.eval_interval < smoke.steps

@@ -1,0 +1,30 @@
+# Fig. 3 (right), claim 4: continuous LunarLander with wind 15 / turbulence 1.5 and the PPO
+# expert trained without wind (so the expert is suboptimal here). These are the windy
+# trials of the lunarlander grid as a sweep of their own, so they can run (and resume)
+# beside the no-wind ones.
+name: wind
+description: >
+  LunarLander with wind: Ours, TD3, TempoRL, DAgger with the PPO expert trained without
+  wind, on lunarlander-wind (paper Fig. 3 right).
+grid:
+  method: [ours, td3, temporl, dagger]
+  expert: [ppo]
+  env: [lunarlander-wind]
+seeds: 10
+threshold: 200
+scales:
+  paper:
+    steps: 1000000
+    eval_interval: 10000
+    checkpoint_every: 10                # every 10k steps: a stopped sitting loses < 10k
+  smoke:                               # plumbing check: minutes on 2 cores
+    steps: 1000
+    seeds: 2
+    eval_interval: 250
+    eval_episodes: 2
+    steps_per_iteration: 250
+    checkpoint_every: 2
+    overrides: {learning_starts: 250}
+plot:
+  panels: [env]
+  lines: [method]

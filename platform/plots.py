@@ -332,6 +332,22 @@ def _expert_lines(ax: Any, runs: Sequence[RunData], scores: dict | None, notes: 
             notes.append(f"no score for expert {expert!r} on {env!r} in results/experts.json")
 
 
+def steps_label(steps: float) -> str:
+    """A step count as a short tick label: 0, 500, 25k, 1.5M (tick labels that do not collide)."""
+    if abs(steps) >= 1e6:
+        return f"{steps / 1e6:g}M"
+    if abs(steps) >= 1e3:
+        return f"{steps / 1e3:g}k"
+    return f"{steps:g}"
+
+
+def _steps_axis(ax: Any) -> None:
+    from matplotlib.ticker import FuncFormatter
+
+    ax.set_xlabel("real env steps")
+    ax.xaxis.set_major_formatter(FuncFormatter(lambda x, _pos: steps_label(x)))
+
+
 def _colors(labels: Sequence[str]) -> dict[str, Any]:
     import matplotlib
 
@@ -353,7 +369,7 @@ def plot_eval(data: SweepData, out: Path, scores: dict | None, notes: list[str])
             _draw_band(ax, [r.eval for r in rs], label, colors[label])
         _expert_lines(ax, runs, scores, notes)
         ax.set_title(" / ".join(v for v in pkey if v != "none"))
-        ax.set_xlabel("real env steps")
+        _steps_axis(ax)
         ax.set_ylabel("evaluation return")
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7, loc="best")
@@ -384,7 +400,7 @@ def plot_train_eval(data: SweepData, out: Path, scores: dict | None, notes: list
                 _draw_band(ax, [getattr(r, attr) for r in rs], label, colors[label])
             _expert_lines(ax, runs, scores, notes if attr == "eval" else [])
             ax.set_title(f"{env}: {title}", fontsize=9)
-            ax.set_xlabel("real env steps")
+            _steps_axis(ax)
             ax.set_ylabel("return")
             ax.grid(alpha=0.3)
             ax.legend(fontsize=7, loc="best")

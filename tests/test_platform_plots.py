@@ -20,10 +20,17 @@ from tte.platform.plots import (
     median_min_max,
     ratio_lower_bound,
     ratio_of_medians,
+    steps_label,
     steps_to_threshold,
 )
 
 # ------------------------------------------------------------------ maths
+
+def test_steps_label_is_short():
+    """Step ticks read 25k, not 25000 (five-digit ticks ran into each other at 2e5 steps)."""
+    assert [steps_label(x) for x in (0, 500, 25_000, 125_000, 1_000_000, 1_500_000, -50_000)] == \
+        ["0", "500", "25k", "125k", "1M", "1.5M", "-50k"]
+
 
 
 def test_common_grid_and_align_interpolate_without_extrapolating():

@@ -225,7 +225,7 @@ def _checkpoints(exp_root: Path) -> list[Path]:
 
 
 def _interrupt_at_checkpoints(cmd: list[str], env: dict[str, str], exp_root: Path,
-                                   trials: int = 1) -> tuple[int, str]:
+                              trials: int = 1) -> tuple[int, str]:
     """Run ``cmd``, Ctrl-C it once ``trials`` trials have a checkpoint: ``(exit code, output)``."""
     proc = subprocess.Popen(cmd, cwd=REPO, env=env, stdout=subprocess.PIPE,
                             stderr=subprocess.STDOUT, text=True)

@@ -16,7 +16,7 @@ SWEEP_ARGS = --scale $(SCALE) $(if $(SEEDS),--seeds $(SEEDS)) $(if $(STEPS),--st
              $(if $(METHODS),--methods $(METHODS)) \
              $(if $(EXPERTS),--experts $(EXPERTS)) $(if $(BETAS),--betas $(BETAS)) $(if $(RESUME),--resume)
 
-.PHONY: help install test lint sweep repro repro-cartpole repro-lunarlander repro-wind plot skipmap mlflow-ui expert band-configs experts-table \
+.PHONY: help install test lint sweep repro repro-cartpole repro-lunarlander repro-wind repro-beta plot skipmap mlflow-ui expert band-configs experts-table \
         bench bench-expert bench-learner bench-services clean
 
 help:  ## list the targets
@@ -43,7 +43,7 @@ lint: $(STAMP)  ## ruff
 sweep: $(STAMP)  ## run a sweep: make sweep EXP=cartpole [SCALE=smoke|paper] [SEEDS=] [STEPS=] [METHODS=a,b] [EXPERTS=] [BETAS=] [RESUME=1]
 	$(PY) -m tte.platform.cli sweep $(EXP) $(SWEEP_ARGS)
 
-repro: repro-cartpole repro-lunarlander repro-wind  ## the reproduction runs of docs/results.md (days on 2 cores); re-run to continue
+repro: repro-cartpole repro-lunarlander repro-wind repro-beta  ## the reproduction runs of docs/results.md (days on 2 cores); re-run to continue
 
 repro-cartpole: $(STAMP)  ## claims 1-2: CartPole, 3 seeds x 1e5 steps (continues where it stopped)
 	$(PY) -m tte.platform.cli sweep cartpole --scale paper --seeds 3 --resume-or-start
@@ -57,6 +57,11 @@ repro-lunarlander: $(STAMP)  ## claim 3: LunarLander, 3 seeds x 3e5 steps (conti
 repro-wind: $(STAMP)  ## claim 4: LunarLander with wind, 3 seeds x 3e5 steps (continues where it stopped)
 	$(PY) -m tte.platform.cli sweep wind --scale paper --seeds 3 --steps 300000 --resume-or-start
 	$(PY) -m tte.platform.cli plot wind
+
+repro-beta: $(STAMP)  ## claim 5: beta schedules on CartPole, 3 seeds x 1e5 steps (the paper schedule is Ours in repro-cartpole)
+	$(PY) -m tte.platform.cli sweep beta --scale paper --seeds 3 --betas linear,exponential,sinusoidal \
+	    --resume-or-start
+	$(PY) -m tte.platform.cli plot beta --include cartpole
 
 plot: $(STAMP)  ## figures + markdown table from the tracked runs: make plot EXP=cartpole
 	$(PY) -m tte.platform.cli plot $(EXP)

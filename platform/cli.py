@@ -76,6 +76,10 @@ def build_parser() -> argparse.ArgumentParser:
     pl.add_argument("--threshold", type=float, help="return threshold instead of the sweep's")
     pl.add_argument("--finished-only", action="store_true",
                     help="leave out trials that have not run their full budget yet")
+    pl.add_argument("--include", action="append", default=[], metavar="SWEEP",
+                    help="also draw another sweep's trials of the same method, expert, env and "
+                         "budget (e.g. `tte plot beta --include cartpole` adds the paper "
+                         "schedule, which is Ours there); repeatable")
 
     ui = sub.add_parser("mlflow-ui", help="serve the MLflow UI on the tracking store")
     ui.add_argument("--host", default="127.0.0.1")
@@ -162,7 +166,8 @@ def cmd_plot(args: argparse.Namespace) -> int:
     from tte.platform.plots import plot_sweep
 
     written = plot_sweep(args.name, scale=args.scale, run_id=args.run_id, out_dir=args.out,
-                         threshold=args.threshold, finished_only=args.finished_only)
+                         threshold=args.threshold, finished_only=args.finished_only,
+                         include=args.include)
     for path in written:
         print(path)
     return 0

@@ -22,7 +22,7 @@ from __future__ import annotations
 import json
 import math
 from collections.abc import Iterable, Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -226,6 +226,42 @@ def load_sweep(name: str, scale: str | None = None, run_id: str | None = None,
         panels=plot.get("panels", ["env", "expert"]),
         lines=plot.get("lines", ["method", "beta_schedule"]), labels=plot.get("labels", {}),
         method_labels=plot.get("method_labels", {}), threshold=plot.get("threshold"))
+
+
+def ran_beta_schedule(run: RunData) -> str:
+    """The β schedule a trial ran: its own, or for ``default`` its method's (``none`` if none)."""
+    schedule = run.get("beta_schedule")
+    if schedule not in ("default", "none"):
+        return schedule
+    from tte.algorithms.config import METHODS  # lazy: pulls in the learner's imports
+
+    return METHODS.get(run.get("method"), {}).get("beta_schedule", "none")
+
+
+def include_trials(data: SweepData, other: SweepData) -> int:
+    """Add to ``data`` the trials of ``other`` that ran one of ``data``'s (method, expert, env)
+    with the same step budget; returns how many.
+
+    E.g. the paper schedule is Ours in the ``cartpole`` sweep, so ``tte plot beta --include
+    cartpole`` draws it beside the other schedules without running it twice. Where ``data``
+    names its schedules, an added ``default`` one is written out (``paper`` for Ours); a
+    trial ``data`` already has (same β schedule and seed) is not added twice.
+    """
+    cells = {(_key(r, ("method", "expert", "env")), r.get("steps")) for r in data.runs}
+    have = {_key(r, ("method", "expert", "env", "seed")) + (ran_beta_schedule(r),)
+            for r in data.runs}
+    named = any(r.get("beta_schedule") not in ("default", "none") for r in data.runs)
+    added = 0
+    for r in other.runs:
+        beta = ran_beta_schedule(r)
+        if ((_key(r, ("method", "expert", "env")), r.get("steps")) not in cells
+                or _key(r, ("method", "expert", "env", "seed")) + (beta,) in have):
+            continue
+        if named:
+            r = replace(r, params={**r.params, "beta_schedule": beta})
+        data.runs.append(r)
+        added += 1
+    return added
 
 
 def expert_scores(path: Path | None = None) -> dict[tuple[str, str], float] | None:
@@ -569,14 +605,16 @@ def write_curves_csv(data: SweepData, path: Path) -> Path:
 def plot_sweep(name: str, scale: str | None = None, run_id: str | None = None,
                out_dir: str | Path | None = None, tracking_uri: str | None = None,
                experts_json: Path | None = None, threshold: float | None = None,
-               finished_only: bool = False) -> list[Path]:
+               finished_only: bool = False, include: Sequence[str] = ()) -> list[Path]:
     """Write ``eval_return.png``, ``train_eval.png``, ``summary.md`` and ``curves.csv``
     (every trial's curves, for one's own analysis); returns the paths.
 
     ``threshold`` replaces the sweep's return threshold (steps to threshold, speed-ups, AUC
     normalisation), e.g. a lower bar while no method reaches the paper's yet.
     ``finished_only`` leaves out trials that have not run their full budget (a sweep in
-    progress), so that medians compare finished trials only.
+    progress), so that medians compare finished trials only. ``include`` names other sweeps
+    whose matching trials join this one's (:func:`include_trials`), from their newest run at
+    this run's scale.
     """
     import matplotlib
 
@@ -584,13 +622,18 @@ def plot_sweep(name: str, scale: str | None = None, run_id: str | None = None,
     data = load_sweep(name, scale=scale, run_id=run_id, tracking_uri=tracking_uri)
     if threshold is not None:
         data.threshold = threshold
+    notes: list[str] = []
+    for other_name in include:
+        other = load_sweep(other_name, scale=data.scale, tracking_uri=tracking_uri)
+        added = include_trials(data, other)
+        notes.append(f"{added} trial(s) from sweep {other_name!r} (run {other.parent_name}) "
+                     "included")
     if finished_only:
         data.runs = [r for r in data.runs if not math.isnan(r.steps_done) and not _unfinished(r)]
     if not data.runs:
         raise PlotError(f"parent run {data.parent_name!r} of sweep {name!r} has no trial runs")
     out = Path(out_dir) if out_dir else RESULTS_DIR / name
     out.mkdir(parents=True, exist_ok=True)
-    notes: list[str] = []
     scores = expert_scores(experts_json)
     if scores is None:
         notes.append("results/experts.json not found (run `make experts-table`): no expert "

@@ -1,6 +1,8 @@
 # β schedules of the DAgger-style regularisation (paper §4: the parameter-free schedule
 # beat linear, decaying and sinusoidal ones).  constant uses value 0.5 (value 1 is Ours_O,
-# already in the cartpole sweep).
+# already in the cartpole sweep).  The paper schedule is also the cartpole sweep's Ours/mpc,
+# trial for trial, so `make repro-beta` runs only linear, exponential and sinusoidal and its
+# plot borrows paper from there (`tte plot beta --include cartpole`).
 name: beta
 description: >
   Ours on CartPole with the MPC expert under five beta schedules: paper (1(t < T/20) plus

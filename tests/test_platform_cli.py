@@ -96,7 +96,7 @@ def test_parser_accepts_the_makefile_arguments():
 
 
 @pytest.mark.parametrize("target", ["sweep", "plot", "mlflow-ui", "repro-cartpole",
-                                    "repro-lunarlander", "repro-wind"])
+                                    "repro-lunarlander", "repro-wind", "repro-beta"])
 def test_makefile_targets_call_this_cli(target):
     text = (REPO / "Makefile").read_text()
     block = text.split(f"\n{target}:", 1)[1].split("\n\n", 1)[0]

@@ -110,13 +110,13 @@ def test_ratio_lower_bound_when_the_base_has_not_reached():
 # ------------------------------------------------------------------ figures from a store
 
 
-def _log_sweep(uri: str) -> None:
+def _log_sweep(uri: str, name: str = "tiny", first_seed: int = 0) -> None:
     from mlflow.entities import Metric, Param
 
     from tte.platform import tracking
 
     c = tracking.client(uri)
-    exp = c.create_experiment("tiny")
+    exp = c.create_experiment(name)
     parent = c.create_run(exp, run_name="smoke-1", tags={
         "tte.role": "parent", "tte.experiment_dir": "/x",
         "tte.plot": json.dumps({"panels": ["env", "expert"], "lines": ["method"],
@@ -129,7 +129,7 @@ def _log_sweep(uri: str) -> None:
         ("td3", "none"): [[0, 100, 500], [10, 50, 200], [20, 60, 300]],
     }
     for (method, expert), seeds in curves.items():
-        for seed, values in enumerate(seeds):
+        for seed, values in enumerate(seeds, start=first_seed):
             run = c.create_run(exp, run_name=f"{method}-{expert}-s{seed}",
                                tags={"mlflow.parentRunId": parent.info.run_id})
             params = {"method": method, "expert": expert, "env": "cartpole", "seed": str(seed),
@@ -209,3 +209,42 @@ def test_plot_without_experts_json_notes_it(tmp_path):
     assert "experts.json not found" in (tmp_path / "o" / "summary.md").read_text()
     with pytest.raises(plots.PlotError, match="no tracked runs of sweep 'other'"):
         plots.plot_sweep("other", tracking_uri=uri)
+
+
+def _run(method: str, beta: str, seed: int, steps: str = "3000", expert: str = "mpc"):
+    params = {"method": method, "expert": expert, "env": "cartpole", "seed": str(seed),
+              "beta_schedule": beta, "steps": steps}
+    return plots.RunData(params, ([1000.0], [float(seed)]), ([1000.0], [0.0]))
+
+
+def test_include_trials_adds_the_matching_cell_with_its_schedule_written_out():
+    beta = plots.SweepData("beta", "p", "run-b", "paper",
+                           [_run("ours", "linear", 0), _run("ours", "paper", 1)])
+    other = plots.SweepData("cartpole", "q", "run-c", "paper", [
+        _run("ours", "default", 0),            # Ours runs the paper schedule: added
+        _run("ours", "default", 1),            # paper seed 1 is already there: not twice
+        _run("ours", "default", 2, steps="500"),  # another budget: not comparable
+        _run("ours", "default", 3, expert="mpc_mismatched"),  # another cell
+        _run("td3", "default", 0, expert="none"),  # another method
+        _run("ours_o", "default", 0),          # another method (constant β)
+    ])
+    assert plots.include_trials(beta, other) == 1
+    added = beta.runs[-1]
+    assert (added.get("beta_schedule"), added.get("seed")) == ("paper", "0")
+    assert other.runs[0].get("beta_schedule") == "default"  # the other sweep is not changed
+    assert plots.ran_beta_schedule(_run("ours_o", "default", 0)) == "constant"
+    assert plots.ran_beta_schedule(_run("td3", "default", 0)) == "none"
+
+
+def test_plot_includes_another_sweeps_trials(tmp_path):
+    uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
+    _log_sweep(uri, "tiny")
+    _log_sweep(uri, "other", first_seed=3)  # the same cells, seeds 3-5
+    _log_sweep(uri, "again")  # the same cells and seeds: nothing new
+    plots.plot_sweep("tiny", out_dir=tmp_path / "i", tracking_uri=uri, include=["other", "again"])
+    md = (tmp_path / "i" / "summary.md").read_text()
+    assert "9 trial(s) from sweep 'other' (run smoke-1) included" in md
+    assert "0 trial(s) from sweep 'again' (run smoke-1) included" in md
+    assert "| Ours (mpc) | 6 |" in md
+    with pytest.raises(plots.PlotError, match="no tracked runs of sweep 'missing'"):
+        plots.plot_sweep("tiny", tracking_uri=uri, include=["missing"])

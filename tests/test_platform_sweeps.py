@@ -57,6 +57,12 @@ def test_builtin_sweeps_match_the_paper():
     windy = {p.name for p in ll.points()
              if p.env == "lunarlander-wind" and p.method in wind.methods}
     assert {p.name for p in wind.points()} == windy and wind.threshold == ll.threshold
+    # the beta sweep's paper schedule is the cartpole sweep's Ours with the MPC expert, trial
+    # for trial but the name (so `tte plot beta --include cartpole` may stand in for it)
+    def run_as(p):
+        return {k: v for k, v in vars(p).items() if k not in ("sweep", "beta_schedule")}
+    ours = [run_as(p) for p in cp.points() if (p.method, p.expert) == ("ours", "mpc")]
+    assert [run_as(p) for p in beta.points() if p.beta_schedule == "paper"] == ours
     smoke = sweeps.load("cartpole", "smoke")
     assert len(smoke.seed_list) == 2 and smoke.steps < 10_000
     assert smoke.eval_interval < smoke.steps

@@ -447,6 +447,46 @@ def plot_train_eval(data: SweepData, out: Path, scores: dict | None, notes: list
     return path
 
 
+def plot_beta_schedules(data: SweepData, out: Path, notes: list[str]) -> Path | None:
+    """β_t over a trial's budget for each schedule the sweep compares (None if it compares
+    none), in the colours of ``eval_return.png``'s lines when those are the schedules."""
+    import matplotlib.pyplot as plt
+
+    from tte.algorithms.schedules import make_beta_schedule
+
+    schedules = sorted({ran_beta_schedule(r) for r in data.runs} - {"none"})
+    if "beta_schedule" not in data.lines or len(schedules) < 2:
+        return None
+    try:
+        import tte.sweeps as sweeps
+
+        kwargs = sweeps.load(data.name, data.scale).beta_kwargs
+    except Exception:  # a sweep defined elsewhere: the schedules' defaults
+        kwargs = {}
+        notes.append(f"sweep {data.name!r} not found: beta_schedules.png uses each schedule's "
+                     "default parameters")
+    total = int(max(float(r.get("steps")) for r in data.runs))
+    t = np.linspace(0, total, 1001)
+    labels = list(lines_of(data.runs, data.lines, data.labels, data.method_labels))
+    colors = _colors(labels) if data.lines == ["beta_schedule"] else _colors(schedules)
+    fig, ax = plt.subplots(figsize=(5.2, 3.0))
+    for name in schedules:
+        beta = make_beta_schedule(name, total, **kwargs.get(name, {}))
+        ax.plot(t, [beta(int(x)) for x in t], label=name, color=colors.get(name), lw=1.4)
+    ax.set_title(f"β schedules over T = {steps_label(total)} real steps "
+                 "(α_t ~ Bern(β_t); α_t = 0 forces j = 1)", fontsize=8)
+    _steps_axis(ax)
+    ax.set_ylabel("β_t")
+    ax.set_ylim(-0.03, 1.05)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7, loc="upper right")
+    fig.tight_layout()
+    path = out / "beta_schedules.png"
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
 # ------------------------------------------------------------------------ table
 
 def _fmt(x: float | None, digits: int = 1) -> str:
@@ -607,7 +647,8 @@ def plot_sweep(name: str, scale: str | None = None, run_id: str | None = None,
                experts_json: Path | None = None, threshold: float | None = None,
                finished_only: bool = False, include: Sequence[str] = ()) -> list[Path]:
     """Write ``eval_return.png``, ``train_eval.png``, ``summary.md`` and ``curves.csv``
-    (every trial's curves, for one's own analysis); returns the paths.
+    (every trial's curves, for one's own analysis), and ``beta_schedules.png`` for a sweep
+    that compares β schedules; returns the paths.
 
     ``threshold`` replaces the sweep's return threshold (steps to threshold, speed-ups, AUC
     normalisation), e.g. a lower bar while no method reaches the paper's yet.
@@ -639,6 +680,8 @@ def plot_sweep(name: str, scale: str | None = None, run_id: str | None = None,
         notes.append("results/experts.json not found (run `make experts-table`): no expert "
                      "score lines")
     paths = [plot_eval(data, out, scores, notes), plot_train_eval(data, out, scores, notes)]
+    if (schedules := plot_beta_schedules(data, out, notes)) is not None:
+        paths.append(schedules)
     rows = summary_rows(data, scores)
     md = out / "summary.md"
     md.write_text(summary_markdown(data, rows, notes))

@@ -248,3 +248,22 @@ def test_plot_includes_another_sweeps_trials(tmp_path):
     assert "| Ours (mpc) | 6 |" in md
     with pytest.raises(plots.PlotError, match="no tracked runs of sweep 'missing'"):
         plots.plot_sweep("tiny", tracking_uri=uri, include=["missing"])
+
+
+def test_beta_schedules_figure_only_for_a_sweep_that_compares_them(tmp_path):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    runs = [_run("ours", "linear", 0), _run("ours", "default", 0), _run("td3", "default", 0)]
+    data = plots.SweepData("beta", "p", "run-b", "smoke", runs, lines=["beta_schedule"])
+    notes: list[str] = []
+    path = plots.plot_beta_schedules(data, tmp_path, notes)
+    assert path == tmp_path / "beta_schedules.png" and path.read_bytes()[:4] == b"\x89PNG"
+    assert notes == []  # the beta sweep's own parameters were found
+    data.name = "not-a-sweep"
+    assert plots.plot_beta_schedules(data, tmp_path, notes) is not None
+    assert "not found" in notes[0]
+    one = plots.SweepData("x", "p", "r", "smoke", runs[:1], lines=["beta_schedule"])
+    assert plots.plot_beta_schedules(one, tmp_path, notes) is None  # one schedule: nothing
+    by_method = plots.SweepData("x", "p", "r", "smoke", runs, lines=["method"])
+    assert plots.plot_beta_schedules(by_method, tmp_path, notes) is None

@@ -340,6 +340,27 @@ def _save_spec(spec: SweepSpec, exp_dir: Path) -> None:
     (exp_dir / SPEC_JSON).write_text(json.dumps(summary, indent=1))
 
 
+def set_saved_max_concurrent(exp_dir: Path, n: int) -> bool:
+    """Make a restored run start up to ``n`` trials at once; False if it saved no state.
+
+    A restored Tuner keeps the trials-at-once limit of its first start: Tune's trial
+    generator saves it in ``basic-variant-state-*.json`` (a pickle) and restores it from the
+    newest one, so this rewrites that value there.
+    """
+    from ray import cloudpickle
+    from ray.tune.search.basic_variant import BasicVariantGenerator
+
+    files = sorted(exp_dir.glob(BasicVariantGenerator.CKPT_FILE_TMPL.format("*")))
+    if not files:
+        return False
+    state = cloudpickle.loads(files[-1].read_bytes())
+    state["max_concurrent"] = n
+    tmp = files[-1].with_name(f"tmp-{files[-1].name}")
+    tmp.write_bytes(cloudpickle.dumps(state))
+    tmp.replace(files[-1])
+    return True
+
+
 def load_saved_spec(exp_dir: Path) -> SweepSpec:
     return pickle.loads((exp_dir / SPEC_FILE).read_bytes())
 
@@ -386,14 +407,11 @@ def run_sweep(spec: SweepSpec, resume: bool = False, trainable: type | None = No
     if services:
         n_services = len(spec.service_expert_names()) * spec.service_replicas
         service_cpus = math.ceil(n_services * spec.service_num_cpus)
-    if restoring and max_concurrent and os.environ.get("RAY_ADDRESS"):
-        print("[tte] note: a resumed sweep on a cluster keeps its first start's trials at "
-              "once (--max-concurrent applies to a local Ray only)", flush=True)
-    elif num_cpus is None and restoring and max_concurrent:
-        # a restored Tuner keeps the first start's max_concurrent_trials; the CPUs of the
-        # local Ray (one per trial) are what bounds the new value
-        num_cpus = max_concurrent + service_cpus
+    if restoring and max_concurrent:
+        set_saved_max_concurrent(exp_dir, max_concurrent)
         print(f"[tte] at most {max_concurrent} trial(s) at once", flush=True)
+    if num_cpus is None and restoring and max_concurrent and not os.environ.get("RAY_ADDRESS"):
+        num_cpus = max_concurrent + service_cpus  # one CPU per trial on a local Ray
     elif num_cpus is None and services:
         num_cpus = (os.cpu_count() or 1) + service_cpus
     started = init_ray(dashboard=dashboard, num_cpus=num_cpus)

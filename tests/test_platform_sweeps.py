@@ -302,7 +302,7 @@ def test_interrupted_sweep_resumes_with_nothing_lost(tmp_path):
 @pytest.mark.slow
 def test_max_concurrent_applies_to_a_resumed_sweep(tmp_path):
     """Started 2 at a time, resumed with ``--max-concurrent 1``: the resumed run never has
-    2 trials running (a restored Tuner keeps its first TuneConfig; the CPUs bound it)."""
+    2 trials running."""
     path = _definition(tmp_path, "narrow", steps=4000, per_iter=250, methods="td3, ours, temporl",
                        overrides="synthetic_sleep_s: 0.3", max_failures=0)
     env = _env(tmp_path)
@@ -327,6 +327,35 @@ def test_max_concurrent_applies_to_a_resumed_sweep(tmp_path):
     # one at a time: each starts after the one before ended (1 s: integer timestamps)
     assert all(b[0] >= a[1] - 1 for a, b in pairwise(spans)), spans
     assert "at most 1 trial(s) at once" in out, out[-3000:]
+
+
+@pytest.mark.slow
+def test_a_resumed_sweep_may_run_more_trials_at_once(tmp_path):
+    """Started 1 at a time, resumed with ``--max-concurrent 2``: 2 trials run at once (a
+    restored Tuner would keep its first start's limit: `set_saved_max_concurrent`)."""
+    path = _definition(tmp_path, "wider", steps=3000, per_iter=250, methods="td3, ours, temporl",
+                       overrides="synthetic_sleep_s: 0.3", max_failures=0)
+    env = _env(tmp_path)
+    cmd = [sys.executable, "-m", "tte.platform.cli", "sweep", str(path), "--dry-run",
+           "--no-dashboard", "--resume-or-start", "--max-concurrent"]
+    exp_root = tmp_path / "runs" / "ray_results" / "wider-dry-run"
+    rc, out = _interrupt_at_checkpoints(cmd + ["1"], env, exp_root)
+    assert rc == 1 and "2 RUNNING" not in out, out[-3000:]
+    resumed_at = time.time()
+    res = subprocess.run(cmd + ["2"], cwd=REPO, env=env, capture_output=True, text=True,
+                         timeout=240)
+    out = res.stdout + res.stderr
+    assert res.returncode == 0 and "3 terminated" in out, out[-3000:]
+    assert "at most 2 trial(s) at once" in out, out[-3000:]
+    spans = []  # (first, last) report time of each trial after the resume, in s
+    for result in exp_root.glob("*/*/result.json"):
+        times = [r["timestamp"] for r in map(json.loads, result.read_text().splitlines())]
+        times = [t for t in times if t >= resumed_at]
+        if times:
+            spans.append((min(times), max(times)))
+    spans.sort()
+    # two at a time: some trial starts before the one before it has ended
+    assert len(spans) == 3 and any(b[0] < a[1] for a, b in pairwise(spans)), spans
 
 
 @pytest.mark.slow

@@ -8,7 +8,9 @@ evaluation runs it, on episodes seeded ``seed, seed + 1, ...``: mean, median, mi
 return, how many episodes ran to the time limit (truncated, not terminated) and why the
 others ended (the env's ``info["termination"]`` where it has one).  With
 ``--with-experts`` each trial's expert also runs alone on the same episodes (the fair
-comparison for "beats the expert").  Writes ``results/<sweep>/evaluation.json``.
+comparison for "beats the expert"), and each agent gets a paired comparison with it
+(``vs_expert``: episodes won, mean difference, bootstrap CI).  Writes
+``results/<sweep>/evaluation.json``.
 """
 
 from __future__ import annotations
@@ -21,7 +23,7 @@ from typing import Any
 import numpy as np
 
 from tte.platform.checkpoints import find_checkpoints, load_module, trial_dirs, trial_params
-from tte.platform.plots import RESULTS_DIR, PlotError
+from tte.platform.plots import RESULTS_DIR, PlotError, paired_difference_ci
 
 
 def evaluate_module(module: Any, env_name: str, episodes: int, seed: int) -> dict[str, Any]:
@@ -59,6 +61,22 @@ def _print(title: str, res: dict[str, Any]) -> None:
           f"[{res['min']:.1f}, {res['max']:.1f}]{tail}", flush=True)
 
 
+def versus(agent: Sequence[float], expert: Sequence[float]) -> dict[str, Any]:
+    """The agent against its expert on the same episodes: on how many it did better, and
+    the mean paired difference with a 95% bootstrap CI over episodes (10,000 resamples)."""
+    mean, lo, hi = paired_difference_ci(agent, expert, n_boot=10_000, seed=0)
+    better = int((np.asarray(agent) > np.asarray(expert)).sum())
+    return {"better": better, "episodes": len(agent), "mean_difference": mean, "ci95": [lo, hi],
+            "bootstrap": "paired percentile, 10000 resamples of the episodes, seed 0"}
+
+
+def _print_versus(agent: str, expert: str, v: dict[str, Any]) -> None:
+    lo, hi = v["ci95"]
+    print(f"[evaluate] {agent} vs {expert}: better on {v['better']}/{v['episodes']}, "
+          f"mean difference {v['mean_difference']:+.1f}, 95% CI [{lo:+.1f}, {hi:+.1f}] "
+          "(paired bootstrap over episodes)", flush=True)
+
+
 def evaluate(targets: Sequence[str], episodes: int = 20, seed: int = 10_000, scale: str | None = None,
              env: str | None = None, out_dir: str | None = None,
              with_experts: bool = False) -> Path:
@@ -67,6 +85,7 @@ def evaluate(targets: Sequence[str], episodes: int = 20, seed: int = 10_000, sca
     dirs, name = trial_dirs(targets, scale)
     out: dict[str, Any] = {}
     experts: list[tuple[str, str]] = []
+    expert_of: dict[str, str] = {}  # agent title -> its expert's title
     for d, _ in dirs:
         checkpoints = find_checkpoints(d)
         params = trial_params(checkpoints[0])
@@ -79,8 +98,10 @@ def evaluate(targets: Sequence[str], episodes: int = 20, seed: int = 10_000, sca
         _print(title, res)
         out[title] = {"checkpoint": str(ckpt), "env": env_name, **res}
         expert = params.get("params", {}).get("expert", params.get("expert"))
-        if isinstance(expert, str) and expert != "none" and (expert, env_name) not in experts:
-            experts.append((expert, env_name))
+        if isinstance(expert, str) and expert != "none":
+            expert_of[title] = f"expert {expert} on {env_name}"
+            if (expert, env_name) not in experts:
+                experts.append((expert, env_name))
     from tte.experts import names as registered
 
     for expert, env_name in experts if with_experts else []:
@@ -91,6 +112,10 @@ def evaluate(targets: Sequence[str], episodes: int = 20, seed: int = 10_000, sca
         res = evaluate_expert(expert, env_name, episodes, seed)
         _print(title, res)
         out[title] = {"env": env_name, **res}
+    for agent, expert_title in expert_of.items():
+        if expert_title in out:
+            out[agent]["vs_expert"] = versus(out[agent]["returns"], out[expert_title]["returns"])
+            _print_versus(agent, expert_title, out[agent]["vs_expert"])
     path = (Path(out_dir) if out_dir else RESULTS_DIR / (name or "evaluate")) / "evaluation.json"
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(out, indent=2))

@@ -142,6 +142,19 @@ def bootstrap_ratio_ci(a: Sequence[float], b: Sequence[float], n_boot: int = 200
     return point, float(lo), float(hi)
 
 
+def paired_difference_ci(a: Sequence[float], b: Sequence[float], n_boot: int = 10_000,
+                         ci: float = 0.95, seed: int = 0) -> tuple[float, float, float]:
+    """``(mean(a - b), lo, hi)`` for paired samples (e.g. an agent's and its expert's return
+    on the same seeded episodes): percentile bootstrap CI, the pairs resampled together."""
+    a, b = np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)
+    if a.ndim != 1 or a.shape != b.shape or len(a) == 0:
+        raise ValueError("need two equally long, non-empty sequences")
+    d = a - b
+    means = d[np.random.default_rng(seed).integers(0, len(d), size=(n_boot, len(d)))].mean(axis=1)
+    lo, hi = np.percentile(means, [50 * (1 - ci), 50 * (1 + ci)], method="lower")
+    return float(d.mean()), float(lo), float(hi)
+
+
 def ratio_lower_bound(base_hits: Sequence[float | None], base_last_steps: Sequence[float],
                       hits: Sequence[float | None]) -> float | None:
     """A bound the speed-up median(base)/median(hits) exceeds when the base has not reached.

@@ -96,6 +96,16 @@ def test_bootstrap_ratio_ci():
     assert hi == math.inf
 
 
+def test_paired_difference_ci_exact_cases():
+    # every pair differs by 3: the CI collapses onto 3
+    assert plots.paired_difference_ci([5, 7, 9], [2, 4, 6]) == (3.0, 3.0, 3.0)
+    # differences (0, 2): resampled means are 0, 1, 2 with probability 1/4, 1/2, 1/4, so the
+    # 2.5 % and 97.5 % percentiles are 0 and 2
+    assert plots.paired_difference_ci([1, 3], [1, 1], n_boot=4000) == (1.0, 0.0, 2.0)
+    with pytest.raises(ValueError, match="equally long"):
+        plots.paired_difference_ci([1, 2], [1])
+
+
 def test_ratio_lower_bound_when_the_base_has_not_reached():
     # TD3 not reached by 230k (1 seed); Ours at 40k: the speed-up exceeds 230k / 40k
     assert ratio_lower_bound([None], [230_000.0], [40_000.0]) == 5.75

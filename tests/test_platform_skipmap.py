@@ -99,3 +99,8 @@ def test_evaluate_with_the_expert_on_the_same_episodes(ray_local, tmp_path):
 
     assert expert["returns"] == pytest.approx(run_expert("point_reach", env_id("pointreach"), [7, 8, 9], 1))
     assert expert["mean"] > out["ours-s0"]["mean"]  # the expert reaches; 300 steps of learning do not
+    vs = out["ours-s0"]["vs_expert"]  # paired over the same 3 episodes
+    diffs = [a - b for a, b in zip(out["ours-s0"]["returns"], expert["returns"], strict=True)]
+    assert vs["episodes"] == 3 and vs["better"] == sum(d > 0 for d in diffs)
+    assert vs["mean_difference"] == pytest.approx(sum(diffs) / 3)
+    assert min(diffs) <= vs["ci95"][0] <= vs["mean_difference"] <= vs["ci95"][1] <= max(diffs)

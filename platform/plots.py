@@ -251,30 +251,34 @@ def ran_beta_schedule(run: RunData) -> str:
     return METHODS.get(run.get("method"), {}).get("beta_schedule", "none")
 
 
+#: trial params that may differ between trials that are otherwise the same experiment
+_NOT_THE_SETTING = ("sweep", "seed", "beta_schedule")
+
+
+def _setting(run: RunData) -> tuple:
+    return tuple(sorted((k, v) for k, v in run.params.items() if k not in _NOT_THE_SETTING))
+
+
 def include_trials(data: SweepData, other: SweepData) -> int:
-    """Add to ``data`` the trials of ``other`` that ran one of ``data``'s (method, expert, env)
-    with the same step budget; returns how many.
+    """Add to ``data`` the trials of ``other`` that ran one of ``data``'s settings (every
+    param but the sweep, seed and β schedule: method, expert, env, budget, evaluation,
+    overrides); returns how many.
 
     E.g. the paper schedule is Ours in the ``cartpole`` sweep, so ``tte plot beta --include
     cartpole`` draws it beside the other schedules without running it twice. Where ``data``
-    names its schedules, an added ``default`` one is written out (``paper`` for Ours); a
-    trial ``data`` already has (same β schedule and seed) is not added twice.
+    names its schedules, every ``default`` one is written out (``paper`` for Ours), its own
+    and the added; a trial ``data`` already has (same β schedule and seed) is not added twice.
     """
-    cells = {(_key(r, ("method", "expert", "env")), r.get("steps")) for r in data.runs}
-    have = {_key(r, ("method", "expert", "env", "seed")) + (ran_beta_schedule(r),)
-            for r in data.runs}
+    settings = {_setting(r) for r in data.runs}
+    have = {(_setting(r), r.get("seed"), ran_beta_schedule(r)) for r in data.runs}
     named = any(r.get("beta_schedule") not in ("default", "none") for r in data.runs)
-    added = 0
-    for r in other.runs:
-        beta = ran_beta_schedule(r)
-        if ((_key(r, ("method", "expert", "env")), r.get("steps")) not in cells
-                or _key(r, ("method", "expert", "env", "seed")) + (beta,) in have):
-            continue
-        if named:
-            r = replace(r, params={**r.params, "beta_schedule": beta})
-        data.runs.append(r)
-        added += 1
-    return added
+    added = [r for r in other.runs if _setting(r) in settings
+             and (_setting(r), r.get("seed"), ran_beta_schedule(r)) not in have]
+    data.runs.extend(added)
+    if named:
+        data.runs = [replace(r, params={**r.params, "beta_schedule": ran_beta_schedule(r)})
+                     if r.get("beta_schedule") == "default" else r for r in data.runs]
+    return len(added)
 
 
 def expert_scores(path: Path | None = None) -> dict[tuple[str, str], float] | None:
@@ -460,32 +464,46 @@ def plot_train_eval(data: SweepData, out: Path, scores: dict | None, notes: list
     return path
 
 
+def _schedule_params(run: RunData, sweep_kwargs: Mapping[str, Mapping]) -> dict:
+    """The β schedule parameters a trial ran with: its method's for a ``default``
+    schedule, else the sweep definition's ``beta_kwargs``."""
+    if run.get("beta_schedule") in ("default", "none"):
+        from tte.algorithms.config import METHODS
+
+        return dict(METHODS.get(run.get("method"), {}).get("beta_kwargs", {}))
+    return dict(sweep_kwargs.get(run.get("beta_schedule"), {}))
+
+
 def plot_beta_schedules(data: SweepData, out: Path, notes: list[str]) -> Path | None:
-    """β_t over a trial's budget for each schedule the sweep compares (None if it compares
-    none), in the colours of ``eval_return.png``'s lines when those are the schedules."""
+    """β_t over a trial's budget for each line of a sweep that compares β schedules (None
+    for any other sweep), in the colours of ``eval_return.png``."""
+    if "beta_schedule" not in data.lines:
+        return None
     import matplotlib.pyplot as plt
 
-    from tte.algorithms.schedules import make_beta_schedule
+    import tte.sweeps as sweeps
+    from tte.algorithms.schedules import SCHEDULES, make_beta_schedule
 
-    schedules = sorted({ran_beta_schedule(r) for r in data.runs} - {"none"})
-    if "beta_schedule" not in data.lines or len(schedules) < 2:
+    lines = {label: rs[0] for label, rs in
+             lines_of(data.runs, data.lines, data.labels, data.method_labels).items()
+             if ran_beta_schedule(rs[0]) in SCHEDULES}
+    budgets = [float(r.get("steps")) for r in data.runs if r.get("steps").isdigit()]
+    if len({ran_beta_schedule(r) for r in lines.values()}) < 2 or not budgets:
         return None
     try:
-        import tte.sweeps as sweeps
-
-        kwargs = sweeps.load(data.name, data.scale).beta_kwargs
-    except Exception:  # a sweep defined elsewhere: the schedules' defaults
-        kwargs = {}
-        notes.append(f"sweep {data.name!r} not found: beta_schedules.png uses each schedule's "
-                     "default parameters")
-    total = int(max(float(r.get("steps")) for r in data.runs))
+        sweep_kwargs = sweeps.load(data.name, data.scale).beta_kwargs
+    except sweeps.SweepError:  # a sweep defined elsewhere: the schedules' defaults
+        sweep_kwargs = {}
+        notes.append(f"no built-in sweep {data.name!r}: beta_schedules.png draws each named "
+                     "schedule with its default parameters")
+    total = int(max(budgets))
     t = np.linspace(0, total, 1001)
-    labels = list(lines_of(data.runs, data.lines, data.labels, data.method_labels))
-    colors = _colors(labels) if data.lines == ["beta_schedule"] else _colors(schedules)
+    colors = _colors(list(lines_of(data.runs, data.lines, data.labels, data.method_labels)))
     fig, ax = plt.subplots(figsize=(5.2, 3.0))
-    for name in schedules:
-        beta = make_beta_schedule(name, total, **kwargs.get(name, {}))
-        ax.plot(t, [beta(int(x)) for x in t], label=name, color=colors.get(name), lw=1.4)
+    for label, run in lines.items():
+        beta = make_beta_schedule(ran_beta_schedule(run), total,
+                                  **_schedule_params(run, sweep_kwargs))
+        ax.plot(t, [beta(int(x)) for x in t], label=label, color=colors[label], lw=1.4)
     ax.set_title(f"β schedules over T = {steps_label(total)} real steps "
                  "(α_t ~ Bern(β_t); α_t = 0 forces j = 1)", fontsize=8)
     _steps_axis(ax)
@@ -678,7 +696,12 @@ def plot_sweep(name: str, scale: str | None = None, run_id: str | None = None,
         data.threshold = threshold
     notes: list[str] = []
     for other_name in include:
-        other = load_sweep(other_name, scale=data.scale, tracking_uri=tracking_uri)
+        try:
+            other = load_sweep(other_name, scale=data.scale, tracking_uri=tracking_uri)
+        except PlotError:
+            notes.append(f"--include {other_name}: no tracked run of it at scale "
+                         f"{data.scale!r}, nothing included")
+            continue
         added = include_trials(data, other)
         notes.append(f"{added} trial(s) from sweep {other_name!r} (run {other.parent_name}) "
                      "included")

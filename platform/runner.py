@@ -408,8 +408,11 @@ def run_sweep(spec: SweepSpec, resume: bool = False, trainable: type | None = No
         n_services = len(spec.service_expert_names()) * spec.service_replicas
         service_cpus = math.ceil(n_services * spec.service_num_cpus)
     if restoring and max_concurrent:
-        set_saved_max_concurrent(exp_dir, max_concurrent)
-        print(f"[tte] at most {max_concurrent} trial(s) at once", flush=True)
+        if set_saved_max_concurrent(exp_dir, max_concurrent):
+            print(f"[tte] at most {max_concurrent} trial(s) at once", flush=True)
+        else:
+            print(f"[tte] warning: no saved trial-generator state in {exp_dir}: the resumed "
+                  "run keeps its first start's trials at once", flush=True)
     if num_cpus is None and restoring and max_concurrent and not os.environ.get("RAY_ADDRESS"):
         num_cpus = max_concurrent + service_cpus  # one CPU per trial on a local Ray
     elif num_cpus is None and services:

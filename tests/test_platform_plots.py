@@ -228,8 +228,8 @@ def _run(method: str, beta: str, seed: int, steps: str = "3000", expert: str = "
 
 
 def test_include_trials_adds_the_matching_cell_with_its_schedule_written_out():
-    beta = plots.SweepData("beta", "p", "run-b", "paper",
-                           [_run("ours", "linear", 0), _run("ours", "paper", 1)])
+    beta = plots.SweepData("beta", "p", "run-b", "paper", [
+        _run("ours", "linear", 0), _run("ours", "paper", 1), _run("ours", "default", 4)])
     other = plots.SweepData("cartpole", "q", "run-c", "paper", [
         _run("ours", "default", 0),            # Ours runs the paper schedule: added
         _run("ours", "default", 1),            # paper seed 1 is already there: not twice
@@ -239,8 +239,12 @@ def test_include_trials_adds_the_matching_cell_with_its_schedule_written_out():
         _run("ours_o", "default", 0),          # another method (constant β)
     ])
     assert plots.include_trials(beta, other) == 1
-    added = beta.runs[-1]
-    assert (added.get("beta_schedule"), added.get("seed")) == ("paper", "0")
+    assert [(r.get("beta_schedule"), r.get("seed")) for r in beta.runs] == [
+        ("linear", "0"), ("paper", "1"), ("paper", "4"), ("paper", "0")]  # defaults written out
+    for r in other.runs:
+        r.params["eval_episodes"] = "20"  # another evaluation: not the same setting
+    assert plots.include_trials(plots.SweepData("b", "p", "r", "paper", [_run("ours", "linear", 0)]),
+                                other) == 0
     assert other.runs[0].get("beta_schedule") == "default"  # the other sweep is not changed
     assert plots.ran_beta_schedule(_run("ours_o", "default", 0)) == "constant"
     assert plots.ran_beta_schedule(_run("td3", "default", 0)) == "none"
@@ -256,8 +260,10 @@ def test_plot_includes_another_sweeps_trials(tmp_path):
     assert "9 trial(s) from sweep 'other' (run smoke-1) included" in md
     assert "0 trial(s) from sweep 'again' (run smoke-1) included" in md
     assert "| Ours (mpc) | 6 |" in md
-    with pytest.raises(plots.PlotError, match="no tracked runs of sweep 'missing'"):
-        plots.plot_sweep("tiny", tracking_uri=uri, include=["missing"])
+    # a sweep with nothing tracked at this scale: a note, and the plots are still drawn
+    plots.plot_sweep("tiny", out_dir=tmp_path / "m", tracking_uri=uri, include=["missing"])
+    assert "--include missing: no tracked run of it at scale 'smoke'" in \
+        (tmp_path / "m" / "summary.md").read_text()
 
 
 def test_beta_schedules_figure_only_for_a_sweep_that_compares_them(tmp_path):
@@ -272,7 +278,7 @@ def test_beta_schedules_figure_only_for_a_sweep_that_compares_them(tmp_path):
     assert notes == []  # the beta sweep's own parameters were found
     data.name = "not-a-sweep"
     assert plots.plot_beta_schedules(data, tmp_path, notes) is not None
-    assert "not found" in notes[0]
+    assert "no built-in sweep 'not-a-sweep'" in notes[0]
     one = plots.SweepData("x", "p", "r", "smoke", runs[:1], lines=["beta_schedule"])
     assert plots.plot_beta_schedules(one, tmp_path, notes) is None  # one schedule: nothing
     by_method = plots.SweepData("x", "p", "r", "smoke", runs, lines=["method"])

@@ -87,7 +87,13 @@ def evaluate(targets: Sequence[str], episodes: int = 20, seed: int = 10_000, sca
     experts: list[tuple[str, str]] = []
     expert_of: dict[str, str] = {}  # agent title -> its expert's title
     for d, _ in dirs:
-        checkpoints = find_checkpoints(d)
+        try:
+            checkpoints = find_checkpoints(d)
+        except PlotError:
+            if len(dirs) == 1:
+                raise
+            print(f"[evaluate] {d.name}: no checkpoint yet, skipped", flush=True)
+            continue
         params = trial_params(checkpoints[0])
         env_name = env or params.get("env")
         if not env_name:
@@ -102,6 +108,8 @@ def evaluate(targets: Sequence[str], episodes: int = 20, seed: int = 10_000, sca
             expert_of[title] = f"expert {expert} on {env_name}"
             if (expert, env_name) not in experts:
                 experts.append((expert, env_name))
+    if not out:
+        raise PlotError(f"no trial of {', '.join(map(str, targets))} has a checkpoint yet")
     from tte.experts import names as registered
 
     for expert, env_name in experts if with_experts else []:

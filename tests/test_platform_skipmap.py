@@ -78,6 +78,14 @@ def test_evaluate_a_checkpoint(ray_local, tmp_path):
     assert first["min"] <= first["median"] <= first["max"] and 0 <= first["ran_to_time_limit"] <= 3
     assert main(args) == 0
     assert json.loads((tmp_path / "o" / "evaluation.json").read_text())["td3-s0"]["returns"] == first["returns"]
+    # a trial that has not reached its first checkpoint (a sweep in progress) is skipped
+    (tmp_path / "young").mkdir()
+    (tmp_path / "young" / "params.json").write_text(json.dumps({"tte": {"name": "td3-s1", "env": "pointreach"}}))
+    both = ["evaluate", str(tmp_path / "trial"), str(tmp_path / "young"), "--episodes", "3",
+            "--out", str(tmp_path / "b")]
+    assert main(both) == 0
+    assert list(json.loads((tmp_path / "b" / "evaluation.json").read_text())) == ["td3-s0"]
+    assert main(["evaluate", str(tmp_path / "young"), "--out", str(tmp_path / "y")]) != 0
 
 
 def test_evaluate_with_the_expert_on_the_same_episodes(ray_local, tmp_path):

@@ -299,6 +299,17 @@ def test_interrupted_sweep_resumes_with_nothing_lost(tmp_path):
         assert first_from == 0 and second_from in range(500, 3000, 250)  # at a checkpoint
 
 
+def _report_spans(exp_root: Path, since: float) -> list[tuple[float, float]]:
+    """(first, last) report time in s of each trial that reported after ``since``, sorted."""
+    spans = []
+    for result in exp_root.glob("*/*/result.json"):
+        times = [r["timestamp"] for r in map(json.loads, result.read_text().splitlines())]
+        times = [t for t in times if t >= since]
+        if times:
+            spans.append((min(times), max(times)))
+    return sorted(spans)
+
+
 @pytest.mark.slow
 def test_max_concurrent_applies_to_a_resumed_sweep(tmp_path):
     """Started 2 at a time, resumed with ``--max-concurrent 1``: the resumed run never has
@@ -316,14 +327,8 @@ def test_max_concurrent_applies_to_a_resumed_sweep(tmp_path):
                          timeout=240)
     out = res.stdout + res.stderr
     assert res.returncode == 0 and "3 terminated" in out, out[-3000:]
-    spans = []  # (first, last) report time of each trial after the resume, in s
-    for result in exp_root.glob("*/*/result.json"):
-        times = [r["timestamp"] for r in map(json.loads, result.read_text().splitlines())]
-        times = [t for t in times if t >= resumed_at]
-        if times:
-            spans.append((min(times), max(times)))
+    spans = _report_spans(exp_root, resumed_at)
     assert len(spans) >= 2, spans
-    spans.sort()
     # one at a time: each starts after the one before ended (1 s: integer timestamps)
     assert all(b[0] >= a[1] - 1 for a, b in pairwise(spans)), spans
     assert "at most 1 trial(s) at once" in out, out[-3000:]
@@ -347,13 +352,7 @@ def test_a_resumed_sweep_may_run_more_trials_at_once(tmp_path):
     out = res.stdout + res.stderr
     assert res.returncode == 0 and "3 terminated" in out, out[-3000:]
     assert "at most 2 trial(s) at once" in out, out[-3000:]
-    spans = []  # (first, last) report time of each trial after the resume, in s
-    for result in exp_root.glob("*/*/result.json"):
-        times = [r["timestamp"] for r in map(json.loads, result.read_text().splitlines())]
-        times = [t for t in times if t >= resumed_at]
-        if times:
-            spans.append((min(times), max(times)))
-    spans.sort()
+    spans = _report_spans(exp_root, resumed_at)
     # two at a time: some trial starts before the one before it has ended
     assert len(spans) == 3 and any(b[0] < a[1] for a, b in pairwise(spans)), spans
 

@@ -77,8 +77,8 @@ def build_parser() -> argparse.ArgumentParser:
     pl.add_argument("--finished-only", action="store_true",
                     help="leave out trials that have not run their full budget yet")
     pl.add_argument("--include", action="append", default=[], metavar="SWEEP",
-                    help="also draw another sweep's trials of the same method, expert, env and "
-                         "budget (e.g. `tte plot beta --include cartpole` adds the paper "
+                    help="also draw another sweep's trials that ran the same setting (method, "
+                         "expert, env, budget, evaluation; any seed and β schedule) (e.g. `tte plot beta --include cartpole` adds the paper "
                          "schedule, which is Ours there); repeatable")
 
     ui = sub.add_parser("mlflow-ui", help="serve the MLflow UI on the tracking store")

@@ -401,6 +401,15 @@ def _steps_axis(ax: Any) -> None:
     ax.xaxis.set_major_formatter(FuncFormatter(lambda x, _pos: steps_label(x)))
 
 
+def _save(fig: Any, path: Path) -> Path:
+    import matplotlib.pyplot as plt
+
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
 def _colors(labels: Sequence[str]) -> dict[str, Any]:
     import matplotlib
 
@@ -428,11 +437,7 @@ def plot_eval(data: SweepData, out: Path, scores: dict | None, notes: list[str])
         ax.legend(fontsize=7, loc="best")
     fig.suptitle(f"{data.name} [{data.scale}]\nevaluation without the expert "
                  f"(median, min–max over seeds)", fontsize=10)  # two lines: fits one panel
-    fig.tight_layout()
-    path = out / "eval_return.png"
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return _save(fig, out / "eval_return.png")
 
 
 def plot_train_eval(data: SweepData, out: Path, scores: dict | None, notes: list[str]) -> Path:
@@ -457,11 +462,7 @@ def plot_train_eval(data: SweepData, out: Path, scores: dict | None, notes: list
             ax.set_ylabel("return")
             ax.grid(alpha=0.3)
             ax.legend(fontsize=7, loc="best")
-    fig.tight_layout()
-    path = out / "train_eval.png"
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return _save(fig, out / "train_eval.png")
 
 
 def _schedule_params(run: RunData, sweep_kwargs: Mapping[str, Mapping]) -> dict:
@@ -484,9 +485,8 @@ def plot_beta_schedules(data: SweepData, out: Path, notes: list[str]) -> Path | 
     import tte.sweeps as sweeps
     from tte.algorithms.schedules import SCHEDULES, make_beta_schedule
 
-    lines = {label: rs[0] for label, rs in
-             lines_of(data.runs, data.lines, data.labels, data.method_labels).items()
-             if ran_beta_schedule(rs[0]) in SCHEDULES}
+    groups = lines_of(data.runs, data.lines, data.labels, data.method_labels)
+    lines = {label: rs[0] for label, rs in groups.items() if ran_beta_schedule(rs[0]) in SCHEDULES}
     budgets = [float(r.get("steps")) for r in data.runs if r.get("steps").isdigit()]
     if len({ran_beta_schedule(r) for r in lines.values()}) < 2 or not budgets:
         return None
@@ -498,7 +498,7 @@ def plot_beta_schedules(data: SweepData, out: Path, notes: list[str]) -> Path | 
                      "schedule with its default parameters")
     total = int(max(budgets))
     t = np.linspace(0, total, 1001)
-    colors = _colors(list(lines_of(data.runs, data.lines, data.labels, data.method_labels)))
+    colors = _colors(list(groups))
     fig, ax = plt.subplots(figsize=(5.2, 3.0))
     for label, run in lines.items():
         beta = make_beta_schedule(ran_beta_schedule(run), total,
@@ -511,11 +511,7 @@ def plot_beta_schedules(data: SweepData, out: Path, notes: list[str]) -> Path | 
     ax.set_ylim(-0.03, 1.05)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7, loc="upper right")
-    fig.tight_layout()
-    path = out / "beta_schedules.png"
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return _save(fig, out / "beta_schedules.png")
 
 
 # ------------------------------------------------------------------------ table

@@ -61,7 +61,9 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--betas", help="comma-separated beta schedules replacing the grid's")
     s.add_argument("--resume", action="store_true", help="continue the newest interrupted run")
     s.add_argument("--resume-or-start", action="store_true",
-                   help="continue the newest run of this sweep and scale if there is one, else start")
+                   help="continue the newest run of this sweep and scale if there is one, else "
+                        "start; either way, trials the archive (results/<sweep>/trials/) holds "
+                        "as finished are not run again")
     s.add_argument("--dry-run", action="store_true",
                    help="a synthetic stand-in learner: checks Ray/Tune/MLflow/plots in seconds "
                         f"(written as sweep <name>{DRY_RUN_SUFFIX})")
@@ -129,6 +131,12 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         spec = replace(spec, name=f"{spec.name}{DRY_RUN_SUFFIX}")
         print(f"[tte] dry run: writes to sweep {spec.name!r} (Tune dir and MLflow experiment)",
               flush=True)
+    if args.resume_or_start:
+        spec = replace(spec, skip=_archived_finished(spec))
+        if not spec.points():
+            print(f"[tte] all {len(spec.skip)} trials of {spec.name} [{spec.scale}] finished "
+                  f"earlier ({_archive_dir(spec)}): nothing to run", flush=True)
+            return 0
     from tte.platform.runner import (  # imports Ray; starts nothing
         SweepInterrupted,
         SyntheticTrainable,
@@ -154,12 +162,49 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     except SweepInterrupted as exc:
         print(f"tte: {exc}", file=sys.stderr)
         return 1
+    finally:
+        _archive_tracked(spec)
     return 0
 
 
+def _archive_dir(spec: Any) -> Any:
+    from tte.platform import archive
+
+    return archive.trials_dir(spec.name, spec.scale)
+
+
+def _archived_finished(spec: Any) -> tuple[str, ...]:
+    """Names of ``spec``'s trials that the archive holds as finished, same params."""
+    from tte.platform import archive
+
+    return archive.finished_names(spec.points(include_skipped=True),
+                                  archive.load(spec.name, spec.scale))
+
+
+def _archive_tracked(spec: Any) -> None:
+    """Archive the finished trials of the sweep's newest tracked run (a warning if not)."""
+    from tte.platform import archive
+    from tte.platform.plots import PlotError, load_sweep
+
+    try:
+        written = archive.save(load_sweep(spec.name, scale=spec.scale))
+    except PlotError:  # nothing tracked: nothing to archive
+        return
+    except OSError as exc:
+        print(f"[tte] warning: finished trials not archived: {exc}", file=sys.stderr, flush=True)
+        return
+    if written:
+        print(f"[tte] {len(written)} finished trial(s) archived in {_archive_dir(spec)}",
+              flush=True)
+
+
 def _same_grid(a, b) -> bool:
-    """Same trials and the same real-step budget (what ``--resume-or-start`` continues)."""
-    return {p.name for p in a.points()} == {p.name for p in b.points()} and a.steps == b.steps
+    """Same grid and the same real-step budget (what ``--resume-or-start`` continues); the
+    trials each left out as finished earlier may differ."""
+    def names(spec: Any) -> set[str]:
+        return {p.name for p in spec.points(include_skipped=True)}
+
+    return names(a) == names(b) and a.steps == b.steps
 
 
 def cmd_plot(args: argparse.Namespace) -> int:

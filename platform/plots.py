@@ -33,6 +33,7 @@ RESULTS_DIR = REPO_ROOT / "results"
 EVAL_KEY, TRAIN_KEY = "tte/eval_return_mean", "tte/train_return_mean"
 DEFAULT_THRESHOLDS = {"cartpole": 500.0, "lunarlander": 200.0}  # by env prefix
 METHOD_ORDER = ("ours", "ours_o", "dagger", "temporl", "td3")
+ARCHIVE_ONLY = "archive"  # SweepData.parent_id of a sweep drawn from the trial archive alone
 
 
 class PlotError(ValueError):
@@ -182,6 +183,9 @@ class RunData:
     train: Curve
     steps_done: float = math.nan  # real env steps run so far (last tte/real_env_steps)
     wall_s: float = math.nan  # the trial's time_total_s so far
+    name: str = ""  # the trial's name (MLflow run name), e.g. ours-mpc-cartpole-s0
+    run: str = ""  # the parent run (sweep run) it belongs to
+    archived: bool = False  # read from the trial archive (platform/archive.py), not MLflow
 
     def get(self, key: str) -> str:
         return self.params.get(key, "none")
@@ -199,6 +203,7 @@ class SweepData:
     labels: dict[str, str] = field(default_factory=dict)
     method_labels: dict[str, str] = field(default_factory=dict)
     threshold: float | None = None
+    archived: int = 0  # how many of ``runs`` come from the trial archive
 
 
 def load_sweep(name: str, scale: str | None = None, run_id: str | None = None,
@@ -231,7 +236,8 @@ def load_sweep(name: str, scale: str | None = None, run_id: str | None = None,
                   for key in (EVAL_KEY, TRAIN_KEY)]
         runs.append(RunData(dict(r.data.params), *curves,
                             steps_done=float(r.data.metrics.get("tte/real_env_steps", math.nan)),
-                            wall_s=float(r.data.metrics.get("time_total_s", math.nan))))
+                            wall_s=float(r.data.metrics.get("time_total_s", math.nan)),
+                            name=r.info.run_name, run=parent.info.run_name))
     plot = json.loads(parent.data.tags.get("tte.plot", "{}"))
     return SweepData(
         name=name, parent_id=parent.info.run_id, parent_name=parent.info.run_name,
@@ -239,6 +245,46 @@ def load_sweep(name: str, scale: str | None = None, run_id: str | None = None,
         panels=plot.get("panels", ["env", "expert"]),
         lines=plot.get("lines", ["method", "beta_schedule"]), labels=plot.get("labels", {}),
         method_labels=plot.get("method_labels", {}), threshold=plot.get("threshold"))
+
+
+def load_with_archive(name: str, scale: str | None = None, run_id: str | None = None,
+                      tracking_uri: str | None = None) -> SweepData:
+    """:func:`load_sweep`, with the trial archive: the tracked trials that finished are
+    archived, and the archived ones that are not tracked join them. With nothing tracked
+    (a fresh clone), the archive alone at ``scale`` (default: its only scale, or
+    ``paper``)."""
+    from tte.platform import archive
+
+    try:
+        data = load_sweep(name, scale=scale, run_id=run_id, tracking_uri=tracking_uri)
+    except PlotError as exc:
+        if run_id:
+            raise
+        return _archived_sweep(name, scale, exc)
+    archive.save(data)
+    data.archived = archive.merge(data, archive.load(name, data.scale))
+    return data
+
+
+def _archived_sweep(name: str, scale: str | None, not_tracked: PlotError) -> SweepData:
+    from tte.platform import archive
+
+    held = archive.scales(name)
+    if scale is None and len(held) > 1:
+        scale = "paper" if "paper" in held else None
+        if scale is None:
+            raise PlotError(f"{not_tracked}; the archive holds sweep {name!r} at scales "
+                            f"{', '.join(held)}: choose one with --scale") from None
+    scale = scale or (held[0] if held else None)
+    runs = archive.load(name, scale) if scale else []
+    if not runs:
+        raise not_tracked
+    plot = archive.plot_spec(name, scale)
+    return SweepData(name=name, parent_id=ARCHIVE_ONLY, parent_name=ARCHIVE_ONLY, scale=scale,
+                     runs=runs, archived=len(runs), panels=plot.get("panels", ["env", "expert"]),
+                     lines=plot.get("lines", ["method", "beta_schedule"]),
+                     labels=plot.get("labels", {}), method_labels=plot.get("method_labels", {}),
+                     threshold=plot.get("threshold"))
 
 
 def ran_beta_schedule(run: RunData) -> str:
@@ -577,6 +623,12 @@ def _unfinished(run: RunData) -> bool:
     return target != "none" and not math.isnan(run.steps_done) and run.steps_done < float(target)
 
 
+def is_finished(run: RunData) -> bool:
+    """The trial has run its whole budget of real env steps."""
+    target = run.get("steps")
+    return target != "none" and not math.isnan(run.steps_done) and run.steps_done >= float(target)
+
+
 def _nanmedian(values: Sequence[float]) -> float:
     finite = [v for v in values if not math.isnan(v)]
     return float(np.median(finite)) if finite else math.nan
@@ -592,10 +644,15 @@ def _speedup_cell(speedup: tuple[float, float, float] | None, bound: float | Non
 
 
 def summary_markdown(data: SweepData, rows: list[dict[str, Any]], notes: list[str]) -> str:
+    tracked = sum(1 for r in data.runs if not r.archived)
+    source = (f"MLflow parent run `{data.parent_name}` ({data.parent_id}): {tracked} trial "
+              "runs" if data.parent_id != ARCHIVE_ONLY else "No tracked run")
+    if data.archived:
+        source += (f"; {data.archived} finished trials from the archive "
+                   f"(`results/{data.name}/trials/{data.scale}/`)")
     lines = [f"# Sweep `{data.name}` [{data.scale}]", "",
-             f"MLflow parent run `{data.parent_name}` ({data.parent_id}); "
-             f"{len(data.runs)} trial runs. Returns are undiscounted episode returns of the "
-             f"low-level policy alone (no expert); steps are real env steps.", ""]
+             f"{source}. Returns are undiscounted episode returns of the low-level policy "
+             "alone (no expert); steps are real env steps.", ""]
     for env in sorted({r["env"] for r in rows}):
         env_rows = [r for r in rows if r["env"] == env]
         thr = env_rows[0]["threshold"]
@@ -687,13 +744,13 @@ def plot_sweep(name: str, scale: str | None = None, run_id: str | None = None,
     import matplotlib
 
     matplotlib.use("Agg")
-    data = load_sweep(name, scale=scale, run_id=run_id, tracking_uri=tracking_uri)
+    data = load_with_archive(name, scale=scale, run_id=run_id, tracking_uri=tracking_uri)
     if threshold is not None:
         data.threshold = threshold
     notes: list[str] = []
     for other_name in include:
         try:
-            other = load_sweep(other_name, scale=data.scale, tracking_uri=tracking_uri)
+            other = load_with_archive(other_name, scale=data.scale, tracking_uri=tracking_uri)
         except PlotError:
             notes.append(f"--include {other_name}: no tracked run of it at scale "
                          f"{data.scale!r}, nothing included")
@@ -702,7 +759,7 @@ def plot_sweep(name: str, scale: str | None = None, run_id: str | None = None,
         notes.append(f"{added} trial(s) from sweep {other_name!r} (run {other.parent_name}) "
                      "included")
     if finished_only:
-        data.runs = [r for r in data.runs if not math.isnan(r.steps_done) and not _unfinished(r)]
+        data.runs = [r for r in data.runs if is_finished(r)]
     if not data.runs:
         raise PlotError(f"parent run {data.parent_name!r} of sweep {name!r} has no trial runs")
     out = Path(out_dir) if out_dir else RESULTS_DIR / name

@@ -150,6 +150,7 @@ class SweepSpec:
     threshold: float | None = None  # "solved" return for steps-to-threshold
     description: str = ""
     plot: PlotSpec = field(default_factory=PlotSpec)
+    skip: tuple[str, ...] = ()  # trial names that finished earlier (the archive): not run
 
     def __post_init__(self) -> None:
         validate(self)
@@ -168,8 +169,9 @@ class SweepSpec:
             changes["eval_interval"] = min(self.eval_interval, steps)
         return replace(self, **changes) if changes else self
 
-    def points(self) -> list[TrialPoint]:
-        """Expand the grid; expert-free methods ignore the expert (and β) axis."""
+    def points(self, include_skipped: bool = False) -> list[TrialPoint]:
+        """Expand the grid; expert-free methods ignore the expert (and β) axis.  The trials
+        named in ``skip`` are left out unless ``include_skipped``."""
         out: list[TrialPoint] = []
         seen: set[str] = set()
         for method in self.methods:
@@ -196,6 +198,8 @@ class SweepSpec:
         # a seed, the first env's and then the first expert's trials (and the expert-free
         # ones) come first, so the headline comparison (every method on the first env with
         # the first expert) completes first; then the grid's own order (the sort is stable).
+        if not include_skipped:
+            out = [p for p in out if p.name not in self.skip]
         seed_rank = {s: i for i, s in enumerate(self.seed_list)}
         env_rank = {e: i for i, e in enumerate(self.envs)}
         expert_rank = {label_of(e): i for i, e in enumerate(self.experts)}
@@ -215,8 +219,10 @@ class SweepSpec:
                 f"envs={','.join(label_of(e) for e in self.envs)}"]
         if self.beta_schedules != [None]:
             axes.append(f"beta={','.join(str(b) for b in self.beta_schedules)}")
+        skipped = len(self.points(include_skipped=True)) - len(pts)
+        done = f" ({skipped} finished earlier, not run again)" if skipped else ""
         return (f"{self.name} [{self.scale}]: {' '.join(axes)} seeds={len(self.seed_list)} "
-                f"steps={self.steps} -> {len(pts)} trials")
+                f"steps={self.steps} -> {len(pts)} trials{done}")
 
 
 # ------------------------------------------------------------------------- validation
@@ -286,6 +292,8 @@ def validate(spec: SweepSpec) -> None:
     if spec.threshold is not None and not (isinstance(spec.threshold, int | float)
                                            and math.isfinite(spec.threshold)):
         raise SweepError(f"{where}: threshold must be a number, got {spec.threshold!r}")
+    if not (isinstance(spec.skip, tuple) and all(isinstance(n, str) for n in spec.skip)):
+        raise SweepError(f"{where}: skip must be a tuple of trial names, got {spec.skip!r}")
     for axis in (spec.plot.panels, spec.plot.lines):
         for k in axis:
             if k not in GROUP_KEYS:

@@ -11,6 +11,12 @@ import pytest
 os.environ.setdefault("RAY_DEDUP_LOGS", "0")
 
 
+@pytest.fixture(autouse=True)
+def _archive_in_tmp(tmp_path_factory, monkeypatch):
+    """Trial records that tests write go to a temporary dir, never the repo's results/."""
+    monkeypatch.setenv("TTE_ARCHIVE_DIR", str(tmp_path_factory.mktemp("archive")))
+
+
 @pytest.fixture(scope="session")
 def ray_local():
     """A local Ray instance shared by the tests that need one (no dashboard)."""

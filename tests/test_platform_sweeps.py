@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -297,6 +298,40 @@ def test_interrupted_sweep_resumes_with_nothing_lost(tmp_path):
         assert restores[-1] == 1  # continued from its checkpoint, not from scratch
         (_, first_from), (_, second_from) = tracking.attempts(c.info.run_id, uri)
         assert first_from == 0 and second_from in range(500, 3000, 250)  # at a checkpoint
+
+
+@pytest.mark.slow
+def test_a_fresh_clone_runs_only_what_the_archive_lacks(tmp_path):
+    """A finished sweep's trials are archived. In a checkout without runs/ (a fresh clone),
+    ``--resume-or-start`` runs none of them again, a wider grid runs only its new trials,
+    and ``tte plot`` draws the archived trials beside the new ones."""
+    path = _definition(tmp_path, "keep", steps=1000, per_iter=250)
+    env = _env(tmp_path)
+
+    def tte(*args: str) -> tuple[int, str]:
+        res = subprocess.run([sys.executable, "-m", "tte.platform.cli", *args], cwd=REPO,
+                             env=env, capture_output=True, text=True, timeout=240)
+        return res.returncode, res.stdout + res.stderr
+
+    sweep = ["sweep", str(path), "--dry-run", "--no-dashboard", "--resume-or-start"]
+    rc, out = tte(*sweep)
+    assert rc == 0 and "2 terminated" in out, out[-3000:]
+    records = Path(env["TTE_ARCHIVE_DIR"]) / "keep-dry-run" / "trials" / "smoke"
+    assert sorted(p.name for p in records.glob("*steps.json")) == [
+        "ours-heuristic-lunarlander-nowind-s0-1000steps.json",
+        "td3-lunarlander-nowind-s0-1000steps.json"]
+
+    shutil.rmtree(tmp_path / "runs")  # a fresh clone: no Tune dirs, no MLflow store
+    rc, out = tte(*sweep)
+    assert rc == 0 and "all 2 trials of keep-dry-run [smoke] finished earlier" in out, out[-3000:]
+    rc, out = tte(*sweep, "--seeds", "2")
+    assert rc == 0 and "-> 2 trials (2 finished earlier, not run again)" in out, out[-3000:]
+    assert "2 terminated" in out and len(list(records.glob("*steps.json"))) == 4
+    rc, out = tte("plot", "keep-dry-run", "--out", str(tmp_path / "plot"))
+    assert rc == 0, out[-3000:]
+    md = (tmp_path / "plot" / "summary.md").read_text()
+    assert "2 trial runs; 2 finished trials from the archive" in md
+    assert "| TD3 | 2 |" in md
 
 
 def _report_spans(exp_root: Path, since: float) -> list[tuple[float, float]]:

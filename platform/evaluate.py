@@ -10,7 +10,8 @@ others ended (the env's ``info["termination"]`` where it has one).  With
 ``--with-experts`` each trial's expert also runs alone on the same episodes (the fair
 comparison for "beats the expert"), and each agent gets a paired comparison with it
 (``vs_expert``: episodes won, mean difference, bootstrap CI).  Writes
-``results/<sweep>/evaluation.json``.
+``results/<sweep>/evaluation.json``, keeping the entries of trials not evaluated this time
+that ran on the same episodes (a trial of an earlier sitting, whose checkpoint is gone).
 """
 
 from __future__ import annotations
@@ -126,5 +127,22 @@ def evaluate(targets: Sequence[str], episodes: int = 20, seed: int = 10_000, sca
             _print_versus(agent, expert_title, out[agent]["vs_expert"])
     path = (Path(out_dir) if out_dir else RESULTS_DIR / (name or "evaluate")) / "evaluation.json"
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(out, indent=2))
+    kept = earlier_entries(path, out, episodes, seed)
+    if kept:
+        print(f"[evaluate] kept {len(kept)} earlier entries of {path} on the same episodes: "
+              f"{', '.join(kept)}", flush=True)
+    path.write_text(json.dumps({**kept, **out}, indent=2))
     return path
+
+
+def earlier_entries(path: Path, now: dict[str, Any], episodes: int, seed: int) -> dict[str, Any]:
+    """The entries of an existing ``evaluation.json`` that ``now`` does not replace and that
+    ran on the same episodes (``episodes`` from seed ``seed``)."""
+    if not path.is_file():
+        return {}
+    try:
+        old = json.loads(path.read_text())
+    except ValueError:
+        return {}
+    return {k: v for k, v in old.items() if k not in now and isinstance(v, dict)
+            and v.get("episodes") == episodes and v.get("first_seed") == seed}

@@ -76,8 +76,15 @@ def test_evaluate_a_checkpoint(ray_local, tmp_path):
     first = json.loads((tmp_path / "o" / "evaluation.json").read_text())["td3-s0"]
     assert first["episodes"] == 3 and len(first["returns"]) == 3
     assert first["min"] <= first["median"] <= first["max"] and 0 <= first["ran_to_time_limit"] <= 3
+    # an earlier sitting's entries stay if they ran on the same episodes, else they go
+    earlier = json.loads((tmp_path / "o" / "evaluation.json").read_text())
+    earlier["old-s9"] = {**first, "mean": -1.0}
+    earlier["old-s8"] = {**first, "first_seed": 7}
+    (tmp_path / "o" / "evaluation.json").write_text(json.dumps(earlier))
     assert main(args) == 0
-    assert json.loads((tmp_path / "o" / "evaluation.json").read_text())["td3-s0"]["returns"] == first["returns"]
+    again = json.loads((tmp_path / "o" / "evaluation.json").read_text())
+    assert again["td3-s0"]["returns"] == first["returns"]
+    assert sorted(again) == ["old-s9", "td3-s0"] and again["old-s9"]["mean"] == -1.0
     # a trial that has not reached its first checkpoint (a sweep in progress) is skipped
     (tmp_path / "young").mkdir()
     (tmp_path / "young" / "params.json").write_text(json.dumps({"tte": {"name": "td3-s1", "env": "pointreach"}}))

@@ -15,7 +15,9 @@ labels, threshold), for a plot drawn from the archive alone.
 stands for a grid point only if every param matches. ``tte plot`` and ``tte sweep`` write
 records of the finished trials they see; ``tte plot`` draws the tracked trials and the
 archived ones it has not tracked, and ``tte sweep --resume-or-start`` does not run again a
-trial that the archive holds as finished. ``$TTE_ARCHIVE_DIR`` replaces ``results/``.
+trial that the archive holds as finished, under this sweep or another (every param but the
+sweep's name matches: the ``wind`` sweep's trials are the windy part of ``lunarlander``'s
+grid). ``$TTE_ARCHIVE_DIR`` replaces ``results/``.
 """
 
 from __future__ import annotations
@@ -23,7 +25,7 @@ from __future__ import annotations
 import json
 import math
 import os
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -115,6 +117,15 @@ def load(sweep: str, scale: str, root: Path | None = None) -> list[RunData]:
     return runs
 
 
+def load_all(scale: str, root: Path | None = None,
+             among: Callable[[str], bool] = lambda sweep: True) -> list[RunData]:
+    """The archived trials at ``scale`` of every sweep whose name passes ``among``."""
+    base = root or archive_root()
+    sweeps = sorted(p.parent.parent.name for p in base.glob(f"*/trials/{scale}")
+                    if p.is_dir()) if base.is_dir() else []
+    return [run for sweep in sweeps if among(sweep) for run in load(sweep, scale, root)]
+
+
 def scales(sweep: str, root: Path | None = None) -> list[str]:
     """The scales the archive holds trials of for ``sweep``."""
     base = (root or archive_root()) / sweep / "trials"
@@ -131,8 +142,12 @@ def merge(data: SweepData, archived: Sequence[RunData]) -> int:
     return len(added)
 
 
+def _same_setting(params: dict[str, str]) -> tuple:
+    return tuple(sorted((k, v) for k, v in params.items() if k != "sweep"))
+
+
 def finished_names(points: Iterable[Any], runs: Sequence[RunData]) -> tuple[str, ...]:
     """Names of the grid ``points`` (:class:`~tte.sweeps.TrialPoint`) that one of ``runs``
-    ran to the end with exactly the point's params."""
-    done = {_same_trial(r) for r in runs if is_finished(r)}
-    return tuple(p.name for p in points if tuple(sorted(p.params().items())) in done)
+    ran to the end with the point's params (in whichever sweep: its name may differ)."""
+    done = {_same_setting(r.params) for r in runs if is_finished(r)}
+    return tuple(p.name for p in points if _same_setting(p.params()) in done)

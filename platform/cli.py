@@ -134,8 +134,11 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     if args.resume_or_start:
         spec = replace(spec, skip=_archived_finished(spec))
         if not spec.points():
+            from tte.platform.archive import archive_root
+
             print(f"[tte] all {len(spec.skip)} trials of {spec.name} [{spec.scale}] finished "
-                  f"earlier ({_archive_dir(spec)}): nothing to run", flush=True)
+                  f"earlier (archived in {archive_root()}/*/trials/{spec.scale}/): nothing to "
+                  "run", flush=True)
             return 0
     from tte.platform.runner import (  # imports Ray; starts nothing
         SweepInterrupted,
@@ -174,11 +177,13 @@ def _archive_dir(spec: Any) -> Any:
 
 
 def _archived_finished(spec: Any) -> tuple[str, ...]:
-    """Names of ``spec``'s trials that the archive holds as finished, same params."""
+    """Names of ``spec``'s trials that the archive holds as finished, in this sweep or
+    another at the same scale (same params but the sweep's name)."""
     from tte.platform import archive
 
-    return archive.finished_names(spec.points(include_skipped=True),
-                                  archive.load(spec.name, spec.scale))
+    dry = spec.name.endswith(DRY_RUN_SUFFIX)  # a dry run's synthetic trials never stand for real ones
+    runs = archive.load_all(spec.scale, among=lambda sweep: sweep.endswith(DRY_RUN_SUFFIX) == dry)
+    return archive.finished_names(spec.points(include_skipped=True), runs)
 
 
 def _archive_tracked(spec: Any) -> None:

@@ -36,6 +36,10 @@ def test_records_round_trip_and_only_finished_trials_are_kept(tmp_path):
          ([500, 1000], [1.0, 2.0]), 1003.0)]
     assert back[0].wall_s == 60.0 and math.isnan(back[1].wall_s) and back[0].archived
     assert archive.scales("s", root=tmp_path) == ["smoke"] and archive.scales("x", tmp_path) == []
+    archive.save(plots.SweepData("t-dry-run", "p", "r", "smoke", data.runs[:1]), root=tmp_path)
+    assert [r.name for r in archive.load_all("smoke", tmp_path)] == ["td3-s0", "td3-s2", "td3-s0"]
+    assert [r.name for r in archive.load_all("smoke", tmp_path,
+                                             among=lambda s: s.endswith("-dry-run"))] == ["td3-s0"]
     (tmp_path / "s" / "trials" / "smoke" / "bad-1000steps.json").write_text("{}")
     with pytest.raises(plots.PlotError, match="bad-1000steps.json is not a trial record"):
         archive.load("s", "smoke", root=tmp_path)
@@ -44,11 +48,13 @@ def test_records_round_trip_and_only_finished_trials_are_kept(tmp_path):
 def test_a_grid_point_is_done_only_with_the_same_params_and_the_whole_budget():
     spec = sweeps.load("cartpole", "smoke")
     points = spec.points()
-    first, second, third = points[:3]
+    first, second, third, fourth = points[:4]
     runs = [_trial(first.name, first.params(), float(first.steps)),
             _trial(second.name, {**second.params(), "steps": "500"}, 500.0),  # another budget
-            _trial(third.name, third.params(), first.steps - 1.0)]  # unfinished
-    assert archive.finished_names(points, runs) == (first.name,)
+            _trial(third.name, third.params(), first.steps - 1.0),  # unfinished
+            _trial(fourth.name, {**fourth.params(), "sweep": "other"}, float(first.steps))]
+    # the fourth ran in another sweep with the same setting (like wind's and lunarlander's)
+    assert archive.finished_names(points, runs) == (first.name, fourth.name)
     skipped = replace(spec, skip=(first.name,))
     assert [p.name for p in skipped.points()] == [p.name for p in points[1:]]
     assert len(skipped.points(include_skipped=True)) == len(points)

@@ -238,3 +238,15 @@ def build_config(
         } | overrides))
     )
     return config
+
+
+def training_keys() -> set[str]:
+    """The learner settings an override may set: ``TTEConfig.training``'s own and the two
+    RLlib ones the learner reads (``gamma``, ``train_batch_size_per_learner``), less what
+    the method (``imitation``) and the sweep's evaluation cadence set."""
+    import inspect
+
+    own = {n for n, p in inspect.signature(TTEConfig.training).parameters.items()
+           if p.kind is p.KEYWORD_ONLY}
+    set_elsewhere = {"imitation", "eval_interval", "eval_episodes", "steps_per_iteration"}
+    return (own | {"gamma", "train_batch_size_per_learner"}) - set_elsewhere

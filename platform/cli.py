@@ -59,6 +59,9 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--methods", help="comma-separated methods replacing the grid's")
     s.add_argument("--experts", help="comma-separated experts replacing the grid's")
     s.add_argument("--betas", help="comma-separated beta schedules replacing the grid's")
+    s.add_argument("--override", action="append", default=[], metavar="KEY=VALUE",
+                   help="a learner setting for every trial (repeatable; VALUE is read as YAML), "
+                        "e.g. --override bf16_autocast=true; a trial's params record it")
     s.add_argument("--resume", action="store_true", help="continue the newest interrupted run")
     s.add_argument("--resume-or-start", action="store_true",
                    help="continue the newest run of this sweep and scale if there is one, else "
@@ -117,8 +120,29 @@ def sweep_spec(args: argparse.Namespace) -> Any:
 
     spec = sweeps.load(args.name, args.scale, seeds=args.seeds, steps=args.steps)
     axes = {"methods": args.methods, "experts": args.experts, "beta_schedules": args.betas}
-    chosen = {axis: _csv(text) for axis, text in axes.items() if text}
+    chosen: dict[str, Any] = {axis: _csv(text) for axis, text in axes.items() if text}
+    if args.override:
+        chosen["overrides"] = {**spec.overrides, **dict(map(_override, args.override))}
     return replace(spec, **chosen) if chosen else spec  # replace() validates again
+
+
+def _override(text: str) -> tuple[str, Any]:
+    """``"key=value"`` -> ``(key, YAML value)``; the key must be a learner setting."""
+    import yaml
+
+    from tte.algorithms.config import training_keys  # imports RLlib: only for --override
+
+    key, sep, value = text.partition("=")
+    key = key.strip()
+    if not sep or not key:
+        raise UsageError(f"--override {text!r}: expected KEY=VALUE")
+    if key not in training_keys():
+        raise UsageError(f"--override {key}: not a learner setting; known: "
+                         f"{', '.join(sorted(training_keys()))}")
+    try:
+        return key, yaml.safe_load(value)
+    except yaml.YAMLError:
+        raise UsageError(f"--override {text!r}: VALUE is not YAML") from None
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:

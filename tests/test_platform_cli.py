@@ -124,3 +124,20 @@ def test_axis_options_replace_the_grids_axes():
     args = build_parser().parse_args(["sweep", "beta", "--betas", "paper,linear",
                                       "--methods", "ours"])
     assert [p.beta_schedule for p in sweep_spec(args).points()] == ["paper", "linear"] * 2  # smoke: 2 seeds
+
+
+def test_override_sets_a_learner_setting_for_every_trial(capsys):
+    from tte.platform.cli import build_parser, main, sweep_spec
+
+    args = build_parser().parse_args(["sweep", "cartpole", "--override", "bf16_autocast=true",
+                                      "--override", "tau=0.01", "--override", "learning_starts=100"])
+    spec = sweep_spec(args)
+    assert spec.overrides == {"learning_starts": 100, "bf16_autocast": True, "tau": 0.01}  # smoke's replaced
+    assert {p.params()["override.tau"] for p in spec.points()} == {"0.01"}
+    for bad, message in ((["--override", "nope=1"], "not a learner setting"),
+                         (["--override", "tau"], "expected KEY=VALUE"),
+                         (["--override", "eval_episodes=3"], "not a learner setting"),
+                         (["--override", "tau=[1"], "VALUE is not YAML")):
+        assert main(["sweep", "cartpole", *bad]) == 2
+        err = capsys.readouterr().err
+        assert message in err and "Traceback" not in err and err.count("\n") == 1

@@ -53,11 +53,11 @@ repro-cartpole: $(STAMP)  ## claims 1-2: CartPole, 3 seeds x 1e5 steps (continue
 repro-lunarlander: $(STAMP)  ## claim 3: LunarLander, 3 seeds x 3e5 steps (continues where it stopped)
 	$(PY) -m tte.platform.cli sweep lunarlander --scale paper --seeds 3 --steps 300000 \
 	    --methods ours,td3,temporl,dagger --resume-or-start
-	$(PY) -m tte.platform.cli plot lunarlander --include wind
+	$(PY) -m tte.platform.cli plot lunarlander
 
 repro-wind: $(STAMP)  ## claim 4: LunarLander with wind, 3 seeds x 3e5 steps (continues where it stopped)
 	$(PY) -m tte.platform.cli sweep wind --scale paper --seeds 3 --steps 300000 --resume-or-start
-	$(PY) -m tte.platform.cli plot wind --include lunarlander
+	$(PY) -m tte.platform.cli plot wind
 
 repro-beta: $(STAMP)  ## claim 5: beta schedules on CartPole, 3 seeds x 1e5 steps (the paper schedule is Ours in repro-cartpole)
 	$(PY) -m tte.platform.cli sweep beta --scale paper --seeds 3 --betas linear,exponential,sinusoidal \

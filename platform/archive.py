@@ -4,24 +4,25 @@ Run state (Tune experiments, checkpoints, the MLflow SQLite file) lives under ``
 which is git-ignored and belongs to one checkout. What a fresh clone keeps of a finished
 trial is its archive record, one small JSON file::
 
-    results/<sweep>/trials/<scale>/<trial name>-<steps>steps.json
-    {"name": ..., "params": {...}, "steps_done": ..., "wall_s": ..., "run": ...,
+    results/<sweep>/trials/<scale>/<trial name>-<steps>steps-<setting hash>.json
+    {"name": ..., "params": {...}, "steps_done": ..., "wall_s": ..., "parent_run": ...,
      "eval": [[step, return], ...], "train": [[step, return], ...]}
 
 and ``sweep.json`` beside them, how the sweep's plots group its trials (panels, lines,
 labels, threshold), for a plot drawn from the archive alone.
 
-``params`` are the trial's MLflow params (:meth:`tte.sweeps.TrialPoint.params`): a record
-stands for a grid point only if every param matches. ``tte plot`` and ``tte sweep`` write
-records of the finished trials they see; ``tte plot`` draws the tracked trials and the
-archived ones it has not tracked, and ``tte sweep --resume-or-start`` does not run again a
-trial that the archive holds as finished, under this sweep or another (every param but the
-sweep's name matches: the ``wind`` sweep's trials are the windy part of ``lunarlander``'s
-grid). ``$TTE_ARCHIVE_DIR`` replaces ``results/``.
+``params`` are the trial's MLflow params (:meth:`tte.sweeps.TrialPoint.params`); its
+*setting* is every param but the sweep's name. ``tte plot`` and ``tte sweep`` write records
+of the finished trials they track; ``tte plot`` draws the tracked trials and the archived
+ones they do not replace, and ``tte sweep --resume-or-start`` does not run again a trial
+whose setting the archive holds as finished, under this sweep or another (the ``wind``
+sweep's trials are the windy part of ``lunarlander``'s grid), and copies that record into
+this sweep's archive so that its plots show it. ``$TTE_ARCHIVE_DIR`` replaces ``results/``.
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 import os
@@ -29,10 +30,9 @@ from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
 from typing import Any
 
-from tte.platform.plots import RESULTS_DIR, RunData, SweepData, is_finished
+from tte.platform.plots import RESULTS_DIR, PlotError, RunData, SweepData, is_finished
 
-RECORDS = "*steps.json"  # a trial record's file name: <trial name>-<steps>steps.json
-PLOT_FILE = "sweep.json"
+PLOT_FILE = "sweep.json"  # the plot grouping; every other *.json in a trials dir is a record
 
 
 def archive_root() -> Path:
@@ -45,15 +45,22 @@ def trials_dir(sweep: str, scale: str, root: Path | None = None) -> Path:
     return (root or archive_root()) / sweep / "trials" / scale
 
 
-def _same_trial(run: RunData) -> tuple:
+def _trial_key(run: RunData) -> tuple:
     return tuple(sorted(run.params.items()))
 
 
+def setting_key(params: dict[str, str]) -> tuple:
+    """What makes two trials the same experiment: every param but the sweep's name."""
+    return tuple(sorted((k, v) for k, v in params.items() if k != "sweep"))
+
+
 def to_record(run: RunData) -> dict[str, Any]:
-    """The JSON record of one trial (NaN wall time: ``null``)."""
+    """The JSON record of one trial: curves as ``[real env steps, episode return]`` pairs,
+    ``wall_s`` in seconds (0.1 s; ``null`` if unknown)."""
     return {"name": run.name, "params": dict(sorted(run.params.items())),
             "steps_done": run.steps_done,
-            "wall_s": None if math.isnan(run.wall_s) else round(run.wall_s, 1), "run": run.run,
+            "wall_s": None if math.isnan(run.wall_s) else round(run.wall_s, 1),
+            "parent_run": run.parent_run,
             "eval": [[int(s), float(v)] for s, v in zip(*run.eval, strict=True)],
             "train": [[int(s), float(v)] for s, v in zip(*run.train, strict=True)]}
 
@@ -67,49 +74,55 @@ def from_record(record: dict[str, Any]) -> RunData:
                    eval=curve(record["eval"]), train=curve(record["train"]),
                    steps_done=float(record["steps_done"]),
                    wall_s=math.nan if wall is None else float(wall),
-                   name=record["name"], run=record.get("run", ""), archived=True)
+                   name=record["name"], parent_run=record.get("parent_run", ""),
+                   origin="archive")
 
 
 def record_path(run: RunData, sweep: str, scale: str, root: Path | None = None) -> Path:
-    return trials_dir(sweep, scale, root) / f"{run.name}-{run.get('steps')}steps.json"
+    """``<name>-<steps>steps-<hash>.json``: the hash of the setting keeps apart trials of
+    one name that differ in a param the name leaves out (an override, the evaluation)."""
+    digest = hashlib.sha1(json.dumps(setting_key(run.params)).encode()).hexdigest()[:8]
+    return trials_dir(sweep, scale, root) / f"{run.name}-{run.get('steps')}steps-{digest}.json"
+
+
+def _write(path: Path, content: dict[str, Any]) -> bool:
+    """Write ``content`` as JSON unless the file already says exactly that."""
+    text = json.dumps(content, indent=1) + "\n"
+    if path.is_file() and path.read_text() == text:
+        return False
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(text)
+    return True
 
 
 def save(data: SweepData, root: Path | None = None) -> list[Path]:
-    """Write a record for each finished, tracked trial of ``data`` (an archived one is
-    already there); returns the files written or rewritten (a record whose content has
-    not changed is left alone)."""
-    written = []
-    plot = {"panels": data.panels, "lines": data.lines, "labels": data.labels,
-            "method_labels": data.method_labels, "threshold": data.threshold}
-    for run in data.runs:
-        if run.archived or not run.name or not is_finished(run):
-            continue
-        path = record_path(run, data.name, data.scale, root)
-        text = json.dumps(to_record(run), indent=1) + "\n"
-        if path.is_file() and path.read_text() == text:
-            continue
-        path.parent.mkdir(parents=True, exist_ok=True)
-        path.write_text(text)
-        written.append(path)
-    if written:
-        (trials_dir(data.name, data.scale, root) / PLOT_FILE).write_text(
-            json.dumps(plot, indent=1) + "\n")
+    """Write a record for each finished trial ``data`` tracks itself (not one it read from
+    the archive or took from another sweep), and the plot grouping; returns the records
+    written or rewritten (one whose content has not changed is left alone)."""
+    written = [path for run in data.runs
+               if run.origin == "tracked" and run.name and is_finished(run)
+               and _write(path := record_path(run, data.name, data.scale, root), to_record(run))]
+    if any(run.origin == "tracked" and is_finished(run) for run in data.runs):
+        _write(trials_dir(data.name, data.scale, root) / PLOT_FILE,
+               {"panels": data.panels, "lines": data.lines, "labels": data.labels,
+                "method_labels": data.method_labels, "threshold": data.threshold})
     return written
 
 
-def plot_spec(sweep: str, scale: str, root: Path | None = None) -> dict[str, Any]:
-    """The grouping ``save`` wrote for ``sweep`` at ``scale`` ({} if none)."""
-    path = trials_dir(sweep, scale, root) / PLOT_FILE
-    return json.loads(path.read_text()) if path.is_file() else {}
+def adopt(runs: Iterable[RunData], sweep: str, scale: str, root: Path | None = None) -> list[Path]:
+    """Copy the records of ``runs`` (finished under another sweep) into ``sweep``'s archive,
+    params unchanged (they still name the sweep that ran them); returns the new files."""
+    return [path for run in runs
+            if _write(path := record_path(run, sweep, scale, root), to_record(run))]
 
 
 def load(sweep: str, scale: str, root: Path | None = None) -> list[RunData]:
     """The archived trials of ``sweep`` at ``scale`` (none: ``[]``); raises
     :class:`~tte.platform.plots.PlotError` naming a file that is not a record."""
-    from tte.platform.plots import PlotError
-
     runs = []
-    for path in sorted(trials_dir(sweep, scale, root).glob(RECORDS)):
+    for path in sorted(trials_dir(sweep, scale, root).glob("*.json")):
+        if path.name == PLOT_FILE:
+            continue
         try:
             runs.append(from_record(json.loads(path.read_text())))
         except (ValueError, KeyError, TypeError) as exc:
@@ -126,28 +139,39 @@ def load_all(scale: str, root: Path | None = None,
     return [run for sweep in sweeps if among(sweep) for run in load(sweep, scale, root)]
 
 
+def plot_spec(sweep: str, scale: str, root: Path | None = None) -> dict[str, Any]:
+    """The grouping :func:`save` wrote for ``sweep`` at ``scale`` ({} if none)."""
+    path = trials_dir(sweep, scale, root) / PLOT_FILE
+    try:
+        return json.loads(path.read_text()) if path.is_file() else {}
+    except ValueError:
+        raise PlotError(f"{path} is not JSON") from None
+
+
 def scales(sweep: str, root: Path | None = None) -> list[str]:
     """The scales the archive holds trials of for ``sweep``."""
     base = (root or archive_root()) / sweep / "trials"
-    return sorted(p.name for p in base.iterdir() if p.is_dir() and any(p.glob(RECORDS))) \
+    return sorted(p.name for p in base.iterdir()
+                  if p.is_dir() and any(f.name != PLOT_FILE for f in p.glob("*.json"))) \
         if base.is_dir() else []
 
 
 def merge(data: SweepData, archived: Sequence[RunData]) -> int:
     """Add to ``data`` the archived trials it does not track itself (same params); returns
-    how many. A tracked trial wins over its record: it may have run further."""
-    have = {_same_trial(r) for r in data.runs}
-    added = [r for r in archived if _same_trial(r) not in have]
+    how many. A tracked trial that has run at least as far as its record replaces it (it
+    may have run further); one that has run less (a re-run in progress) gives way to it."""
+    records = {_trial_key(r): r for r in archived}
+    behind = {key for r in data.runs if (key := _trial_key(r)) in records
+              and not (r.steps_done >= records[key].steps_done)}  # NaN: behind
+    data.runs = [r for r in data.runs if _trial_key(r) not in behind]
+    have = {_trial_key(r) for r in data.runs}
+    added = [r for r in archived if _trial_key(r) not in have]
     data.runs.extend(added)
     return len(added)
 
 
-def _same_setting(params: dict[str, str]) -> tuple:
-    return tuple(sorted((k, v) for k, v in params.items() if k != "sweep"))
-
-
-def finished_names(points: Iterable[Any], runs: Sequence[RunData]) -> tuple[str, ...]:
-    """Names of the grid ``points`` (:class:`~tte.sweeps.TrialPoint`) that one of ``runs``
-    ran to the end with the point's params (in whichever sweep: its name may differ)."""
-    done = {_same_setting(r.params) for r in runs if is_finished(r)}
-    return tuple(p.name for p in points if _same_setting(p.params()) in done)
+def finished_elsewhere(points: Iterable[Any], runs: Sequence[RunData]) -> dict[str, RunData]:
+    """``{point name: record}`` for the grid ``points`` (:class:`~tte.sweeps.TrialPoint`)
+    that one of ``runs`` ran to the end with the point's setting (in whichever sweep)."""
+    done = {setting_key(r.params): r for r in runs if is_finished(r)}
+    return {p.name: done[key] for p in points if (key := setting_key(p.params())) in done}

@@ -127,12 +127,13 @@ def sweep_spec(args: argparse.Namespace) -> Any:
 
 
 def _override(text: str) -> tuple[str, Any]:
-    """``"key=value"`` -> ``(key, YAML value)``; the key must be a learner setting."""
+    """``"key=value"`` -> ``(key, value)``: a learner setting, its value read as YAML and
+    converted to the type of the setting's default (``1e-3`` for a float is 0.001)."""
     import yaml
 
-    from tte.algorithms.config import training_keys  # imports RLlib: only for --override
+    from tte.algorithms.config import TTEConfig, training_keys  # imports RLlib: only here
 
-    key, sep, value = text.partition("=")
+    key, sep, raw = text.partition("=")
     key = key.strip()
     if not sep or not key:
         raise UsageError(f"--override {text!r}: expected KEY=VALUE")
@@ -140,9 +141,36 @@ def _override(text: str) -> tuple[str, Any]:
         raise UsageError(f"--override {key}: not a learner setting; known: "
                          f"{', '.join(sorted(training_keys()))}")
     try:
-        return key, yaml.safe_load(value)
+        value = yaml.safe_load(raw)
     except yaml.YAMLError:
         raise UsageError(f"--override {text!r}: VALUE is not YAML") from None
+    default = getattr(TTEConfig(), key)
+    try:
+        return key, _like(default, value)
+    except (TypeError, ValueError):
+        raise UsageError(f"--override {key}={raw}: {type(default).__name__} expected, like the "
+                         f"default {default!r}") from None
+
+
+def _like(default: Any, value: Any) -> Any:
+    """``value`` as the type of ``default``; raises ``TypeError``/``ValueError`` if it is not one."""
+    if isinstance(default, bool) or isinstance(value, bool):
+        if type(value) is not type(default):
+            raise TypeError(value)
+        return value
+    if isinstance(default, int):
+        if not isinstance(value, int):
+            raise TypeError(value)
+        return value
+    if isinstance(default, float):
+        return float(value)  # YAML reads 1e-3 as a string; float() takes it
+    if isinstance(default, tuple):
+        if not isinstance(value, list | tuple) or len(value) != len(default):
+            raise TypeError(value)
+        return tuple(_like(d, v) for d, v in zip(default, value, strict=True))
+    if not isinstance(value, type(default)):
+        raise TypeError(value)
+    return value
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:
@@ -156,7 +184,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         print(f"[tte] dry run: writes to sweep {spec.name!r} (Tune dir and MLflow experiment)",
               flush=True)
     if args.resume_or_start:
-        spec = replace(spec, skip=_archived_finished(spec))
+        spec = replace(spec, skip=_skip_archived(spec))
         if not spec.points():
             from tte.platform.archive import archive_root
 
@@ -200,14 +228,21 @@ def _archive_dir(spec: Any) -> Any:
     return archive.trials_dir(spec.name, spec.scale)
 
 
-def _archived_finished(spec: Any) -> tuple[str, ...]:
+def _skip_archived(spec: Any) -> tuple[str, ...]:
     """Names of ``spec``'s trials that the archive holds as finished, in this sweep or
-    another at the same scale (same params but the sweep's name)."""
+    another at the same scale (same setting); another sweep's records are copied into
+    this one's archive, so that its plots show them."""
     from tte.platform import archive
 
     dry = spec.name.endswith(DRY_RUN_SUFFIX)  # a dry run's synthetic trials never stand for real ones
     runs = archive.load_all(spec.scale, among=lambda sweep: sweep.endswith(DRY_RUN_SUFFIX) == dry)
-    return archive.finished_names(spec.points(include_skipped=True), runs)
+    done = archive.finished_elsewhere(spec.points(include_skipped=True), runs)
+    other = [r for r in done.values() if r.get("sweep") != spec.name]
+    if other and archive.adopt(other, spec.name, spec.scale):
+        where = ", ".join(f"{r.name} (sweep {r.get('sweep')})" for r in other)
+        print(f"[tte] finished under another sweep with the same setting, not run again: {where}",
+              flush=True)
+    return tuple(done)
 
 
 def _archive_tracked(spec: Any) -> None:
@@ -219,7 +254,7 @@ def _archive_tracked(spec: Any) -> None:
         written = archive.save(load_sweep(spec.name, scale=spec.scale))
     except PlotError:  # nothing tracked: nothing to archive
         return
-    except OSError as exc:
+    except Exception as exc:  # noqa: BLE001 - runs in a finally: never hide the sweep's own error
         print(f"[tte] warning: finished trials not archived: {exc}", file=sys.stderr, flush=True)
         return
     if written:

@@ -184,8 +184,8 @@ class RunData:
     steps_done: float = math.nan  # real env steps run so far (last tte/real_env_steps)
     wall_s: float = math.nan  # the trial's time_total_s so far
     name: str = ""  # the trial's name (MLflow run name), e.g. ours-mpc-cartpole-s0
-    run: str = ""  # the parent run (sweep run) it belongs to
-    archived: bool = False  # read from the trial archive (platform/archive.py), not MLflow
+    parent_run: str = ""  # the name of the sweep run it belongs to
+    origin: str = "tracked"  # tracked (this sweep's MLflow run), archive, included (--include)
 
     def get(self, key: str) -> str:
         return self.params.get(key, "none")
@@ -203,7 +203,6 @@ class SweepData:
     labels: dict[str, str] = field(default_factory=dict)
     method_labels: dict[str, str] = field(default_factory=dict)
     threshold: float | None = None
-    archived: int = 0  # how many of ``runs`` come from the trial archive
 
 
 def load_sweep(name: str, scale: str | None = None, run_id: str | None = None,
@@ -237,7 +236,7 @@ def load_sweep(name: str, scale: str | None = None, run_id: str | None = None,
         runs.append(RunData(dict(r.data.params), *curves,
                             steps_done=float(r.data.metrics.get("tte/real_env_steps", math.nan)),
                             wall_s=float(r.data.metrics.get("time_total_s", math.nan)),
-                            name=r.info.run_name, run=parent.info.run_name))
+                            name=r.info.run_name, parent_run=parent.info.run_name))
     plot = json.loads(parent.data.tags.get("tte.plot", "{}"))
     return SweepData(
         name=name, parent_id=parent.info.run_id, parent_name=parent.info.run_name,
@@ -261,8 +260,11 @@ def load_with_archive(name: str, scale: str | None = None, run_id: str | None = 
         if run_id:
             raise
         return _archived_sweep(name, scale, exc)
-    archive.save(data)
-    data.archived = archive.merge(data, archive.load(name, data.scale))
+    try:
+        archive.save(data)
+    except OSError as exc:
+        print(f"[tte] warning: finished trials not archived: {exc}", flush=True)
+    archive.merge(data, archive.load(name, data.scale))
     return data
 
 
@@ -281,7 +283,7 @@ def _archived_sweep(name: str, scale: str | None, not_tracked: PlotError) -> Swe
         raise not_tracked
     plot = archive.plot_spec(name, scale)
     return SweepData(name=name, parent_id=ARCHIVE_ONLY, parent_name=ARCHIVE_ONLY, scale=scale,
-                     runs=runs, archived=len(runs), panels=plot.get("panels", ["env", "expert"]),
+                     runs=runs, panels=plot.get("panels", ["env", "expert"]),
                      lines=plot.get("lines", ["method", "beta_schedule"]),
                      labels=plot.get("labels", {}), method_labels=plot.get("method_labels", {}),
                      threshold=plot.get("threshold"))
@@ -318,7 +320,7 @@ def include_trials(data: SweepData, other: SweepData) -> int:
     settings = {_setting(r) for r in data.runs}
     have = {(_setting(r), r.get("seed"), ran_beta_schedule(r)) for r in data.runs}
     named = any(r.get("beta_schedule") not in ("default", "none") for r in data.runs)
-    added = [r for r in other.runs if _setting(r) in settings
+    added = [replace(r, origin="included") for r in other.runs if _setting(r) in settings
              and (_setting(r), r.get("seed"), ran_beta_schedule(r)) not in have]
     data.runs.extend(added)
     if named:
@@ -644,11 +646,12 @@ def _speedup_cell(speedup: tuple[float, float, float] | None, bound: float | Non
 
 
 def summary_markdown(data: SweepData, rows: list[dict[str, Any]], notes: list[str]) -> str:
-    tracked = sum(1 for r in data.runs if not r.archived)
+    tracked = sum(1 for r in data.runs if r.origin == "tracked")
+    archived = sum(1 for r in data.runs if r.origin == "archive")
     source = (f"MLflow parent run `{data.parent_name}` ({data.parent_id}): {tracked} trial "
               "runs" if data.parent_id != ARCHIVE_ONLY else "No tracked run")
-    if data.archived:
-        source += (f"; {data.archived} finished trials from the archive "
+    if archived:
+        source += (f"; {archived} finished trials from the archive "
                    f"(`results/{data.name}/trials/{data.scale}/`)")
     lines = [f"# Sweep `{data.name}` [{data.scale}]", "",
              f"{source}. Returns are undiscounted episode returns of the low-level policy "
@@ -752,16 +755,16 @@ def plot_sweep(name: str, scale: str | None = None, run_id: str | None = None,
         try:
             other = load_with_archive(other_name, scale=data.scale, tracking_uri=tracking_uri)
         except PlotError:
-            notes.append(f"--include {other_name}: no tracked run of it at scale "
+            notes.append(f"--include {other_name}: no tracked or archived trial of it at scale "
                          f"{data.scale!r}, nothing included")
             continue
         added = include_trials(data, other)
         notes.append(f"{added} trial(s) from sweep {other_name!r} (run {other.parent_name}) "
                      "included")
     if finished_only:
-        data.runs = [r for r in data.runs if is_finished(r)]
+        data.runs = [r for r in data.runs if not math.isnan(r.steps_done) and not _unfinished(r)]
     if not data.runs:
-        raise PlotError(f"parent run {data.parent_name!r} of sweep {name!r} has no trial runs")
+        raise PlotError(f"sweep {name!r} (run {data.parent_name!r}) has no trials to plot")
     out = Path(out_dir) if out_dir else RESULTS_DIR / name
     out.mkdir(parents=True, exist_ok=True)
     scores = expert_scores(experts_json)

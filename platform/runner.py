@@ -387,8 +387,8 @@ def run_sweep(spec: SweepSpec, resume: bool = False, trainable: type | None = No
             raise SweepError(f"nothing to resume for sweep {spec.name!r} at scale "
                              f"{spec.scale!r} under {sweep_root(spec.name)}")
         saved = load_saved_spec(exp_dir)
-        if [p.name for p in saved.points()] != [p.name for p in spec.points()] \
-                or saved.steps != spec.steps:
+        if [p.name for p in saved.points(include_skipped=True)] \
+                != [p.name for p in spec.points(include_skipped=True)] or saved.steps != spec.steps:
             print(f"[tte] resuming {exp_dir.name} with its own grid ({saved.describe()})",
                   flush=True)
         spec = saved

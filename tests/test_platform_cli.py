@@ -130,14 +130,21 @@ def test_override_sets_a_learner_setting_for_every_trial(capsys):
     from tte.platform.cli import build_parser, main, sweep_spec
 
     args = build_parser().parse_args(["sweep", "cartpole", "--override", "bf16_autocast=true",
-                                      "--override", "tau=0.01", "--override", "learning_starts=100"])
+                                      "--override", "tau=1e-2", "--override", "learning_starts=100",
+                                      "--override", "adam_betas=[0.9, 1]", "--override",
+                                      "skip_target=temporl"])
     spec = sweep_spec(args)
-    assert spec.overrides == {"learning_starts": 100, "bf16_autocast": True, "tau": 0.01}  # smoke's replaced
+    assert spec.overrides == {"learning_starts": 100, "bf16_autocast": True, "tau": 0.01,  # smoke's
+                              "adam_betas": (0.9, 1.0), "skip_target": "temporl"}  # replaced
     assert {p.params()["override.tau"] for p in spec.points()} == {"0.01"}
     for bad, message in ((["--override", "nope=1"], "not a learner setting"),
                          (["--override", "tau"], "expected KEY=VALUE"),
                          (["--override", "eval_episodes=3"], "not a learner setting"),
-                         (["--override", "tau=[1"], "VALUE is not YAML")):
+                         (["--override", "tau=[1"], "VALUE is not YAML"),
+                         (["--override", "tau=abc"], "float expected, like the default 0.005"),
+                         (["--override", "policy_delay=2.5"], "int expected"),
+                         (["--override", "bf16_autocast=1"], "bool expected"),
+                         (["--override", "adam_betas=[0.9]"], "tuple expected")):
         assert main(["sweep", "cartpole", *bad]) == 2
         err = capsys.readouterr().err
         assert message in err and "Traceback" not in err and err.count("\n") == 1

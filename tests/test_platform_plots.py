@@ -262,7 +262,7 @@ def test_plot_includes_another_sweeps_trials(tmp_path):
     assert "| Ours (mpc) | 6 |" in md
     # a sweep with nothing tracked at this scale: a note, and the plots are still drawn
     plots.plot_sweep("tiny", out_dir=tmp_path / "m", tracking_uri=uri, include=["missing"])
-    assert "--include missing: no tracked run of it at scale 'smoke'" in \
+    assert "--include missing: no tracked or archived trial of it at scale 'smoke'" in \
         (tmp_path / "m" / "summary.md").read_text()
 
 

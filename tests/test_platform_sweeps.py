@@ -317,16 +317,16 @@ def test_a_fresh_clone_runs_only_what_the_archive_lacks(tmp_path):
     rc, out = tte(*sweep)
     assert rc == 0 and "2 terminated" in out, out[-3000:]
     records = Path(env["TTE_ARCHIVE_DIR"]) / "keep-dry-run" / "trials" / "smoke"
-    assert sorted(p.name for p in records.glob("*steps.json")) == [
-        "ours-heuristic-lunarlander-nowind-s0-1000steps.json",
-        "td3-lunarlander-nowind-s0-1000steps.json"]
+    names = sorted(p.name.rsplit("-", 1)[0] for p in records.glob("*steps-*.json"))
+    assert names == ["ours-heuristic-lunarlander-nowind-s0-1000steps",
+                     "td3-lunarlander-nowind-s0-1000steps"]
 
     shutil.rmtree(tmp_path / "runs")  # a fresh clone: no Tune dirs, no MLflow store
     rc, out = tte(*sweep)
     assert rc == 0 and "all 2 trials of keep-dry-run [smoke] finished earlier" in out, out[-3000:]
     rc, out = tte(*sweep, "--seeds", "2")
     assert rc == 0 and "-> 2 trials (2 finished earlier, not run again)" in out, out[-3000:]
-    assert "2 terminated" in out and len(list(records.glob("*steps.json"))) == 4
+    assert "2 terminated" in out and len(list(records.glob("*steps-*.json"))) == 4
     rc, out = tte("plot", "keep-dry-run", "--out", str(tmp_path / "plot"))
     assert rc == 0, out[-3000:]
     md = (tmp_path / "plot" / "summary.md").read_text()

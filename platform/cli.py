@@ -59,6 +59,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--methods", help="comma-separated methods replacing the grid's")
     s.add_argument("--experts", help="comma-separated experts replacing the grid's")
     s.add_argument("--betas", help="comma-separated beta schedules replacing the grid's")
+    s.add_argument("--envs", help="comma-separated envs replacing the grid's")
     s.add_argument("--override", action="append", default=[], metavar="KEY=VALUE",
                    help="a learner setting for every trial (repeatable; VALUE is read as YAML), "
                         "e.g. --override bf16_autocast=true; a trial's params record it")
@@ -119,7 +120,8 @@ def sweep_spec(args: argparse.Namespace) -> Any:
     import tte.sweeps as sweeps
 
     spec = sweeps.load(args.name, args.scale, seeds=args.seeds, steps=args.steps)
-    axes = {"methods": args.methods, "experts": args.experts, "beta_schedules": args.betas}
+    axes = {"methods": args.methods, "experts": args.experts, "beta_schedules": args.betas,
+            "envs": args.envs}
     chosen: dict[str, Any] = {axis: _csv(text) for axis, text in axes.items() if text}
     if args.override:
         chosen["overrides"] = {**spec.overrides, **dict(map(_override, args.override))}

@@ -10,6 +10,8 @@ from pathlib import Path
 
 import pytest
 
+from tte.sweeps import SweepError
+
 REPO = Path(__file__).resolve().parents[1]
 
 BAD = {
@@ -121,6 +123,12 @@ def test_axis_options_replace_the_grids_axes():
                                       "--experts", " half,", "--steps", "50000"])
     spec = sweep_spec(args)
     assert [(p.method, p.expert) for p in spec.points()] == [("ours", "half")]
+    args = build_parser().parse_args(["sweep", "lunarlander", "--envs", "lunarlander-nowind",
+                                      "--methods", "dagger"])
+    assert {(p.method, p.env) for p in sweep_spec(args).points()} == {("dagger", "lunarlander-nowind")}
+    bad = build_parser().parse_args(["sweep", "lunarlander", "--envs", "moon"])
+    with pytest.raises(SweepError, match="moon"):
+        sweep_spec(bad)
     args = build_parser().parse_args(["sweep", "beta", "--betas", "paper,linear",
                                       "--methods", "ours"])
     assert [p.beta_schedule for p in sweep_spec(args).points()] == ["paper", "linear"] * 2  # smoke: 2 seeds

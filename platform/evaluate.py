@@ -24,7 +24,7 @@ from typing import Any
 import numpy as np
 
 from tte.platform.checkpoints import find_checkpoints, load_module, trial_dirs, trial_params
-from tte.platform.plots import RESULTS_DIR, PlotError, paired_difference_ci
+from tte.platform.plots import PlotError, paired_difference_ci, results_dir
 
 
 def evaluate_module(module: Any, env_name: str, episodes: int, seed: int) -> dict[str, Any]:
@@ -87,6 +87,7 @@ def evaluate(targets: Sequence[str], episodes: int = 20, seed: int = 10_000, sca
     out: dict[str, Any] = {}
     experts: list[tuple[str, str]] = []
     expert_of: dict[str, str] = {}  # agent title -> its expert's title
+    scale_of: dict[Path, str | None] = {}  # trial dir -> its sweep scale (params.json)
     for d, _ in dirs:
         try:
             checkpoints = find_checkpoints(d)
@@ -96,6 +97,7 @@ def evaluate(targets: Sequence[str], episodes: int = 20, seed: int = 10_000, sca
             print(f"[evaluate] {d.name}: no checkpoint yet, skipped", flush=True)
             continue
         params = trial_params(checkpoints[0])
+        scale_of[d] = params.get("params", {}).get("scale")
         env_name = env or params.get("env")
         if not env_name:
             raise PlotError(f"{d}: cannot tell the env; pass --env")
@@ -125,7 +127,10 @@ def evaluate(targets: Sequence[str], episodes: int = 20, seed: int = 10_000, sca
         if expert_title in out:
             out[agent]["vs_expert"] = versus(out[agent]["returns"], out[expert_title]["returns"])
             _print_versus(agent, expert_title, out[agent]["vs_expert"])
-    path = (Path(out_dir) if out_dir else RESULTS_DIR / (name or "evaluate")) / "evaluation.json"
+    scales = set(scale_of.values())
+    trials_scale = scales.pop() if len(scales) == 1 else None
+    out_path = Path(out_dir) if out_dir else results_dir(name or "evaluate", trials_scale)
+    path = out_path / "evaluation.json"
     path.parent.mkdir(parents=True, exist_ok=True)
     kept = earlier_entries(path, out, episodes, seed)
     if kept:

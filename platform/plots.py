@@ -36,6 +36,14 @@ METHOD_ORDER = ("ours", "ours_o", "dagger", "temporl", "td3")
 ARCHIVE_ONLY = "archive"  # SweepData.parent_id of a sweep drawn from the trial archive alone
 
 
+def results_dir(name: str, scale: str | None = None) -> Path:
+    """Where a sweep's figures and tables go: ``results/<sweep>/`` for the paper scale (what
+    the repository reports), ``results/<sweep>/<scale>/`` for any other (a smoke run never
+    overwrites the reported figures)."""
+    base = RESULTS_DIR / name
+    return base if scale in (None, "paper") else base / scale
+
+
 class PlotError(ValueError):
     """Nothing to plot (unknown sweep, no runs); one line for the user."""
 
@@ -765,7 +773,7 @@ def plot_sweep(name: str, scale: str | None = None, run_id: str | None = None,
         data.runs = [r for r in data.runs if not math.isnan(r.steps_done) and not _unfinished(r)]
     if not data.runs:
         raise PlotError(f"sweep {name!r} (run {data.parent_name!r}) has no trials to plot")
-    out = Path(out_dir) if out_dir else RESULTS_DIR / name
+    out = Path(out_dir) if out_dir else results_dir(name, data.scale)
     out.mkdir(parents=True, exist_ok=True)
     scores = expert_scores(experts_json)
     if scores is None:

@@ -137,7 +137,7 @@ def skipmap(targets: Sequence[str], out_dir: str | None = None, episodes: int = 
     expert) or for trial/checkpoint dirs.  ``env`` / ``expert`` (names) override what the
     trial's ``params.json`` says.  Returns the PNG and JSON written."""
     import tte.experts
-    from tte.platform.plots import RESULTS_DIR
+    from tte.platform.plots import results_dir
 
     dirs, name = trial_dirs(targets, scale)
     panels: dict[str, list[Trajectory]] = {}
@@ -162,7 +162,9 @@ def skipmap(targets: Sequence[str], out_dir: str | None = None, episodes: int = 
                         **skip_stats(panels[title], index=axes_for(env_name)[0][0])}
     if not panels:
         raise PlotError(f"no trial with an expert in {', '.join(targets)}")
-    out = Path(out_dir) if out_dir else RESULTS_DIR / (name or "skipmap")
+    scales = {trial_params(find_checkpoints(d)[0]).get("params", {}).get("scale") for d, _ in dirs}
+    trials_scale = scales.pop() if len(scales) == 1 else None
+    out = Path(out_dir) if out_dir else results_dir(name or "skipmap", trials_scale)
     out.mkdir(parents=True, exist_ok=True)
     axes, names = axes_for(next(iter(stats.values()))["env"])
     png = plot_skip_maps(panels, out, axes=axes, max_skip=J, axis_names=names)

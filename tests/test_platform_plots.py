@@ -283,3 +283,12 @@ def test_beta_schedules_figure_only_for_a_sweep_that_compares_them(tmp_path):
     assert plots.plot_beta_schedules(one, tmp_path, notes) is None  # one schedule: nothing
     by_method = plots.SweepData("x", "p", "r", "smoke", runs, lines=["method"])
     assert plots.plot_beta_schedules(by_method, tmp_path, notes) is None
+
+
+def test_only_the_paper_scale_writes_the_reported_results():
+    """A smoke run's plots go beside the committed ones, never over them."""
+    assert plots.results_dir("cartpole", "paper") == plots.RESULTS_DIR / "cartpole"
+    assert plots.results_dir("cartpole", None) == plots.RESULTS_DIR / "cartpole"
+    assert plots.results_dir("cartpole", "smoke") == plots.RESULTS_DIR / "cartpole" / "smoke"
+    ignored = (plots.REPO_ROOT / ".gitignore").read_text().split()
+    assert "/results/*/smoke/" in ignored and "/results/*/trials/smoke/" in ignored

@@ -634,9 +634,8 @@ def _unfinished(run: RunData) -> bool:
 
 
 def is_finished(run: RunData) -> bool:
-    """The trial has run its whole budget of real env steps."""
-    target = run.get("steps")
-    return target != "none" and not math.isnan(run.steps_done) and run.steps_done >= float(target)
+    """The trial has run its whole budget of real env steps (a budget and a count known)."""
+    return run.get("steps") != "none" and not math.isnan(run.steps_done) and not _unfinished(run)
 
 
 def _nanmedian(values: Sequence[float]) -> float:

@@ -627,15 +627,24 @@ def summary_rows(data: SweepData, scores: dict | None) -> list[dict[str, Any]]:
     return rows
 
 
+def _steps_short_of_budget(run: RunData) -> float | None:
+    """Real env steps still to run before the budget (<= 0: done); None if either is unknown."""
+    target = run.get("steps")
+    if target == "none" or math.isnan(run.steps_done):
+        return None
+    return float(target) - run.steps_done
+
+
 def _unfinished(run: RunData) -> bool:
     """The trial has run fewer real steps than its budget (still running, or stopped)."""
-    target = run.get("steps")
-    return target != "none" and not math.isnan(run.steps_done) and run.steps_done < float(target)
+    short = _steps_short_of_budget(run)
+    return short is not None and short > 0
 
 
 def is_finished(run: RunData) -> bool:
     """The trial has run its whole budget of real env steps (a budget and a count known)."""
-    return run.get("steps") != "none" and not math.isnan(run.steps_done) and not _unfinished(run)
+    short = _steps_short_of_budget(run)
+    return short is not None and short <= 0
 
 
 def _nanmedian(values: Sequence[float]) -> float:

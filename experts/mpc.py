@@ -485,3 +485,13 @@ def make_mpc_mismatched(**options: Any) -> MPCExpert:
     """Mismatched MPC expert (paper section 4.2): pole half-length 0.3 m in the model."""
     options.setdefault("pole_half_length", 0.3)
     return MPCExpert(name=options.pop("name", "mpc_mismatched"), **options)
+
+
+def make_mpc_mismatched_strong(**options: Any) -> MPCExpert:
+    """Strongly mismatched MPC expert: pole half-length 0.15 m in the model.
+
+    Not in the paper: a probe of claim 2 (Ours beats a suboptimal expert) with an expert
+    that fails more often than the 0.3 m one (Table 1 in docs/results.md).
+    """
+    options.setdefault("pole_half_length", 0.15)
+    return MPCExpert(name=options.pop("name", "mpc_mismatched_strong"), **options)

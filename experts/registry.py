@@ -15,6 +15,7 @@ from typing import Any
 _REGISTRY: dict[str, str | Callable[..., Any]] = {
     "mpc": "tte.experts.mpc:make_mpc",
     "mpc_mismatched": "tte.experts.mpc:make_mpc_mismatched",
+    "mpc_mismatched_strong": "tte.experts.mpc:make_mpc_mismatched_strong",
     "ppo": "tte.experts.ppo:make_ppo",
     "heuristic": "tte.experts.heuristic:make_heuristic",
     "half": "tte.experts.half:make_half",

@@ -2,7 +2,7 @@
 
 Runs each expert for N seeded episodes (seeds ``0..N-1``, the same for every expert of an
 env) on each env variant and prints mean +- std and median of the undiscounted returns:
-``mpc``/``mpc_mismatched`` on ConstrainedCartPole, ``ppo``/``heuristic``/``half`` on
+``mpc``/``mpc_mismatched``/``mpc_mismatched_strong`` on ConstrainedCartPole, ``ppo``/``heuristic``/``half`` on
 LunarLander no-wind / wind / max-wind.  Writes ``results/experts.json`` (per-episode returns;
 entries from earlier runs with other selections are kept).
 """
@@ -26,7 +26,7 @@ import tte.envs  # noqa: F401  (registers the env ids)
 
 #: short env name (tte.envs.ENV_IDS) -> experts evaluated on it.
 TABLE: dict[str, list[str]] = {
-    "cartpole": ["mpc", "mpc_mismatched"],
+    "cartpole": ["mpc", "mpc_mismatched", "mpc_mismatched_strong"],
     "lunarlander-nowind": ["ppo", "heuristic", "half"],
     "lunarlander-wind": ["ppo", "heuristic", "half"],
     "lunarlander-maxwind": ["ppo", "heuristic", "half"],

@@ -34,6 +34,8 @@ def test_registry_names(expert: MPCExpert, mismatched: MPCExpert) -> None:
     assert expert.name == "mpc" and mismatched.name == "mpc_mismatched"
     assert mismatched.options.pole_half_length == 0.3 and expert.options.pole_half_length == 0.5
     assert "mpc" in tte.experts.names()
+    strong = tte.experts.make("mpc_mismatched_strong")
+    assert strong.name == "mpc_mismatched_strong" and strong.options.pole_half_length == 0.15
     with pytest.raises(ValueError, match="unknown MPC options"):
         MPCExpert(horizn=3)
 

@@ -35,6 +35,7 @@ REPO = Path(__file__).resolve().parents[1]
     ("beta", "paper", 5 * 10),
     ("half", "paper", 2 * 10),
     ("wind", "paper", 4 * 10),                    # ours, td3, temporl, dagger on the wind env
+    ("mismatch", "paper", 2 * 10),                # ours, ours_o with the 0.15 m MPC
 ])
 def test_builtin_sweeps_grid_sizes(name, scale, n_trials):
     spec = sweeps.load(name, scale)

@@ -2,8 +2,8 @@
 
 Runs each expert for N seeded episodes (seeds ``0..N-1``, the same for every expert of an
 env) on each env variant and prints mean +- std and median of the undiscounted returns:
-``mpc``/``mpc_mismatched``/``mpc_mismatched_strong`` on ConstrainedCartPole, ``ppo``/``heuristic``/``half`` on
-LunarLander no-wind / wind / max-wind.  Writes ``results/experts.json`` (per-episode returns;
+``mpc``/``mpc_mismatched``/``mpc_mismatched_strong`` on ConstrainedCartPole,
+``ppo``/``heuristic``/``half`` on LunarLander no-wind / wind / max-wind.  Writes ``results/experts.json`` (per-episode returns;
 entries from earlier runs with other selections are kept).
 """
 

@@ -5,7 +5,7 @@
 # whether always trusting a poor expert hurts (Fig. 6's question).
 name: mismatch
 description: >
-  Ours on CartPole with a strongly mismatched MPC expert (model pole half-length 0.15 m
+  Ours and Ours_O on CartPole with a strongly mismatched MPC expert (model pole half-length 0.15 m
   instead of 0.5 m); a probe of claim 2, not one of the paper's runs.
 grid:
   method: [ours, ours_o]

@@ -65,7 +65,7 @@ def build_parser() -> argparse.ArgumentParser:
                         "e.g. --override bf16_autocast=true; a trial's params record it")
     s.add_argument("--resume", action="store_true", help="continue the newest interrupted run")
     s.add_argument("--resume-or-start", action="store_true",
-                   help="continue the newest run of this sweep and scale if there is one, else "
+                   help="continue the most recently active run of this sweep and scale if there is one, else "
                         "start; either way, trials the archive (results/<sweep>/trials/) holds "
                         "as finished are not run again")
     s.add_argument("--dry-run", action="store_true",
@@ -76,7 +76,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     pl = sub.add_parser("plot", help="figures and summary.md from the tracked runs")
     pl.add_argument("name", help="sweep name (the MLflow experiment)")
-    pl.add_argument("--scale", help="only runs of this scale (default: the newest run)")
+    pl.add_argument("--scale", help="only runs of this scale (default: the most recently active run)")
     pl.add_argument("--run-id", help="a specific parent run")
     pl.add_argument("--out", help="output directory (default results/<name>)")
     pl.add_argument("--threshold", type=float, help="return threshold instead of the sweep's")
@@ -94,7 +94,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub.add_parser("list", help="the sweeps, their scales and grids")
 
     sm = sub.add_parser("skipmap", help="Fig. 4: chosen skip lengths along trajectories")
-    sm.add_argument("targets", nargs="+", help="a sweep name (its newest run) or trial/checkpoint dirs")
+    sm.add_argument("targets", nargs="+", help="a sweep name (its most recently active run) or trial/checkpoint dirs")
     sm.add_argument("--episodes", type=_positive_int, default=5, help="episodes per agent (default 5)")
     sm.add_argument("--env", help="env name (default: from the trial's params.json)")
     sm.add_argument("--expert", help="expert name (default: from the trial's params.json)")
@@ -102,7 +102,7 @@ def build_parser() -> argparse.ArgumentParser:
     sm.add_argument("--out", help="output directory (default results/<sweep>)")
 
     ev = sub.add_parser("evaluate", help="trained agents without the expert, on N seeded episodes")
-    ev.add_argument("targets", nargs="+", help="a sweep name (its newest run) or trial/checkpoint dirs")
+    ev.add_argument("targets", nargs="+", help="a sweep name (its most recently active run) or trial/checkpoint dirs")
     ev.add_argument("--episodes", type=_positive_int, default=20, help="episodes per agent (default 20)")
     ev.add_argument("--seed", type=int, default=10_000, help="seed of the first episode (default 10000)")
     ev.add_argument("--env", help="env name (default: from the trial's params.json)")

@@ -372,11 +372,17 @@ def _key(run: RunData, keys: Sequence[str]) -> tuple[str, ...]:
 
 def line_label(run: RunData, keys: Sequence[str], labels: Mapping[str, str],
                method_labels: Mapping[str, str]) -> str:
-    """``labels["ours/mpc_mismatched"]`` if given, else ``Ours (mpc_mismatched)``."""
-    parts = [run.get(k) for k in keys if run.get(k) not in ("none", "default")]
-    joined = "/".join(parts)
-    if joined in labels:
-        return labels[joined]
+    """``labels["ours/mpc_mismatched"]`` if given, else ``Ours (mpc_mismatched)``.
+
+    ``labels`` name a trial by its method/expert(/β schedule), whichever ``keys`` the
+    figure draws lines by: a figure with one line per method names the mismatched-expert
+    panel's Ours line "Ours_M" too, as the summary table does."""
+    def joined(names: Sequence[str]) -> str:
+        return "/".join(p for p in (run.get(k) for k in names) if p not in ("none", "default"))
+
+    for name in (joined(keys), joined(["method", "expert", "beta_schedule"])):
+        if name in labels:
+            return labels[name]
     method = run.get("method")
     base = method_labels.get(method, method) if "method" in keys else ""
     extras = [p for k, p in zip(keys, [run.get(k) for k in keys], strict=True)

@@ -64,13 +64,15 @@ def sweep_root(name: str) -> Path:
 
 
 def latest_experiment(name: str, scale: str | None = None) -> Path | None:
-    """The newest resumable-looking experiment directory of sweep ``name`` (and scale)."""
+    """The most recently active experiment directory of sweep ``name`` (and scale): the
+    one whose Tune state was written last, so a resumed run comes before a run started
+    in between; the newest by name (start time) where no state was written yet."""
     root = sweep_root(name)
     if not root.is_dir():
         return None
     dirs = [d for d in root.iterdir() if d.is_dir() and (d / SPEC_FILE).is_file()
             and (scale is None or d.name.rsplit("-", 2)[0] == scale)]
-    return max(dirs, key=lambda d: d.name) if dirs else None
+    return max(dirs, key=lambda d: (tracking.last_written(d), d.name)) if dirs else None
 
 
 # ------------------------------------------------------------------------ trainables

@@ -32,6 +32,7 @@ EVAL_PREFIX = "tte/eval_"
 EVALUATIONS_KEY = "tte/evaluations"  # list of every evaluation of one iteration
 EXTRA_KEYS = ("time_total_s", "training_iteration")  # logged besides every tte/* key
 TAG_ROLE, TAG_EXPERIMENT_DIR, TAG_TRIAL_ID = "tte.role", "tte.experiment_dir", "tte.trial_id"
+TAG_ACTIVE_SINCE = "tte.active_since"  # ms since the epoch of the parent's last (re)start
 PARENT_TAG = "mlflow.parentRunId"
 
 
@@ -219,6 +220,7 @@ class MLflowTrackingCallback(Callback):
         exp = c.get_experiment_by_name(self.experiment_name)
         self.experiment_id = exp.experiment_id if exp else c.create_experiment(self.experiment_name)
         self.parent_run_id = self._find_parent() or self._create_parent()
+        self.mlflow.set_tag(self.parent_run_id, TAG_ACTIVE_SINCE, str(int(time.time() * 1000)))
 
     def _find_parent(self) -> str | None:
         runs = self.mlflow.search_runs(
@@ -345,7 +347,9 @@ def _quote(s: str) -> str:
 
 def parent_runs(experiment_name: str, tracking_uri: str | None = None,
                 scale: str | None = None) -> list[Any]:
-    """Parent runs of a sweep, newest first (``scale`` filters on the param)."""
+    """Parent runs of a sweep, most recently active first: a resumed run counts from its
+    resume, so it comes before a run started (and left) in between. ``scale`` filters on
+    the param."""
     c = client(tracking_uri)
     exp = c.get_experiment_by_name(experiment_name)
     if exp is None:
@@ -353,8 +357,26 @@ def parent_runs(experiment_name: str, tracking_uri: str | None = None,
     flt = f"tags.`{TAG_ROLE}` = 'parent'"
     if scale:
         flt += f" and params.scale = '{_quote(scale)}'"
-    return list(c.search_runs([exp.experiment_id], filter_string=flt,
-                              order_by=["attributes.start_time DESC"], max_results=1000))
+    runs = c.search_runs([exp.experiment_id], filter_string=flt,
+                         order_by=["attributes.start_time DESC"], max_results=1000)
+    return sorted(runs, key=last_active, reverse=True)
+
+
+def last_active(parent: Any) -> float:
+    """When a parent run was last active (s since the epoch): the latest of its start, its
+    end, its last resume, and the last write of its Tune experiment state (a run in
+    progress writes it every few seconds)."""
+    since = parent.data.tags.get(TAG_ACTIVE_SINCE, "")
+    ms = [parent.info.start_time or 0, parent.info.end_time or 0,
+          int(since) if since.isdigit() else 0]
+    exp_dir = parent.data.tags.get(TAG_EXPERIMENT_DIR)
+    return max(max(ms) / 1000, last_written(Path(exp_dir)) if exp_dir else 0.0)
+
+
+def last_written(experiment_dir: Path) -> float:
+    """mtime (s) of the newest Tune ``experiment_state-*.json`` of a run; 0 if none."""
+    return max((f.stat().st_mtime for f in experiment_dir.glob("experiment_state-*.json")),
+               default=0.0)
 
 
 def child_runs(parent_run_id: str, experiment_id: str, tracking_uri: str | None = None) -> list:

@@ -227,6 +227,18 @@ def _run(method: str, beta: str, seed: int, steps: str = "3000", expert: str = "
     return plots.RunData(params, ([1000.0], [float(seed)]), ([1000.0], [0.0]))
 
 
+def test_line_labels_name_the_trial_whatever_the_lines_are_drawn_by():
+    labels, method_labels = {"ours/mpc_mismatched": "Ours_M"}, {"ours": "Ours", "td3": "TD3"}
+    ours_m, ours = _run("ours", "default", 0, expert="mpc_mismatched"), _run("ours", "default", 0)
+    td3 = _run("td3", "default", 0, expert="none")
+    for keys in (["method"], ["method", "expert"], ["method", "expert", "beta_schedule"]):
+        assert plots.line_label(ours_m, keys, labels, method_labels) == "Ours_M"
+        assert plots.line_label(td3, keys, labels, method_labels) == "TD3"
+    assert plots.line_label(ours, ["method"], labels, method_labels) == "Ours"
+    assert plots.line_label(ours, ["method", "expert"], labels, method_labels) == "Ours (mpc)"
+    assert plots.line_label(ours_m, ["beta_schedule"], {}, method_labels) == "Ours"
+
+
 def test_include_trials_adds_the_matching_cell_with_its_schedule_written_out():
     beta = plots.SweepData("beta", "p", "run-b", "paper", [
         _run("ours", "linear", 0), _run("ours", "paper", 1), _run("ours", "default", 4)])

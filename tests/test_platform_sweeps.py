@@ -451,3 +451,31 @@ def test_param_space_keeps_the_saved_trial_order():
     assert [c["name"] for c in param_space(spec)["tte"]["grid_search"]] == names
     with pytest.raises(sweeps.SweepError, match="does not match"):
         param_space(spec, order=names[:-1])
+
+
+def test_latest_experiment_is_the_most_recently_active(tmp_path, monkeypatch):
+    """A resumed paper run comes before a smoke run started while it was stopped."""
+    from tte.platform.runner import SPEC_FILE, latest_experiment
+
+    monkeypatch.setenv("TTE_STORAGE_PATH", str(tmp_path))
+    assert latest_experiment("demo") is None
+
+    def run(name: str, written_at: float | None) -> Path:
+        d = tmp_path / "demo" / name
+        d.mkdir(parents=True)
+        (d / SPEC_FILE).write_bytes(b"")
+        if written_at is not None:
+            state = d / "experiment_state-x.json"
+            state.write_text("{}")
+            os.utime(state, (written_at, written_at))
+        return d
+
+    paper = run("paper-20261216-135504", written_at=2_000.0)  # resumed after the smoke run
+    smoke = run("smoke-20261216-160447", written_at=1_000.0)
+    assert latest_experiment("demo") == paper
+    assert latest_experiment("demo", "smoke") == smoke
+    older = run("beta-20261216-100000", written_at=None)  # no state written yet: by name
+    newer = run("beta-20261216-110000", written_at=None)
+    assert latest_experiment("demo", "beta") == newer
+    (newer / SPEC_FILE).unlink()  # not a tte run: ignored
+    assert latest_experiment("demo", "beta") == older

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import math
 import os
+import time
 
 import pytest
 
@@ -137,6 +138,27 @@ def test_resume_reuses_runs_and_never_relogs_params(store):
     other = MLflowTrackingCallback("reuse", "/exp/reuse-2", tracking_uri=store)
     other.setup()
     assert other.parent_run_id != first.parent_run_id
+    assert [p.info.run_id for p in tracking.parent_runs("reuse", store)] \
+        == [other.parent_run_id, first.parent_run_id]
+    # resuming the older run makes it the newest: `tte plot` then draws the run in progress
+    time.sleep(0.01)
+    MLflowTrackingCallback("reuse", "/exp/reuse-1", tracking_uri=store).setup()
+    assert [p.info.run_id for p in tracking.parent_runs("reuse", store)] \
+        == [first.parent_run_id, other.parent_run_id]
+
+
+def test_a_run_in_progress_is_the_newest_parent(store, tmp_path):
+    """A run whose Tune state is still being written comes before one started after it."""
+    running, later = tmp_path / "paper-1", tmp_path / "smoke-2"
+    for d in (running, later):
+        d.mkdir()
+        MLflowTrackingCallback("active", str(d), tracking_uri=store).setup()
+    assert tracking.parent_runs("active", store)[0].data.tags["tte.experiment_dir"] == str(later)
+    state = running / "experiment_state-x.json"
+    state.write_text("{}")
+    soon = time.time() + 60
+    os.utime(state, (soon, soon))
+    assert tracking.parent_runs("active", store)[0].data.tags["tte.experiment_dir"] == str(running)
 
 
 @pytest.mark.slow

@@ -198,7 +198,6 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         SweepInterrupted,
         SyntheticTrainable,
         latest_experiment,
-        load_saved_spec,
         run_sweep,
         sweep_root,
     )
@@ -207,13 +206,15 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     if args.resume and existing is None:
         raise sweeps.SweepError(f"nothing to resume for sweep {spec.name!r} at scale "
                                 f"{spec.scale!r} under {sweep_root(spec.name)}")
-    resume = args.resume or (args.resume_or_start and existing is not None
-                             and _same_grid(load_saved_spec(existing), spec))
-    if args.resume_or_start and existing is not None and not resume:
-        print(f"[tte] {existing.name} has another grid or budget: starting a new run", flush=True)
+    if args.resume_or_start:
+        existing = same_grid_experiment(spec)
+        if existing is None and latest_experiment(spec.name, spec.scale) is not None:
+            print(f"[tte] no run of {spec.name} [{spec.scale}] has this grid and budget: "
+                  "starting a new run", flush=True)
+    resume = args.resume or (args.resume_or_start and existing is not None)
 
     try:
-        run_sweep(spec, resume=resume,
+        run_sweep(spec, resume=resume, resume_dir=existing if resume else None,
                   trainable=SyntheticTrainable if args.dry_run else None,
                   dashboard=not args.no_dashboard, max_concurrent=args.max_concurrent)
     except SweepInterrupted as exc:
@@ -262,6 +263,16 @@ def _archive_tracked(spec: Any) -> None:
     if written:
         print(f"[tte] {len(written)} finished trial(s) archived in {_archive_dir(spec)}",
               flush=True)
+
+
+def same_grid_experiment(spec: Any) -> Any:
+    """The most recently active run of ``spec``'s sweep and scale with its grid and budget
+    (what ``--resume-or-start`` continues), or None: runs of other grids beside it (e.g.
+    ``--methods ours`` and ``--methods td3`` of one sweep, run side by side) stay apart."""
+    from tte.platform.runner import experiments, load_saved_spec
+
+    return next((d for d in experiments(spec.name, spec.scale)
+                 if _same_grid(load_saved_spec(d), spec)), None)
 
 
 def _same_grid(a, b) -> bool:

@@ -63,16 +63,22 @@ def sweep_root(name: str) -> Path:
     return Path(storage_root()) / name
 
 
-def latest_experiment(name: str, scale: str | None = None) -> Path | None:
-    """The most recently active experiment directory of sweep ``name`` (and scale): the
-    one whose Tune state was written last, so a resumed run comes before a run started
-    in between; the newest by name (start time) where no state was written yet."""
+def experiments(name: str, scale: str | None = None) -> list[Path]:
+    """The experiment directories of sweep ``name`` (and scale), most recently active
+    first: the one whose Tune state was written last, so a resumed run comes before a run
+    started in between; by name (start time) where no state was written yet."""
     root = sweep_root(name)
     if not root.is_dir():
-        return None
+        return []
     dirs = [d for d in root.iterdir() if d.is_dir() and (d / SPEC_FILE).is_file()
             and (scale is None or d.name.rsplit("-", 2)[0] == scale)]
-    return max(dirs, key=lambda d: (tracking.last_written(d), d.name)) if dirs else None
+    return sorted(dirs, key=lambda d: (tracking.last_written(d), d.name), reverse=True)
+
+
+def latest_experiment(name: str, scale: str | None = None) -> Path | None:
+    """The most recently active experiment directory of sweep ``name`` (see
+    :func:`experiments`), or None."""
+    return next(iter(experiments(name, scale)), None)
 
 
 # ------------------------------------------------------------------------ trainables
@@ -370,8 +376,9 @@ def load_saved_spec(exp_dir: Path) -> SweepSpec:
 def run_sweep(spec: SweepSpec, resume: bool = False, trainable: type | None = None,
               dashboard: bool = True, max_concurrent: int | None = None, verbose: int = 1,
               tracking_uri: str | None = None, num_cpus: int | None = None,
-              services: bool | None = None) -> Path:
-    """Run ``spec`` with Tune (or continue its newest interrupted experiment).
+              services: bool | None = None, resume_dir: Path | None = None) -> Path:
+    """Run ``spec`` with Tune (or continue ``resume_dir``, by default its most recently
+    active experiment).
 
     ``trainable`` defaults to :class:`TTETrainable`; ``services`` (default: only with
     it) starts the expert services.  A local Ray gets ``num_cpus`` logical CPUs (default:
@@ -384,7 +391,7 @@ def run_sweep(spec: SweepSpec, resume: bool = False, trainable: type | None = No
     if services is None:
         services = trainable is TTETrainable
     if resume:
-        exp_dir = latest_experiment(spec.name, spec.scale)
+        exp_dir = resume_dir or latest_experiment(spec.name, spec.scale)
         if exp_dir is None:
             raise SweepError(f"nothing to resume for sweep {spec.name!r} at scale "
                              f"{spec.scale!r} under {sweep_root(spec.name)}")

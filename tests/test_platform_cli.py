@@ -115,6 +115,36 @@ def test_resume_or_start_continues_only_the_same_grid():
     assert not _same_grid(three, sweeps.load("cartpole", "paper", seeds=3, steps=5000))  # budget
 
 
+def test_resume_or_start_finds_its_grid_beside_a_newer_run_of_another(tmp_path, monkeypatch):
+    """``--methods ours`` and ``--methods td3`` of one sweep, run side by side: each
+    ``--resume-or-start`` continues its own run, not the most recently active one."""
+    import os
+    import pickle
+
+    from tte.platform.cli import build_parser, same_grid_experiment, sweep_spec
+    from tte.platform.runner import SPEC_FILE
+
+    monkeypatch.setenv("TTE_STORAGE_PATH", str(tmp_path))
+
+    def spec(methods: str):
+        return sweep_spec(build_parser().parse_args(
+            ["sweep", "lunarlander", "--scale", "paper", "--seeds", "2", "--steps", "300000",
+             "--envs", "lunarlander-nowind", "--methods", methods]))
+
+    ours, td3 = spec("ours"), spec("td3")
+    assert same_grid_experiment(ours) is None
+    for name, sp, written_at in (("paper-20261216-193800", ours, 1_000.0),
+                                 ("paper-20261216-194500", td3, 2_000.0)):
+        d = tmp_path / "lunarlander" / name
+        d.mkdir(parents=True)
+        (d / SPEC_FILE).write_bytes(pickle.dumps(sp))
+        (d / "experiment_state-x.json").write_text("{}")
+        os.utime(d / "experiment_state-x.json", (written_at, written_at))
+    assert same_grid_experiment(ours).name == "paper-20261216-193800"
+    assert same_grid_experiment(td3).name == "paper-20261216-194500"
+    assert same_grid_experiment(spec("ours,td3")) is None
+
+
 def test_axis_options_replace_the_grids_axes():
     """``--experts half`` runs only the half-expert trials of the half sweep, and so on."""
     from tte.platform.cli import build_parser, sweep_spec

@@ -63,7 +63,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--override", action="append", default=[], metavar="KEY=VALUE",
                    help="a learner setting for every trial (repeatable; VALUE is read as YAML), "
                         "e.g. --override bf16_autocast=true; a trial's params record it")
-    s.add_argument("--resume", action="store_true", help="continue the newest interrupted run")
+    s.add_argument("--resume", action="store_true", help="continue the interrupted run of this grid (else the most recently "
+                        "active run of the sweep and scale, with its own grid)")
     s.add_argument("--resume-or-start", action="store_true",
                    help="continue the most recently active run of this sweep and scale if there is one, else "
                         "start; either way, trials the archive (results/<sweep>/trials/) holds "
@@ -202,26 +203,33 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         sweep_root,
     )
 
-    existing = latest_experiment(spec.name, spec.scale)
-    if args.resume and existing is None:
-        raise sweeps.SweepError(f"nothing to resume for sweep {spec.name!r} at scale "
-                                f"{spec.scale!r} under {sweep_root(spec.name)}")
-    if args.resume_or_start:
+    if args.resume and args.resume_or_start:
+        raise sweeps.SweepError("--resume and --resume-or-start exclude each other: --resume "
+                                "continues a run or fails, --resume-or-start starts one if none")
+    existing = None
+    if args.resume or args.resume_or_start:
         existing = same_grid_experiment(spec)
-        if existing is None and latest_experiment(spec.name, spec.scale) is not None:
-            print(f"[tte] no run of {spec.name} [{spec.scale}] has this grid and budget: "
-                  "starting a new run", flush=True)
-    resume = args.resume or (args.resume_or_start and existing is not None)
+    if args.resume and existing is None:  # --resume: the most recently active run, its own grid
+        existing = latest_experiment(spec.name, spec.scale)
+        if existing is None:
+            raise sweeps.SweepError(f"nothing to resume for sweep {spec.name!r} at scale "
+                                    f"{spec.scale!r} under {sweep_root(spec.name)}")
+    if args.resume_or_start and existing is None \
+            and latest_experiment(spec.name, spec.scale) is not None:
+        print(f"[tte] no run of {spec.name} [{spec.scale}] has this grid and budget: "
+              "starting a new run", flush=True)
 
+    exp_dir = existing
     try:
-        run_sweep(spec, resume=resume, resume_dir=existing if resume else None,
-                  trainable=SyntheticTrainable if args.dry_run else None,
-                  dashboard=not args.no_dashboard, max_concurrent=args.max_concurrent)
+        exp_dir = run_sweep(spec, resume=existing is not None, resume_dir=existing,
+                            trainable=SyntheticTrainable if args.dry_run else None,
+                            dashboard=not args.no_dashboard, max_concurrent=args.max_concurrent)
     except SweepInterrupted as exc:
+        exp_dir = exc.exp_dir
         print(f"tte: {exc}", file=sys.stderr)
         return 1
     finally:
-        _archive_tracked(spec)
+        _archive_tracked(spec, exp_dir)
     return 0
 
 
@@ -248,13 +256,14 @@ def _skip_archived(spec: Any) -> tuple[str, ...]:
     return tuple(done)
 
 
-def _archive_tracked(spec: Any) -> None:
-    """Archive the finished trials of the sweep's newest tracked run (a warning if not)."""
+def _archive_tracked(spec: Any, exp_dir: Any = None) -> None:
+    """Archive the finished trials of the tracked run of Tune experiment ``exp_dir`` (by
+    default the sweep's most recently active one); a warning if that fails."""
     from tte.platform import archive
     from tte.platform.plots import PlotError, load_sweep
 
     try:
-        written = archive.save(load_sweep(spec.name, scale=spec.scale))
+        written = archive.save(load_sweep(spec.name, scale=spec.scale, experiment_dir=exp_dir))
     except PlotError:  # nothing tracked: nothing to archive
         return
     except Exception as exc:  # noqa: BLE001 - runs in a finally: never hide the sweep's own error
@@ -271,17 +280,29 @@ def same_grid_experiment(spec: Any) -> Any:
     ``--methods ours`` and ``--methods td3`` of one sweep, run side by side) stay apart."""
     from tte.platform.runner import experiments, load_saved_spec
 
-    return next((d for d in experiments(spec.name, spec.scale)
-                 if _same_grid(load_saved_spec(d), spec)), None)
+    for d in experiments(spec.name, spec.scale):
+        try:
+            saved = load_saved_spec(d)
+        except Exception:  # noqa: BLE001 - a run saved by older code: not this grid
+            continue
+        if _same_grid(saved, spec):
+            return d
+    return None
+
+
+TRIAL_SETTINGS = ("steps", "eval_interval", "eval_episodes", "steps_per_iteration", "max_skip",
+                  "overrides", "beta_kwargs")
 
 
 def _same_grid(a, b) -> bool:
-    """Same grid and the same real-step budget (what ``--resume-or-start`` continues); the
-    trials each left out as finished earlier may differ."""
+    """Same grid and the same trial settings (real-step budget, evaluation, overrides: what
+    ``--resume-or-start`` continues); the trials each left out as finished earlier may
+    differ."""
     def names(spec: Any) -> set[str]:
         return {p.name for p in spec.points(include_skipped=True)}
 
-    return names(a) == names(b) and a.steps == b.steps
+    return names(a) == names(b) and all(getattr(a, k, None) == getattr(b, k, None)
+                                        for k in TRIAL_SETTINGS)
 
 
 def cmd_plot(args: argparse.Namespace) -> int:

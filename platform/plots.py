@@ -214,8 +214,10 @@ class SweepData:
 
 
 def load_sweep(name: str, scale: str | None = None, run_id: str | None = None,
-               tracking_uri: str | None = None) -> SweepData:
-    """The newest parent run of sweep ``name`` (or ``run_id``) and its trials' curves."""
+               tracking_uri: str | None = None,
+               experiment_dir: str | Path | None = None) -> SweepData:
+    """The most recently active parent run of sweep ``name`` (or ``run_id``, or the one of
+    Tune experiment ``experiment_dir``) and its trials' curves."""
     from tte.platform import tracking
 
     if not tracking.store_exists(tracking_uri):
@@ -229,6 +231,9 @@ def load_sweep(name: str, scale: str | None = None, run_id: str | None = None,
             raise PlotError(f"no MLflow run {run_id!r}") from None
     else:
         parents = tracking.parent_runs(name, tracking_uri, scale=scale)
+        if experiment_dir is not None:
+            parents = [p for p in parents
+                       if p.data.tags.get(tracking.TAG_EXPERIMENT_DIR) == str(experiment_dir)]
         if not parents:
             where = f" at scale {scale!r}" if scale else ""
             raise PlotError(f"no tracked runs of sweep {name!r}{where} in "

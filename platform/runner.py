@@ -66,7 +66,8 @@ def sweep_root(name: str) -> Path:
 def experiments(name: str, scale: str | None = None) -> list[Path]:
     """The experiment directories of sweep ``name`` (and scale), most recently active
     first: the one whose Tune state was written last, so a resumed run comes before a run
-    started in between; by name (start time) where no state was written yet."""
+    started in between. Directories without a state file come last, by name (start
+    time)."""
     root = sweep_root(name)
     if not root.is_dir():
         return []
@@ -497,7 +498,7 @@ def _report(spec: SweepSpec, exp_dir: Path, grid: Any, wall_s: float, callback: 
         print(f"[tte] resume with: make sweep EXP={spec.name} SCALE={spec.scale} RESUME=1 "
               f"(or tte sweep {spec.name} --scale {spec.scale} --resume)", file=sys.stderr,
               flush=True)
-        raise SweepInterrupted(f"sweep {spec.name} did not finish: {line}")
+        raise SweepInterrupted(f"sweep {spec.name} did not finish: {line}", exp_dir)
 
 
 def _finished(result: Any, spec: SweepSpec) -> bool:
@@ -507,4 +508,9 @@ def _finished(result: Any, spec: SweepSpec) -> bool:
 
 
 class SweepInterrupted(RuntimeError):
-    """The sweep stopped before every trial finished (Ctrl-C or errored trials)."""
+    """The sweep stopped before every trial finished (Ctrl-C or errored trials);
+    ``exp_dir`` is its Tune experiment directory."""
+
+    def __init__(self, message: str, exp_dir: Path | None = None) -> None:
+        super().__init__(message)
+        self.exp_dir = exp_dir

@@ -199,6 +199,7 @@ class MLflowTrackingCallback(Callback):
         self.parent_run_id: str | None = None
         self._runs: dict[str, str] = {}  # trial_id -> child run id
         self._last_eval: dict[str, int | None] = {}
+        self._last_step: dict[str, float] = {}  # trial_id -> last real env steps logged
         self._service_at: dict[str, float] = {}
         self.batch_calls = 0
 
@@ -260,6 +261,8 @@ class MLflowTrackingCallback(Callback):
                 self.mlflow.update_run(run_id, status="RUNNING")
             last = runs[0].data.metrics.get(EVAL_STEP_KEY)
             self._last_eval[tid] = int(last) if last is not None else None
+            if (steps := runs[0].data.metrics.get(STEP_KEY)) is not None:
+                self._last_step[tid] = steps
         else:
             from mlflow.entities import Param
 
@@ -288,8 +291,15 @@ class MLflowTrackingCallback(Callback):
 
         run_id = self.child_run_id(trial)
         tid = str(trial.trial_id)
-        step, items, self._last_eval[tid] = result_metrics(flatten(result),
-                                                           self._last_eval.get(tid))
+        flat = flatten(result)
+        step_now = _finite(flat.get(STEP_KEY))
+        if step_now is not None and step_now <= self._last_step.get(tid, -math.inf):
+            # restarted from a checkpoint (or from scratch): its evaluations are new again,
+            # even one at the step of the last evaluation logged before
+            self._last_eval[tid] = None
+        step, items, self._last_eval[tid] = result_metrics(flat, self._last_eval.get(tid))
+        if step is not None:
+            self._last_step[tid] = step
         if step is None:
             return 0
         items += [(k, v, step) for k, v in self._services(trial).items()]

@@ -115,34 +115,76 @@ def test_resume_or_start_continues_only_the_same_grid():
     assert not _same_grid(three, sweeps.load("cartpole", "paper", seeds=3, steps=5000))  # budget
 
 
-def test_resume_or_start_finds_its_grid_beside_a_newer_run_of_another(tmp_path, monkeypatch):
-    """``--methods ours`` and ``--methods td3`` of one sweep, run side by side: each
-    ``--resume-or-start`` continues its own run, not the most recently active one."""
-    import os
+LUNAR_NOWIND = ["sweep", "lunarlander", "--scale", "paper", "--seeds", "2", "--steps", "300000",
+                "--envs", "lunarlander-nowind"]
+
+
+@pytest.fixture
+def two_runs_side_by_side(tmp_path, monkeypatch):
+    """A `--methods ours` run (written last at t=1000 s) and a newer `--methods td3` one."""
     import pickle
 
-    from tte.platform.cli import build_parser, same_grid_experiment, sweep_spec
+    from tte.platform.cli import build_parser, sweep_spec
     from tte.platform.runner import SPEC_FILE
 
-    monkeypatch.setenv("TTE_STORAGE_PATH", str(tmp_path))
-
-    def spec(methods: str):
-        return sweep_spec(build_parser().parse_args(
-            ["sweep", "lunarlander", "--scale", "paper", "--seeds", "2", "--steps", "300000",
-             "--envs", "lunarlander-nowind", "--methods", methods]))
-
-    ours, td3 = spec("ours"), spec("td3")
-    assert same_grid_experiment(ours) is None
-    for name, sp, written_at in (("paper-20261216-193800", ours, 1_000.0),
-                                 ("paper-20261216-194500", td3, 2_000.0)):
-        d = tmp_path / "lunarlander" / name
+    monkeypatch.setenv("TTE_STORAGE_PATH", str(tmp_path / "ray_results"))
+    monkeypatch.setenv("TTE_ARCHIVE_DIR", str(tmp_path / "archive"))
+    dirs = {}
+    for methods, name, written_at in (("ours", "paper-20261216-193800", 1_000.0),
+                                      ("td3", "paper-20261216-194500", 2_000.0)):
+        spec = sweep_spec(build_parser().parse_args([*LUNAR_NOWIND, "--methods", methods]))
+        d = tmp_path / "ray_results" / "lunarlander" / name
         d.mkdir(parents=True)
-        (d / SPEC_FILE).write_bytes(pickle.dumps(sp))
+        (d / SPEC_FILE).write_bytes(pickle.dumps(spec))
         (d / "experiment_state-x.json").write_text("{}")
         os.utime(d / "experiment_state-x.json", (written_at, written_at))
-    assert same_grid_experiment(ours).name == "paper-20261216-193800"
-    assert same_grid_experiment(td3).name == "paper-20261216-194500"
+        dirs[methods] = d
+    return dirs
+
+
+def test_resume_or_start_finds_its_grid_beside_a_newer_run_of_another(two_runs_side_by_side):
+    """``--methods ours`` and ``--methods td3`` of one sweep, run side by side: each
+    ``--resume-or-start`` continues its own run, not the most recently active one."""
+    from tte.platform.cli import build_parser, same_grid_experiment, sweep_spec
+
+    def spec(methods: str):
+        return sweep_spec(build_parser().parse_args([*LUNAR_NOWIND, "--methods", methods]))
+
+    assert same_grid_experiment(spec("ours")) == two_runs_side_by_side["ours"]
+    assert same_grid_experiment(spec("td3")) == two_runs_side_by_side["td3"]
     assert same_grid_experiment(spec("ours,td3")) is None
+    longer = sweep_spec(build_parser().parse_args([*LUNAR_NOWIND, "--methods", "ours",
+                                                   "--override", "learning_starts=500"]))
+    assert same_grid_experiment(longer) is None  # another trial setting: another run
+
+
+def test_sweep_command_resumes_what_its_flags_say(two_runs_side_by_side, monkeypatch, capsys):
+    """Which run `tte sweep` continues (if any), and which run's trials it archives."""
+    import tte.platform.cli as cli
+    import tte.platform.runner as runner
+
+    calls: list[tuple[bool, Path | None]] = []
+    archived: list[Path | None] = []
+
+    def fake_run_sweep(spec, resume=False, resume_dir=None, **kwargs):
+        calls.append((resume, resume_dir))
+        return resume_dir or Path("/new/run")
+
+    monkeypatch.setattr(runner, "run_sweep", fake_run_sweep)
+    monkeypatch.setattr(cli, "_archive_tracked", lambda spec, exp_dir=None: archived.append(exp_dir))
+    ours = [*LUNAR_NOWIND, "--methods", "ours"]
+    assert cli.main(ours) == 0  # no flag: a new run, never a resume
+    assert calls[-1] == (False, None) and archived[-1] == Path("/new/run")
+    assert cli.main([*ours, "--resume-or-start"]) == 0  # its own grid's run, though older
+    assert calls[-1] == (True, two_runs_side_by_side["ours"])
+    assert archived[-1] == two_runs_side_by_side["ours"]
+    assert cli.main([*LUNAR_NOWIND, "--methods", "ours,td3", "--resume-or-start"]) == 0
+    assert calls[-1] == (False, None) and "has this grid and budget" in capsys.readouterr().out
+    assert cli.main([*LUNAR_NOWIND, "--methods", "ours,td3", "--resume"]) == 0  # newest run
+    assert calls[-1] == (True, two_runs_side_by_side["td3"])
+    n = len(calls)
+    assert cli.main([*ours, "--resume", "--resume-or-start"]) == 2
+    assert len(calls) == n and "exclude each other" in capsys.readouterr().err
 
 
 def test_axis_options_replace_the_grids_axes():

@@ -192,6 +192,15 @@ def test_plot_and_summary_from_a_tiny_store(tmp_path):
     assert "| 0.800 |" in md  # their median
 
 
+def test_load_sweep_of_one_tune_experiment(tmp_path):
+    """What `tte sweep` archives at its end: the run it ran, not a newer one beside it."""
+    uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
+    _log_sweep(uri)
+    assert len(plots.load_sweep("tiny", tracking_uri=uri, experiment_dir="/x").runs) == 9
+    with pytest.raises(plots.PlotError, match="no tracked runs"):
+        plots.load_sweep("tiny", tracking_uri=uri, experiment_dir="/elsewhere")
+
+
 def test_plot_at_another_threshold(tmp_path):
     uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
     _log_sweep(uri)

@@ -233,8 +233,10 @@ def _checkpoints(exp_root: Path) -> list[Path]:
 
 
 def _interrupt_at_checkpoints(cmd: list[str], env: dict[str, str], exp_root: Path,
-                              trials: int = 1) -> tuple[int, str]:
-    """Run ``cmd``, Ctrl-C it once ``trials`` trials have a checkpoint: ``(exit code, output)``."""
+                              trials: int = 1, grace_s: float = 0.0) -> tuple[int, str]:
+    """Run ``cmd``, Ctrl-C it ``grace_s`` after ``trials`` trials have a checkpoint:
+    ``(exit code, output)``. The driver registers a checkpoint when it gets the trial's
+    result, which can come later than the directory under load."""
     proc = subprocess.Popen(cmd, cwd=REPO, env=env, stdout=subprocess.PIPE,
                             stderr=subprocess.STDOUT, text=True)
     try:
@@ -243,6 +245,7 @@ def _interrupt_at_checkpoints(cmd: list[str], env: dict[str, str], exp_root: Pat
             assert proc.poll() is None, proc.stdout.read()
             time.sleep(0.5)
         assert _checkpoints(exp_root), "no checkpoint before the deadline"
+        time.sleep(grace_s)
         proc.send_signal(signal.SIGINT)
         out, _ = proc.communicate(timeout=120)
     finally:
@@ -265,7 +268,7 @@ def test_interrupted_sweep_resumes_with_nothing_lost(tmp_path):
            "--no-dashboard", "--resume-or-start"]
     exp_root = tmp_path / "runs" / "ray_results" / "resume-dry-run"  # never mixed with real runs
     # interrupt once BOTH trials have a checkpoint (else one restarts from scratch)
-    rc, out = _interrupt_at_checkpoints(cmd, env, exp_root, trials=2)
+    rc, out = _interrupt_at_checkpoints(cmd, env, exp_root, trials=2, grace_s=1.0)
     assert rc == 1, out
     assert "resume with" in out
 

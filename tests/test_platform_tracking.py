@@ -147,12 +147,33 @@ def test_resume_reuses_runs_and_never_relogs_params(store):
         == [first.parent_run_id, other.parent_run_id]
 
 
+def test_a_trial_restarted_from_scratch_logs_its_evaluations_again(store):
+    """Its first attempt evaluated at 500 and was stopped before its first checkpoint: the
+    second attempt's evaluation at 500 is logged, though the store's last one was at 500."""
+    trial = _Trial("t3", {"method": "ours", "seed": "0"})
+    first = MLflowTrackingCallback("scratch", "/exp/scratch", tracking_uri=store)
+    first.setup()
+    for steps, eval_at in ((250, None), (500, 500), (750, 500)):
+        first.on_trial_result(0, [trial], trial, _result(steps, eval_at))
+    first.mark_interrupted()
+    second = MLflowTrackingCallback("scratch", "/exp/scratch", tracking_uri=store)
+    second.setup()
+    for steps, eval_at in ((250, None), (500, 500)):
+        second.on_trial_result(0, [trial], trial, _result(steps, eval_at))
+    history = tracking.client(store).get_metric_history(second.child_run_id(trial),
+                                                        "tte/eval_return_mean")
+    assert [m.step for m in history] == [500, 500]  # once per attempt
+    assert tracking.metric_curve(second.child_run_id(trial), "tte/eval_return_mean", store) \
+        == ([500], [50.0])
+
+
 def test_a_run_in_progress_is_the_newest_parent(store, tmp_path):
     """A run whose Tune state is still being written comes before one started after it."""
     running, later = tmp_path / "paper-1", tmp_path / "smoke-2"
     for d in (running, later):
         d.mkdir()
         MLflowTrackingCallback("active", str(d), tracking_uri=store).setup()
+        time.sleep(0.01)  # distinct start times (ms)
     assert tracking.parent_runs("active", store)[0].data.tags["tte.experiment_dir"] == str(later)
     state = running / "experiment_state-x.json"
     state.write_text("{}")

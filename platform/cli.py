@@ -63,12 +63,13 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--override", action="append", default=[], metavar="KEY=VALUE",
                    help="a learner setting for every trial (repeatable; VALUE is read as YAML), "
                         "e.g. --override bf16_autocast=true; a trial's params record it")
-    s.add_argument("--resume", action="store_true", help="continue the interrupted run of this grid (else the most recently "
+    s.add_argument("--resume", action="store_true",
+                   help="continue the interrupted run of this grid (else the most recently "
                         "active run of the sweep and scale, with its own grid)")
     s.add_argument("--resume-or-start", action="store_true",
-                   help="continue the most recently active run of this sweep and scale if there is one, else "
-                        "start; either way, trials the archive (results/<sweep>/trials/) holds "
-                        "as finished are not run again")
+                   help="continue the most recently active run of this sweep, scale, grid and "
+                        "trial settings if there is one, else start; either way, trials the "
+                        "archive (results/<sweep>/trials/) holds as finished are not run again")
     s.add_argument("--dry-run", action="store_true",
                    help="a synthetic stand-in learner: checks Ray/Tune/MLflow/plots in seconds "
                         f"(written as sweep <name>{DRY_RUN_SUFFIX})")

@@ -208,6 +208,10 @@ class MLflowTrackingCallback(Callback):
         state["_client"] = None
         return state
 
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self._reset()  # defaults for what a callback pickled by older code lacks
+        self.__dict__.update(state)
+
     # ------------------------------------------------------------------ runs
     @property
     def mlflow(self):

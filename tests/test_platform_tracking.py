@@ -167,6 +167,24 @@ def test_a_trial_restarted_from_scratch_logs_its_evaluations_again(store):
         == ([500], [50.0])
 
 
+def test_a_callback_pickled_by_older_code_still_logs(store):
+    """A run started before a callback attribute existed resumes from its tuner.pkl."""
+    import pickle
+
+    trial = _Trial("t4", {"method": "ours", "seed": "0"})
+    cb = MLflowTrackingCallback("old", "/exp/old", tracking_uri=store)
+    state = cb.__getstate__()
+    del state["_last_step"]  # what session 10's code pickled
+    old = MLflowTrackingCallback.__new__(MLflowTrackingCallback)
+    old.__setstate__(state)
+    restored = pickle.loads(pickle.dumps(old))
+    restored.setup()
+    restored.on_trial_result(0, [trial], trial, _result(500, 500))
+    history = tracking.client(store).get_metric_history(restored.child_run_id(trial),
+                                                        "tte/eval_return_mean")
+    assert [m.step for m in history] == [500]
+
+
 def test_a_run_in_progress_is_the_newest_parent(store, tmp_path):
     """A run whose Tune state is still being written comes before one started after it."""
     running, later = tmp_path / "paper-1", tmp_path / "smoke-2"

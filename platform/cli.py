@@ -15,6 +15,7 @@ one line on stderr and exit code 2, before anything (Ray, MLflow) starts.
 from __future__ import annotations
 
 import argparse
+import shlex
 import subprocess
 import sys
 from collections.abc import Sequence
@@ -177,6 +178,32 @@ def _like(default: Any, value: Any) -> Any:
     return value
 
 
+def resume_command(args: argparse.Namespace) -> str:
+    """How to continue the sweep ``args`` started: the same grid flags with ``--resume``,
+    as a ``make sweep`` line (not for a dry run, which make has no flag for) and a ``tte``
+    line, e.g. ``make sweep EXP=lunarlander SCALE=paper METHODS=td3 RESUME=1 (or tte sweep
+    lunarlander --scale paper --methods td3 --resume)``."""
+    grid = [("seeds", "SEEDS"), ("steps", "STEPS"), ("methods", "METHODS"), ("experts", "EXPERTS"),
+            ("betas", "BETAS"), ("envs", "ENVS")]
+    tte = ["tte", "sweep", args.name, "--scale", args.scale]
+    make = ["make", "sweep", f"EXP={args.name}", f"SCALE={args.scale}"]
+    for flag, var in grid:
+        value = getattr(args, flag)
+        if value is not None:
+            tte += [f"--{flag}", str(value)]
+            make.append(f"{var}={value}")
+    for item in args.override:
+        tte += ["--override", item]
+    if args.override:
+        make.append(f"OVERRIDES={' '.join(args.override)}")
+    if args.max_concurrent:
+        tte += ["--max-concurrent", str(args.max_concurrent)]
+    tte += [flag for flag, on in (("--dry-run", args.dry_run), ("--no-dashboard", args.no_dashboard))
+            if on] + ["--resume"]
+    line = shlex.join(tte)
+    return line if args.dry_run else f"{shlex.join(make + ['RESUME=1'])} (or {line})"
+
+
 def cmd_sweep(args: argparse.Namespace) -> int:
     from dataclasses import replace
 
@@ -224,7 +251,8 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     try:
         exp_dir = run_sweep(spec, resume=existing is not None, resume_dir=existing,
                             trainable=SyntheticTrainable if args.dry_run else None,
-                            dashboard=not args.no_dashboard, max_concurrent=args.max_concurrent)
+                            dashboard=not args.no_dashboard, max_concurrent=args.max_concurrent,
+                            resume_hint=resume_command(args))
     except SweepInterrupted as exc:
         exp_dir = exc.exp_dir
         print(f"tte: {exc}", file=sys.stderr)

@@ -377,7 +377,8 @@ def load_saved_spec(exp_dir: Path) -> SweepSpec:
 def run_sweep(spec: SweepSpec, resume: bool = False, trainable: type | None = None,
               dashboard: bool = True, max_concurrent: int | None = None, verbose: int = 1,
               tracking_uri: str | None = None, num_cpus: int | None = None,
-              services: bool | None = None, resume_dir: Path | None = None) -> Path:
+              services: bool | None = None, resume_dir: Path | None = None,
+              resume_hint: str | None = None) -> Path:
     """Run ``spec`` with Tune (or continue ``resume_dir``, by default its most recently
     active experiment).
 
@@ -386,7 +387,8 @@ def run_sweep(spec: SweepSpec, resume: bool = False, trainable: type | None = No
     the machine's plus what the services reserve: a trial waiting on its expert does not
     compute, so services do not take trial slots).  Returns the experiment directory.
     Raises :class:`SweepError` if ``resume`` finds nothing to resume, and
-    :class:`SweepInterrupted` (after printing how to resume) if not every trial finished.
+    :class:`SweepInterrupted` (after printing ``resume_hint``, by default a generic ``make
+    sweep ... RESUME=1``) if not every trial finished.
     """
     trainable = trainable or TTETrainable
     if services is None:
@@ -468,7 +470,7 @@ def run_sweep(spec: SweepSpec, resume: bool = False, trainable: type | None = No
         t0 = time.perf_counter()
         grid = tuner.fit()
         wall = time.perf_counter() - t0
-        _report(spec, exp_dir, grid, wall, callback)
+        _report(spec, exp_dir, grid, wall, callback, resume_hint)
     finally:
         if started:
             ray.shutdown()
@@ -483,7 +485,8 @@ def _find_callback(tuner: Any) -> Any:
     return None
 
 
-def _report(spec: SweepSpec, exp_dir: Path, grid: Any, wall_s: float, callback: Any) -> None:
+def _report(spec: SweepSpec, exp_dir: Path, grid: Any, wall_s: float, callback: Any,
+            resume_hint: str | None = None) -> None:
     """Print a one-paragraph outcome; how to resume if not everything finished."""
     states: dict[str, int] = {}
     for r in grid:
@@ -495,9 +498,9 @@ def _report(spec: SweepSpec, exp_dir: Path, grid: Any, wall_s: float, callback: 
     if states.get("TERMINATED", 0) != len(grid):
         if callback is not None:
             callback.mark_interrupted()
-        print(f"[tte] resume with: make sweep EXP={spec.name} SCALE={spec.scale} RESUME=1 "
-              f"(or tte sweep {spec.name} --scale {spec.scale} --resume)", file=sys.stderr,
-              flush=True)
+        hint = resume_hint or (f"make sweep EXP={spec.name} SCALE={spec.scale} RESUME=1 "
+                               f"(or tte sweep {spec.name} --scale {spec.scale} --resume)")
+        print(f"[tte] resume with: {hint}", file=sys.stderr, flush=True)
         raise SweepInterrupted(f"sweep {spec.name} did not finish: {line}", exp_dir)
 
 

@@ -187,6 +187,44 @@ def test_sweep_command_resumes_what_its_flags_say(two_runs_side_by_side, monkeyp
     assert len(calls) == n and "exclude each other" in capsys.readouterr().err
 
 
+def test_the_resume_hint_continues_the_run_it_was_printed_for(two_runs_side_by_side, monkeypatch):
+    """A stopped sweep prints how to resume it: both the ``tte`` and the ``make`` line must
+    repeat its grid flags (``--methods``, ``--envs``, ...), so that a run of one part of a
+    sweep, beside another part, resumes itself and not the other."""
+    import shlex
+
+    import tte.platform.cli as cli
+    import tte.platform.runner as runner
+
+    calls: list[tuple[Path | None, str | None]] = []
+
+    def fake_run_sweep(spec, resume=False, resume_dir=None, resume_hint=None, **kwargs):
+        calls.append((resume_dir, resume_hint))
+        return resume_dir or Path("/new/run")
+
+    monkeypatch.setattr(runner, "run_sweep", fake_run_sweep)
+    monkeypatch.setattr(cli, "_archive_tracked", lambda spec, exp_dir=None: None)
+    ours = [*LUNAR_NOWIND, "--methods", "ours"]
+    assert cli.main([*ours, "--resume-or-start", "--max-concurrent", "1", "--no-dashboard"]) == 0
+    tte_args = shlex.split(calls[-1][1].removesuffix(")").split(" (or ")[1])
+    assert tte_args[:2] == ["tte", "sweep"] and "--max-concurrent" in tte_args
+    assert cli.main(tte_args[1:]) == 0
+    assert calls[-1][0] == two_runs_side_by_side["ours"]  # the run it was printed for
+
+    tuned = [*ours, "--override", "learning_starts=500", "--override", "tau=0.01"]
+    assert cli.main(tuned) == 0
+    make_line = calls[-1][1].split(" (or ")[0]
+    make = subprocess.run(["make", "-n", *shlex.split(make_line)[1:]], cwd=REPO,
+                          capture_output=True, text=True, check=True).stdout
+    (command,) = [line for line in make.splitlines() if "-m tte.platform.cli sweep" in line]
+    make_args = shlex.split(command.split("-m tte.platform.cli ", 1)[1])
+    assert "--resume" in make_args
+    assert cli._same_grid(cli.sweep_spec(cli.build_parser().parse_args(make_args)),
+                          cli.sweep_spec(cli.build_parser().parse_args(tuned)))
+    assert cli.main([*LUNAR_NOWIND, "--dry-run", "--resume-or-start"]) == 0
+    assert not calls[-1][1].startswith("make")  # make has no flag for a dry run
+
+
 def test_axis_options_replace_the_grids_axes():
     """``--experts half`` runs only the half-expert trials of the half sweep, and so on."""
     from tte.platform.cli import build_parser, sweep_spec

@@ -9,7 +9,9 @@ return, how many episodes ran to the time limit (truncated, not terminated) and 
 others ended (the env's ``info["termination"]`` where it has one).  With
 ``--with-experts`` each trial's expert also runs alone on the same episodes (the fair
 comparison for "beats the expert"), and each agent gets a paired comparison with it
-(``vs_expert``: episodes won, mean difference, bootstrap CI).  Writes
+(``vs_expert``: episodes won, mean difference, bootstrap CI); a trial that used no expert
+(TD3, TempoRL) is compared with the one expert that ran on its env's episodes, in this
+evaluation or in a kept entry of an earlier one.  Writes
 ``results/<sweep>/evaluation.json``, keeping the entries of trials not evaluated this time
 that ran on the same episodes (a trial of an earlier sitting, whose checkpoint is gone).
 """
@@ -123,21 +125,31 @@ def evaluate(targets: Sequence[str], episodes: int = 20, seed: int = 10_000, sca
         res = evaluate_expert(expert, env_name, episodes, seed)
         _print(title, res)
         out[title] = {"env": env_name, **res}
-    for agent, expert_title in expert_of.items():
-        if expert_title in out:
-            out[agent]["vs_expert"] = versus(out[agent]["returns"], out[expert_title]["returns"])
-            _print_versus(agent, expert_title, out[agent]["vs_expert"])
     scales = set(scale_of.values())
     trials_scale = scales.pop() if len(scales) == 1 else None
     out_path = Path(out_dir) if out_dir else results_dir(name or "evaluate", trials_scale)
     path = out_path / "evaluation.json"
     path.parent.mkdir(parents=True, exist_ok=True)
     kept = earlier_entries(path, out, episodes, seed)
+    entries = {**kept, **out}
+    for agent in [t for t in out if not t.startswith("expert ")]:
+        expert_title = expert_of.get(agent) or expert_on_env(entries, out[agent]["env"])
+        if expert_title in entries:
+            out[agent]["vs_expert"] = versus(out[agent]["returns"], entries[expert_title]["returns"])
+            _print_versus(agent, expert_title, out[agent]["vs_expert"])
     if kept:
         print(f"[evaluate] kept {len(kept)} earlier entries of {path} on the same episodes: "
               f"{', '.join(kept)}", flush=True)
     path.write_text(json.dumps({**kept, **out}, indent=2))
     return path
+
+
+def expert_on_env(entries: dict[str, Any], env_name: str) -> str | None:
+    """The title of the one expert entry on ``env_name`` (this evaluation's or a kept one),
+    for a trial that used no expert (TD3, TempoRL); ``None`` if there is none or several."""
+    on_env = [t for t, v in entries.items()
+              if t.startswith("expert ") and isinstance(v, dict) and v.get("env") == env_name]
+    return on_env[0] if len(on_env) == 1 else None
 
 
 def earlier_entries(path: Path, now: dict[str, Any], episodes: int, seed: int) -> dict[str, Any]:

@@ -119,3 +119,31 @@ def test_evaluate_with_the_expert_on_the_same_episodes(ray_local, tmp_path):
     assert vs["episodes"] == 3 and vs["better"] == sum(d > 0 for d in diffs)
     assert vs["mean_difference"] == pytest.approx(sum(diffs) / 3)
     assert min(diffs) <= vs["ci95"][0] <= vs["mean_difference"] <= vs["ci95"][1] <= max(diffs)
+
+
+def test_a_trial_without_an_expert_is_compared_with_the_expert_on_its_env(ray_local, tmp_path):
+    """TD3 has no expert of its own: it gets ``vs_expert`` against the one expert entry on
+    its env (here kept from an earlier sitting), and none when two experts ran there."""
+    from tte.platform.cli import main
+
+    algo = small_config("td3", steps_per_iteration=300).build_algo()
+    algo.train()
+    algo.save_to_path(str(tmp_path / "trial" / "checkpoint_000000"))
+    algo.stop()
+    (tmp_path / "trial" / "params.json").write_text(json.dumps(
+        {"tte": {"name": "td3-s0", "env": "pointreach", "params": {"expert": "none"}}}))
+    expert = {"env": "pointreach", "episodes": 3, "first_seed": 7, "returns": [-5.0, 0.0, 5.0]}
+    (tmp_path / "o").mkdir()
+    (tmp_path / "o" / "evaluation.json").write_text(json.dumps({"expert a on pointreach": expert}))
+    args = ["evaluate", str(tmp_path / "trial"), "--episodes", "3", "--seed", "7", "--out", str(tmp_path / "o")]
+    assert main(args) == 0
+    out = json.loads((tmp_path / "o" / "evaluation.json").read_text())
+    diffs = [a - b for a, b in zip(out["td3-s0"]["returns"], expert["returns"], strict=True)]
+    assert out["td3-s0"]["vs_expert"]["mean_difference"] == pytest.approx(sum(diffs) / 3)
+    assert out["td3-s0"]["vs_expert"]["better"] == sum(d > 0 for d in diffs)
+
+    other = {**expert, "returns": [1.0, 2.0, 3.0]}
+    (tmp_path / "o" / "evaluation.json").write_text(json.dumps(
+        {"expert a on pointreach": expert, "expert b on pointreach": other}))
+    assert main(args) == 0
+    assert "vs_expert" not in json.loads((tmp_path / "o" / "evaluation.json").read_text())["td3-s0"]

@@ -24,14 +24,20 @@ def test_skip_stats_split_by_region_hand_computed():
     assert st["mean_return"] == pytest.approx(4.0)
 
 
-def test_skipmap_from_a_checkpoint(ray_local, tmp_path, monkeypatch):
-    algo = small_config("ours", steps_per_iteration=300).build_algo()
+def trained_trial(tmp_path, method: str, name: str, expert: str):
+    """A trial dir after one 300-step iteration of ``method`` on PointReach, as a sweep
+    leaves it: ``checkpoint_000000`` and a ``params.json`` naming ``name`` and ``expert``."""
+    algo = small_config(method, steps_per_iteration=300).build_algo()
     algo.train()
-    ckpt = tmp_path / "trial" / "checkpoint_000000"
-    algo.save_to_path(str(ckpt))
+    algo.save_to_path(str(tmp_path / "trial" / "checkpoint_000000"))
     algo.stop()
     (tmp_path / "trial" / "params.json").write_text(json.dumps(
-        {"tte": {"name": "ours-point_reach-s0", "env": "pointreach", "params": {"expert": "point_reach"}}}))
+        {"tte": {"name": name, "env": "pointreach", "params": {"expert": expert}}}))
+    return tmp_path / "trial"
+
+
+def test_skipmap_from_a_checkpoint(ray_local, tmp_path, monkeypatch):
+    trained_trial(tmp_path, "ours", "ours-point_reach-s0", "point_reach")
     png, js = skipmap([str(tmp_path / "trial")], out_dir=str(tmp_path / "out"), episodes=2)
     assert png.stat().st_size > 10_000
     stats = json.loads(js.read_text())["ours-point_reach-s0"]
@@ -99,12 +105,7 @@ def test_evaluate_with_the_expert_on_the_same_episodes(ray_local, tmp_path):
     from tte.experts.table import evaluate as run_expert
     from tte.platform.cli import main
 
-    algo = small_config("ours", steps_per_iteration=300).build_algo()
-    algo.train()
-    algo.save_to_path(str(tmp_path / "trial" / "checkpoint_000000"))
-    algo.stop()
-    (tmp_path / "trial" / "params.json").write_text(json.dumps(
-        {"tte": {"name": "ours-s0", "env": "pointreach", "params": {"expert": "point_reach"}}}))
+    trained_trial(tmp_path, "ours", "ours-s0", "point_reach")
     assert main(["evaluate", str(tmp_path / "trial"), "--episodes", "3", "--seed", "7",
                  "--with-experts", "--out", str(tmp_path / "o")]) == 0
     out = json.loads((tmp_path / "o" / "evaluation.json").read_text())
@@ -126,12 +127,7 @@ def test_a_trial_without_an_expert_is_compared_with_the_expert_on_its_env(ray_lo
     its env (here kept from an earlier sitting), and none when two experts ran there."""
     from tte.platform.cli import main
 
-    algo = small_config("td3", steps_per_iteration=300).build_algo()
-    algo.train()
-    algo.save_to_path(str(tmp_path / "trial" / "checkpoint_000000"))
-    algo.stop()
-    (tmp_path / "trial" / "params.json").write_text(json.dumps(
-        {"tte": {"name": "td3-s0", "env": "pointreach", "params": {"expert": "none"}}}))
+    trained_trial(tmp_path, "td3", "td3-s0", "none")
     expert = {"env": "pointreach", "episodes": 3, "first_seed": 7, "returns": [-5.0, 0.0, 5.0]}
     (tmp_path / "o").mkdir()
     (tmp_path / "o" / "evaluation.json").write_text(json.dumps({"expert a on pointreach": expert}))

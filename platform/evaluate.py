@@ -13,7 +13,8 @@ comparison for "beats the expert"), and each agent gets a paired comparison with
 (TD3, TempoRL) is compared with the one expert that ran on its env's episodes, in this
 evaluation or in a kept entry of an earlier one.  Writes
 ``results/<sweep>/evaluation.json``, keeping the entries of trials not evaluated this time
-that ran on the same episodes (a trial of an earlier sitting, whose checkpoint is gone).
+that ran on the same episodes (a trial of an earlier sitting, whose checkpoint is gone),
+and warning of a kept entry whose trial has since written a newer checkpoint.
 """
 
 from __future__ import annotations
@@ -140,6 +141,9 @@ def evaluate(targets: Sequence[str], episodes: int = 20, seed: int = 10_000, sca
     if kept:
         print(f"[evaluate] kept {len(kept)} earlier entries of {path} on the same episodes: "
               f"{', '.join(kept)}", flush=True)
+    for title, newest in outdated_entries(kept).items():
+        print(f"[evaluate] warning: kept entry {title} is of {Path(kept[title]['checkpoint']).name}, "
+              f"but its trial now has {newest.name}: evaluate {newest.parent} again", flush=True)
     path.write_text(json.dumps({**kept, **out}, indent=2))
     return path
 
@@ -150,6 +154,23 @@ def expert_on_env(entries: dict[str, Any], env_name: str) -> str | None:
     on_env = [t for t, v in entries.items()
               if t.startswith("expert ") and isinstance(v, dict) and v.get("env") == env_name]
     return on_env[0] if len(on_env) == 1 else None
+
+
+def outdated_entries(entries: dict[str, Any]) -> dict[str, Path]:
+    """The entries whose trial dir now holds a newer checkpoint than the one they evaluated
+    (title -> that newest checkpoint); entries whose trial dir is gone are not outdated."""
+    outdated = {}
+    for title, entry in entries.items():
+        if not isinstance(entry, dict) or "checkpoint" not in entry:
+            continue  # an expert's entry
+        ckpt = Path(entry["checkpoint"])
+        try:
+            newest = find_checkpoints(ckpt.parent)[0]
+        except PlotError:
+            continue
+        if newest.name > ckpt.name:
+            outdated[title] = newest
+    return outdated
 
 
 def earlier_entries(path: Path, now: dict[str, Any], episodes: int, seed: int) -> dict[str, Any]:

@@ -143,3 +143,19 @@ def test_a_trial_without_an_expert_is_compared_with_the_expert_on_its_env(ray_lo
         {"expert a on pointreach": expert, "expert b on pointreach": other}))
     assert main(args) == 0
     assert "vs_expert" not in json.loads((tmp_path / "o" / "evaluation.json").read_text())["td3-s0"]
+
+
+def test_a_kept_entry_is_outdated_when_its_trial_has_a_newer_checkpoint(tmp_path):
+    """Session 6's 10k TD3 entry survived seven sittings beside a trial that had reached 300k;
+    the kept entries whose trial dir has a newer checkpoint are the ones to re-evaluate."""
+    from tte.platform.checkpoints import MODULE_PATH
+    from tte.platform.evaluate import outdated_entries
+
+    for trial, names in {"a": ["checkpoint_000000", "checkpoint_000001"], "b": ["checkpoint_000003"]}.items():
+        for name in names:
+            (tmp_path / trial / name / MODULE_PATH).mkdir(parents=True)
+    entries = {"a-s0": {"checkpoint": str(tmp_path / "a" / "checkpoint_000000")},
+               "b-s0": {"checkpoint": str(tmp_path / "b" / "checkpoint_000003")},
+               "gone-s0": {"checkpoint": str(tmp_path / "gone" / "checkpoint_000000")},
+               "expert x on y": {"env": "y", "returns": [1.0]}}
+    assert outdated_entries(entries) == {"a-s0": tmp_path / "a" / "checkpoint_000001"}

@@ -143,7 +143,8 @@ def evaluate(targets: Sequence[str], episodes: int = 20, seed: int = 10_000, sca
               f"{', '.join(kept)}", flush=True)
     for title, newest in outdated_entries(kept).items():
         print(f"[evaluate] warning: kept entry {title} is of {Path(kept[title]['checkpoint']).name}, "
-              f"but its trial now has {newest.name}: evaluate {newest.parent} again", flush=True)
+              f"but its trial now has {newest.name}; to replace it: tte evaluate {newest.parent} "
+              f"--episodes {episodes} --seed {seed} --out {path.parent}", flush=True)
     path.write_text(json.dumps({**kept, **out}, indent=2))
     return path
 
@@ -158,10 +159,12 @@ def expert_on_env(entries: dict[str, Any], env_name: str) -> str | None:
 
 def outdated_entries(entries: dict[str, Any]) -> dict[str, Path]:
     """The entries whose trial dir now holds a newer checkpoint than the one they evaluated
-    (title -> that newest checkpoint); entries whose trial dir is gone are not outdated."""
+    (title -> that newest checkpoint).  Only the same trial dir is looked at: an entry whose
+    dir is gone (or, for a relative path, is not under the current directory) and a trial
+    run again in a new experiment dir are not caught."""
     outdated = {}
     for title, entry in entries.items():
-        if not isinstance(entry, dict) or "checkpoint" not in entry:
+        if "checkpoint" not in entry:
             continue  # an expert's entry
         ckpt = Path(entry["checkpoint"])
         try:

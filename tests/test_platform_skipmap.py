@@ -146,8 +146,8 @@ def test_a_trial_without_an_expert_is_compared_with_the_expert_on_its_env(ray_lo
 
 
 def test_a_kept_entry_is_outdated_when_its_trial_has_a_newer_checkpoint(tmp_path):
-    """Session 6's 10k TD3 entry survived seven sittings beside a trial that had reached 300k;
-    the kept entries whose trial dir has a newer checkpoint are the ones to re-evaluate."""
+    """A kept entry whose trial dir has since written a newer checkpoint is flagged; one whose
+    dir is gone, one of the newest checkpoint and an expert's entry are not."""
     from tte.platform.checkpoints import MODULE_PATH
     from tte.platform.evaluate import outdated_entries
 

@@ -12,9 +12,9 @@ and ``sweep.json`` beside them, how the sweep's plots group its trials (panels, 
 labels, threshold), for a plot drawn from the archive alone.
 
 ``params`` are the trial's MLflow params (:meth:`tte.sweeps.TrialPoint.params`); its
-*setting* is every param but the sweep's name. ``tte plot`` and ``tte sweep`` write records
-of the finished trials they track; ``tte plot`` draws the tracked trials and the archived
-ones they do not replace, and ``tte sweep --resume-or-start`` does not run again a trial
+*setting* is every param but the sweep's name. ``tte plot`` and ``tte sweep`` (as each
+trial ends) write records of the finished trials they track; ``tte plot`` draws the tracked
+trials and the archived ones they do not replace, and ``tte sweep --resume-or-start`` does not run again a trial
 whose setting the archive holds as finished, under this sweep or another (the ``wind``
 sweep's trials are the windy part of ``lunarlander``'s grid), and copies that record into
 this sweep's archive so that its plots show it. ``$TTE_ARCHIVE_DIR`` replaces ``results/``.
@@ -107,6 +107,21 @@ def save(data: SweepData, root: Path | None = None) -> list[Path]:
                {"panels": data.panels, "lines": data.lines, "labels": data.labels,
                 "method_labels": data.method_labels, "threshold": data.threshold})
     return written
+
+
+def save_tracked(sweep: str, scale: str, experiment_dir: str | Path | None = None,
+                 tracking_uri: str | None = None) -> list[Path]:
+    """:func:`save` for the tracked run of Tune experiment ``experiment_dir`` (default: the
+    sweep's most recently active run) in MLflow store ``tracking_uri`` (default: the
+    project's); ``[]`` if the store tracks no run of ``sweep`` at ``scale``."""
+    from tte.platform.plots import load_sweep
+
+    try:
+        data = load_sweep(sweep, scale=scale, experiment_dir=experiment_dir,
+                          tracking_uri=tracking_uri)
+    except PlotError:  # nothing tracked: nothing to archive
+        return []
+    return save(data)
 
 
 def adopt(runs: Iterable[RunData], sweep: str, scale: str, root: Path | None = None) -> list[Path]:

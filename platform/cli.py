@@ -287,14 +287,12 @@ def _skip_archived(spec: Any) -> tuple[str, ...]:
 
 def _archive_tracked(spec: Any, exp_dir: Any = None) -> None:
     """Archive the finished trials of the tracked run of Tune experiment ``exp_dir`` (by
-    default the sweep's most recently active one); a warning if that fails."""
+    default the sweep's most recently active one) that the sweep did not archive as they
+    finished; a warning if that fails."""
     from tte.platform import archive
-    from tte.platform.plots import PlotError, load_sweep
 
     try:
-        written = archive.save(load_sweep(spec.name, scale=spec.scale, experiment_dir=exp_dir))
-    except PlotError:  # nothing tracked: nothing to archive
-        return
+        written = archive.save_tracked(spec.name, spec.scale, exp_dir)
     except Exception as exc:  # noqa: BLE001 - runs in a finally: never hide the sweep's own error
         print(f"[tte] warning: finished trials not archived: {exc}", file=sys.stderr, flush=True)
         return

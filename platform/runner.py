@@ -14,7 +14,8 @@ every ``spec.checkpoint_every`` iterations and at the end, is retried up to
 ``spec.max_failures`` times from its last checkpoint, and stops at
 ``tte/real_env_steps >= spec.steps``.  ``resume=True`` continues the newest experiment
 of that sweep and scale (Ctrl-C leaves one): finished trials stay finished, the others
-continue from their last checkpoint, errored ones are resumed too.
+continue from their last checkpoint, errored ones are resumed too. Each trial's archive
+record (``results/<sweep>/trials/``) is written as it finishes.
 """
 
 from __future__ import annotations
@@ -374,6 +375,33 @@ def load_saved_spec(exp_dir: Path) -> SweepSpec:
     return pickle.loads((exp_dir / SPEC_FILE).read_bytes())
 
 
+class ArchiveFinishedCallback(tune.Callback):
+    """Tune callback: write a trial's archive record (:mod:`tte.platform.archive`) as soon
+    as it finishes, not only when the sweep ends, so that a hard kill or a lost machine
+    later loses no finished trial. Reads the MLflow store, so it goes after
+    :class:`tracking.MLflowTrackingCallback` (which logs each result before Tune calls
+    ``on_trial_complete``). A failure is a warning: the sweep goes on."""
+
+    def __init__(self, sweep: str, scale: str, experiment_dir: str | Path,
+                 tracking_uri: str | None = None) -> None:
+        self.sweep, self.scale = sweep, scale
+        self.experiment_dir = str(experiment_dir)
+        self.tracking_uri = tracking_uri
+
+    def on_trial_complete(self, iteration: int, trials: list, trial: Any, **info: Any) -> None:
+        from tte.platform import archive
+
+        try:
+            written = archive.save_tracked(self.sweep, self.scale, self.experiment_dir,
+                                           self.tracking_uri)
+        except Exception as exc:  # noqa: BLE001 - archiving must never stop the sweep
+            print(f"[tte] warning: {trial} finished but was not archived: {exc}",
+                  file=sys.stderr, flush=True)
+            return
+        for path in written:
+            print(f"[tte] finished trial archived: {path}", flush=True)
+
+
 def run_sweep(spec: SweepSpec, resume: bool = False, trainable: type | None = None,
               dashboard: bool = True, max_concurrent: int | None = None, verbose: int = 1,
               tracking_uri: str | None = None, num_cpus: int | None = None,
@@ -433,6 +461,8 @@ def run_sweep(spec: SweepSpec, resume: bool = False, trainable: type | None = No
     if started and max_concurrent is None and not os.environ.get("RAY_ADDRESS"):
         max_concurrent = os.cpu_count() or 1  # the extra logical CPUs are the services'
     callback = None
+    tracking_uri = tracking_uri or tracking.default_tracking_uri()
+    archiver = ArchiveFinishedCallback(spec.name, spec.scale, exp_dir, tracking_uri)
     try:
         if services:
             start_services(spec)
@@ -443,14 +473,20 @@ def run_sweep(spec: SweepSpec, resume: bool = False, trainable: type | None = No
             tuner = tune.Tuner.restore(str(exp_dir), trainable=resources,
                                        param_space=param_space(spec, saved_trial_order(exp_dir)),
                                        resume_errored=True, restart_errored=False)
-            callback = _find_callback(tuner)
+            callbacks = _restored_callbacks(tuner)
+            callback = next((cb for cb in callbacks
+                             if isinstance(cb, tracking.MLflowTrackingCallback)), None)
+            if callback is not None:  # read the store the run logs to
+                archiver.tracking_uri = callback.tracking_uri or archiver.tracking_uri
+            if not any(isinstance(cb, ArchiveFinishedCallback) for cb in callbacks):
+                callbacks.append(archiver)  # a run saved by older code lacks it
         else:
             if not resume:
                 _save_spec(spec, exp_dir)
             callback = tracking.MLflowTrackingCallback(
                 experiment_name=spec.name, experiment_dir=str(exp_dir), run_name=exp_dir.name,
                 parent_params=parent_params(spec), parent_tags=parent_tags(spec),
-                tracking_uri=tracking_uri or tracking.default_tracking_uri())
+                tracking_uri=tracking_uri)
             tuner = tune.Tuner(
                 resources,
                 param_space=param_space(spec),
@@ -464,7 +500,7 @@ def run_sweep(spec: SweepSpec, resume: bool = False, trainable: type | None = No
                         checkpoint_frequency=spec.checkpoint_every, checkpoint_at_end=True,
                         num_to_keep=2),
                     failure_config=tune.FailureConfig(max_failures=spec.max_failures),
-                    callbacks=[callback], progress_reporter=progress_reporter(spec),
+                    callbacks=[callback, archiver], progress_reporter=progress_reporter(spec),
                     verbose=verbose),
             )
         t0 = time.perf_counter()
@@ -477,12 +513,13 @@ def run_sweep(spec: SweepSpec, resume: bool = False, trainable: type | None = No
     return exp_dir
 
 
-def _find_callback(tuner: Any) -> Any:
-    run_config = getattr(getattr(tuner, "_local_tuner", None), "_run_config", None)
-    for cb in getattr(run_config, "callbacks", None) or []:
-        if isinstance(cb, tracking.MLflowTrackingCallback):
-            return cb
-    return None
+def _restored_callbacks(tuner: Any) -> list:
+    """The callbacks list a restored Tuner will run with (what ``tuner.pkl`` saved); the
+    list itself, so that appending to it adds a callback."""
+    run_config = tuner._local_tuner._run_config
+    if run_config.callbacks is None:
+        run_config.callbacks = []
+    return run_config.callbacks
 
 
 def _report(spec: SweepSpec, exp_dir: Path, grid: Any, wall_s: float, callback: Any,

@@ -408,10 +408,30 @@ def test_trials_that_start_after_a_resume_get_their_expert(tmp_path):
     exp_root = tmp_path / "runs" / "ray_results" / "later-dry-run"
     rc, out = _interrupt_at_checkpoints(cmd, env, exp_root)
     assert rc == 1 and "resume with" in out, out[-3000:]
+    _as_saved_without_the_archiver(exp_root)
     res = subprocess.run(cmd, cwd=REPO, env=env, capture_output=True, text=True, timeout=240)
     out = res.stdout + res.stderr
     assert "unresolved placeholder" not in out, out[-3000:]
     assert res.returncode == 0 and "2 terminated" in out, out[-3000:]
+    # the restored run got the archive callback back: each trial archived as it finished
+    assert out.count("finished trial archived:") == 2, out[-3000:]
+    records = [p for p in Path(env["TTE_ARCHIVE_DIR"]).glob("later-dry-run/trials/*/*.json")
+               if p.name != "sweep.json"]
+    assert len(records) == 2
+
+
+def _as_saved_without_the_archiver(exp_root: Path) -> None:
+    """Drop the archive callback from the interrupted run's ``tuner.pkl``, as in a run
+    saved by code from before that callback."""
+    import ray.cloudpickle as cloudpickle
+
+    (pkl,) = exp_root.glob("*/tuner.pkl")
+    state = cloudpickle.loads(pkl.read_bytes())
+    config = state["_run_config"]
+    kept = [cb for cb in config.callbacks if type(cb).__name__ != "ArchiveFinishedCallback"]
+    assert len(kept) == len(config.callbacks) - 1
+    config.callbacks = kept
+    pkl.write_bytes(cloudpickle.dumps(state))
 
 
 @pytest.mark.slow

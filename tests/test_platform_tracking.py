@@ -204,6 +204,7 @@ def test_a_run_in_progress_is_the_newest_parent(store, tmp_path):
 def test_tune_sweep_makes_parent_and_nested_children(tmp_path, ray_local, monkeypatch):
     """A 3-trial synthetic sweep through the real runner: 1 parent + 3 children, params, steps."""
     import tte.sweeps as sweeps
+    from tte.platform import archive
     from tte.platform.runner import SyntheticTrainable
 
     uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
@@ -231,6 +232,11 @@ def test_tune_sweep_makes_parent_and_nested_children(tmp_path, ray_local, monkey
         eval_steps, _ = tracking.metric_curve(c.info.run_id, "tte/eval_return_mean", uri)
         assert eval_steps == [500, 1000]
     assert os.environ.get("RAY_AIR_NEW_OUTPUT") == "0"  # CLIReporter in use
+    # each trial archived as it finished (run_sweep itself archives nothing at its end)
+    records = sorted(p.name for p in archive.trials_dir("tracked", "custom").glob("*.json"))
+    assert len(records) == 4 and "sweep.json" in records
+    assert sorted(r.name for r in archive.load("tracked", "custom")) == sorted(
+        c.info.run_name for c in children)
 
 
 @pytest.mark.slow

@@ -15,7 +15,7 @@ every ``spec.checkpoint_every`` iterations and at the end, is retried up to
 ``tte/real_env_steps >= spec.steps``.  ``resume=True`` continues the newest experiment
 of that sweep and scale (Ctrl-C leaves one): finished trials stay finished, the others
 continue from their last checkpoint, errored ones are resumed too. Each trial's archive
-record (``results/<sweep>/trials/``) is written as it finishes.
+record (:mod:`tte.platform.archive`) is written as it finishes.
 """
 
 from __future__ import annotations
@@ -389,9 +389,9 @@ class ArchiveFinishedCallback(tune.Callback):
         self.tracking_uri = tracking_uri
 
     def on_trial_complete(self, iteration: int, trials: list, trial: Any, **info: Any) -> None:
-        from tte.platform import archive
-
         try:
+            from tte.platform import archive
+
             written = archive.save_tracked(self.sweep, self.scale, self.experiment_dir,
                                            self.tracking_uri)
         except Exception as exc:  # noqa: BLE001 - archiving must never stop the sweep
@@ -476,8 +476,9 @@ def run_sweep(spec: SweepSpec, resume: bool = False, trainable: type | None = No
             callbacks = _restored_callbacks(tuner)
             callback = next((cb for cb in callbacks
                              if isinstance(cb, tracking.MLflowTrackingCallback)), None)
-            if callback is not None:  # read the store the run logs to
+            if callback is not None:  # the store and parent run the run logs to
                 archiver.tracking_uri = callback.tracking_uri or archiver.tracking_uri
+                archiver.experiment_dir = callback.experiment_dir
             if not any(isinstance(cb, ArchiveFinishedCallback) for cb in callbacks):
                 callbacks.append(archiver)  # a run saved by older code lacks it
         else:
@@ -515,8 +516,13 @@ def run_sweep(spec: SweepSpec, resume: bool = False, trainable: type | None = No
 
 def _restored_callbacks(tuner: Any) -> list:
     """The callbacks list a restored Tuner will run with (what ``tuner.pkl`` saved); the
-    list itself, so that appending to it adds a callback."""
-    run_config = tuner._local_tuner._run_config
+    list itself, so that appending to it adds a callback (a Ray Client tuner has no local
+    state: a detached empty list)."""
+    run_config = getattr(getattr(tuner, "_local_tuner", None), "_run_config", None)
+    if run_config is None:
+        print("[tte] warning: no local Tuner state: finished trials are archived when the "
+              "sweep ends", flush=True)
+        return []
     if run_config.callbacks is None:
         run_config.callbacks = []
     return run_config.callbacks

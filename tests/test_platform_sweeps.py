@@ -276,6 +276,8 @@ def test_interrupted_sweep_resumes_with_nothing_lost(tmp_path):
                          text=True, timeout=240)
     assert res.returncode == 0, res.stdout[-3000:] + res.stderr[-3000:]
     assert "2 terminated" in res.stdout + res.stderr
+    # the archive callback saved with the run: each trial archived as it finished
+    assert res.stdout.count("finished trial archived:") == 2, res.stdout[-3000:]
 
     from ray.tune import ExperimentAnalysis
 

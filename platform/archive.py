@@ -14,10 +14,10 @@ labels, threshold), for a plot drawn from the archive alone.
 ``params`` are the trial's MLflow params (:meth:`tte.sweeps.TrialPoint.params`); its
 *setting* is every param but the sweep's name. ``tte plot`` and ``tte sweep`` (as each
 trial ends) write records of the finished trials they track; ``tte plot`` draws the tracked
-trials and the archived ones they do not replace, and ``tte sweep --resume-or-start`` does not run again a trial
-whose setting the archive holds as finished, under this sweep or another (the ``wind``
-sweep's trials are the windy part of ``lunarlander``'s grid), and copies that record into
-this sweep's archive so that its plots show it. ``$TTE_ARCHIVE_DIR`` replaces ``results/``.
+trials and the archived ones they do not replace, and ``tte sweep --resume-or-start`` does
+not run again a trial whose setting the archive holds as finished, under this sweep or
+another (the ``wind`` sweep's trials are the windy part of ``lunarlander``'s grid), and
+copies that record into this sweep's archive so that its plots show it. ``$TTE_ARCHIVE_DIR`` replaces ``results/``.
 """
 
 from __future__ import annotations

@@ -1,0 +1,116 @@
+"""THE method table: every method of ``tte`` in one row, and nothing about methods elsewhere.
+
+A row says how the method uses the skip MDP and the expert, which β schedule gates the
+expert, which target trains the skip critic, and how plots and tables show it.  The sweep
+grid, the learner, the CLI and the reports all read this table; adding a method means one
+row here plus its env mode (``skip_env.py``) or loss (``losses.py``).
+
+Pure Python: importing it needs neither Ray nor torch.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+#: How a method uses the skip MDP (``skip_env.SkipMDPWrapper``):
+#: ``expert`` runs ``a`` then ``j - 1`` expert actions (eq. 1-2), ``repeat`` repeats ``a``
+#: ``j`` times (TempoRL), ``none`` is plain TD3 (``j = 1``), ``dagger`` executes the
+#: expert's action with probability β and records it as a label.
+MODES = ("expert", "repeat", "none", "dagger")
+
+
+@dataclass(frozen=True)
+class Method:
+    """One row of the method table."""
+
+    name: str
+    """Key in sweeps, CLI flags, trial names and MLflow params (``ours``)."""
+    label: str
+    """Name in figures and tables (``Ours``)."""
+    color: str
+    """Matplotlib colour of its curves."""
+    mode: str
+    """Skip-env mode, one of :data:`MODES`."""
+    beta_schedule: str = "constant"
+    """Default β schedule (``schedules.SCHEDULES``); β gates the expert per decision."""
+    beta_kwargs: dict[str, Any] = field(default_factory=dict)
+    """Parameters of that schedule."""
+    skip_target: str = "eq4"
+    """Skip-critic target: ``eq4`` (the paper) or ``critic`` (TempoRL's bootstrap)."""
+    imitation: bool = False
+    """The actor regresses on expert labels (DAgger) instead of maximising Q."""
+    beta_axis: bool = False
+    """A sweep's β-schedule axis applies to it (the methods the paper compares β on)."""
+    needs_expert_at_deployment: bool = False
+    """Its evaluation needs the expert (it never acts alone): flagged in every table."""
+
+    def __post_init__(self) -> None:
+        if self.mode not in MODES:
+            raise ValueError(f"method {self.name!r}: unknown mode {self.mode!r}")
+        if self.skip_target not in SKIP_TARGETS:
+            raise ValueError(f"method {self.name!r}: unknown skip target {self.skip_target!r}")
+
+    @property
+    def uses_expert(self) -> bool:
+        """It queries the expert during training (a sweep pairs it with each expert)."""
+        return self.mode in ("expert", "dagger")
+
+    @property
+    def uses_skips(self) -> bool:
+        """It chooses skip lengths ``j > 1`` (J applies; a skip critic is learned)."""
+        return self.mode in ("expert", "repeat")
+
+
+#: Targets of the skip critic Q̄ (``skip_math.skip_target_eq4`` / ``skip_target_critic``).
+SKIP_TARGETS = ("eq4", "critic")
+
+_ROWS = (
+    Method("ours", "Ours", "tab:blue", "expert", beta_schedule="paper", beta_axis=True),
+    Method("ours_o", "Ours_O", "tab:orange", "expert", beta_schedule="constant",
+           beta_kwargs={"value": 1.0}, beta_axis=True),
+    Method("dagger", "DAgger", "tab:purple", "dagger", beta_schedule="paper",
+           beta_kwargs={"offset": 0.0}, imitation=True),
+    Method("temporl", "TempoRL", "tab:green", "repeat", skip_target="critic"),
+    Method("td3", "TD3", "tab:red", "none"),
+)
+
+#: name -> row, in the order figures and tables list the methods.
+METHODS: dict[str, Method] = {m.name: m for m in _ROWS}
+
+
+class UnknownMethod(ValueError):
+    """A method name the table does not have; ``str(err)`` is one line for the user."""
+
+
+def get(name: str) -> Method:
+    """The row of method ``name``; :class:`UnknownMethod` (one line) if there is none."""
+    try:
+        return METHODS[name]
+    except KeyError:
+        raise UnknownMethod(f"unknown method {name!r}; known: {', '.join(METHODS)}") from None
+
+
+def names() -> tuple[str, ...]:
+    """Every method, in table order."""
+    return tuple(METHODS)
+
+
+def expert_methods() -> frozenset[str]:
+    """Methods that query the expert during training."""
+    return frozenset(n for n, m in METHODS.items() if m.uses_expert)
+
+
+def beta_axis_methods() -> frozenset[str]:
+    """Methods a sweep's β-schedule axis applies to."""
+    return frozenset(n for n, m in METHODS.items() if m.beta_axis)
+
+
+def labels() -> dict[str, str]:
+    """method -> its label in figures and tables."""
+    return {n: m.label for n, m in METHODS.items()}
+
+
+def order(name: str) -> int:
+    """Sort key of a method in figures and tables (unknown names last)."""
+    return list(METHODS).index(name) if name in METHODS else len(METHODS)

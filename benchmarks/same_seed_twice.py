@@ -3,8 +3,9 @@
 Trains ``--method`` (default td3) on LunarLander without wind for ``--steps`` real steps
 with seed 1, once per child process (``PYTHONHASHSEED`` 1 and 2), and prints each run's
 final evaluation return, critic loss and a SHA-256 digest of the learner's weights.
-Equal digests: the learner is deterministic here, so curves that differ between sittings
-come from the machine.  Usage: ``python benchmarks/same_seed_twice.py [--steps 3000]``.
+Equal digests: the learner is deterministic here, so curves of one seed that differ between
+runs come from the machine they ran on.
+Usage: ``python benchmarks/same_seed_twice.py [--steps 3000]``.
 """
 
 from __future__ import annotations

@@ -16,7 +16,7 @@ scales:
   paper:
     steps: 1000000
     eval_interval: 10000
-    checkpoint_every: 10                # every 10k steps: a stopped sitting loses < 10k
+    checkpoint_every: 10                # every 10k steps: a stopped run loses < 10k steps
   smoke:                               # plumbing check: minutes on 2 cores
     steps: 1000
     seeds: 2

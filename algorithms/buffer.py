@@ -11,6 +11,7 @@ from typing import Any
 
 import numpy as np
 
+from tte.algorithms.skip_env import SkipTransitions
 from tte.algorithms.skip_math import subskip_transitions
 
 
@@ -82,21 +83,15 @@ class SkipReplayBuffer:
     def __len__(self) -> int:
         return self.one.size
 
-    def add_skip(
-        self,
-        obs: np.ndarray,
-        act: np.ndarray,
-        rew: np.ndarray,
-        next_obs: np.ndarray,
-        term: np.ndarray,
-        labels: np.ndarray | None = None,
-    ) -> int:
-        """Add one executed skip (its ``n`` inner steps, arrays ``[n, ...]``); returns ``n``."""
-        n = len(rew)
+    def add_skip(self, skip: SkipTransitions) -> int:
+        """Add one executed skip (its ``n`` inner steps); returns ``n``."""
+        n = len(skip)
         if n == 0:
             return 0
+        obs, act, rew, next_obs, term = skip.obs, skip.act, skip.rew, skip.next_obs, skip.term
         cols = {"obs": obs, "act": act, "rew": rew, "next_obs": next_obs, "term": term.astype(np.float32)}
         if self.with_labels:
+            labels = skip.labels
             keep = ~np.isnan(labels).any(axis=1)  # no label where the expert was unavailable
             cols = {k: v[keep] for k, v in cols.items()} | {"label": labels[keep]}
         self.one.add(**cols)

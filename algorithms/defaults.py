@@ -1,18 +1,23 @@
-"""Table 2 of the paper (and the evaluation cadence) as one dataclass: the only place the
-learner's default hyper-parameters are written down.
+"""Table 2 of the paper, and the learner's other settings, as one dataclass: the only place
+the learner's defaults are written down (CleanRL's ``Args`` is the model).
 
-``TABLE2`` is the instance everything imports (``build_config``, the sweep spec, the
-benchmarks).  Pure Python: importing it needs neither Ray nor torch.
+``TABLE2`` is the instance everything imports: ``build_config``, the sweep spec, the CLI's
+``--override`` and the benchmarks.  :func:`check_overrides` validates a mapping of settings
+before anything starts.  Pure Python: importing it needs neither Ray nor torch.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import math
+from dataclasses import dataclass, fields, replace
+from typing import Any
+
+from tte.algorithms.methods import SKIP_TARGETS
 
 
 @dataclass(frozen=True)
-class Defaults:
-    """The learner's defaults; units are real env steps unless a field says otherwise."""
+class Hyperparameters:
+    """The learner's settings; units are real env steps unless a field says otherwise."""
 
     hidden: tuple[int, ...] = (400, 300)
     """Hidden widths of every MLP (actor, twin critic, skip critic), ReLU."""
@@ -44,15 +49,87 @@ class Defaults:
     """Rows per replay ring (1-step and skip)."""
     updates_per_step: float = 1.0
     """Gradient updates per real env step."""
+    skip_target: str | None = None
+    """Skip-critic target, ``eq4`` or ``critic``; None: the method's (``methods.py``)."""
     eval_interval: int = 5000
     """Real env steps between evaluations of the policy alone."""
     eval_episodes: int = 5
     """Episodes per evaluation."""
     steps_per_iteration: int = 1000
     """Real env steps per ``algo.train()`` call (one Tune iteration)."""
+    sample_chunk: int = 8
+    """Skip decisions sampled per round of updates (amortises RLlib's per-call overhead)."""
+    torch_num_threads: int = 1
+    """Torch intra-op threads per trial (one CPU per trial)."""
+    fused_adam: bool = True
+    """One fused kernel per optimizer step (the same maths as Adam)."""
+    bf16_autocast: bool = False
+    """bf16 hidden layers in the losses (CPUs with AMX); off: fp32, as the paper."""
+    compile_losses: bool = False
+    """``torch.compile`` the losses (30-60 s at start)."""
+
+    def validate(self) -> None:
+        """Raise ``ValueError`` (one line naming the setting) unless every value is usable."""
+        for name in ("batch_size", "policy_delay", "buffer_capacity", "eval_interval",
+                     "eval_episodes", "steps_per_iteration", "sample_chunk", "torch_num_threads"):
+            if getattr(self, name) <= 0:
+                raise ValueError(f"{name} must be positive, got {getattr(self, name)!r}")
+        if self.learning_starts < 0:
+            raise ValueError(f"learning_starts must be >= 0, got {self.learning_starts!r}")
+        if not self.hidden or any(h <= 0 for h in self.hidden):
+            raise ValueError(f"hidden must be positive widths, got {self.hidden!r}")
+        for name, low, high in (("gamma", 0.0, 1.0), ("tau", 0.0, 1.0)):
+            if not low < getattr(self, name) <= high:
+                raise ValueError(f"{name} must be in ({low}, {high}], got {getattr(self, name)!r}")
+        for name in ("actor_lr", "critic_lr", "updates_per_step"):
+            if not (math.isfinite(getattr(self, name)) and getattr(self, name) > 0):
+                raise ValueError(f"{name} must be positive, got {getattr(self, name)!r}")
+        for name in ("exploration_noise", "target_noise", "noise_clip"):
+            if not (math.isfinite(getattr(self, name)) and getattr(self, name) >= 0):
+                raise ValueError(f"{name} must be >= 0, got {getattr(self, name)!r}")
+        if not 0.0 <= self.skip_epsilon <= 1.0:
+            raise ValueError(f"skip_epsilon must be in [0, 1], got {self.skip_epsilon!r}")
+        if not all(0.0 <= b < 1.0 for b in self.adam_betas):
+            raise ValueError(f"adam_betas must be in [0, 1), got {self.adam_betas!r}")
+        if self.skip_target is not None and self.skip_target not in SKIP_TARGETS:
+            raise ValueError(f"skip_target must be one of {', '.join(SKIP_TARGETS)}, "
+                             f"got {self.skip_target!r}")
 
 
-TABLE2 = Defaults()
+TABLE2 = Hyperparameters()
+
+#: Settings a sweep's scale sets itself (its evaluation cadence): not learner overrides.
+SET_BY_SWEEP = frozenset({"eval_interval", "eval_episodes", "steps_per_iteration"})
+
+
+def override_keys() -> list[str]:
+    """The settings ``--override KEY=VALUE`` and a scale's ``overrides:`` may set."""
+    return [f.name for f in fields(Hyperparameters) if f.name not in SET_BY_SWEEP]
+
+
+def coerce(key: str, value: Any) -> Any:
+    """``value`` as the type of setting ``key``'s default (``1e-3`` read as a string by YAML
+    is 0.001 for a float); ``TypeError`` / ``ValueError`` if it is not one."""
+    return _like(getattr(TABLE2, key), value, key)
+
+
+def check_overrides(overrides: dict[str, Any]) -> dict[str, Any]:
+    """``overrides`` with every value converted to its setting's type; ``ValueError`` (one
+    line) for an unknown key or a bad value.  Pure: runs before Ray or RLlib is imported."""
+    known = override_keys()
+    out: dict[str, Any] = {}
+    for key, value in overrides.items():
+        if key not in known:
+            raise ValueError(f"{key!r} is not a learner setting; known: {', '.join(sorted(known))}")
+        try:
+            out[key] = coerce(key, value)
+        except (TypeError, ValueError):
+            default = getattr(TABLE2, key)
+            kind = "a string or null" if key == "skip_target" else type(default).__name__
+            raise ValueError(f"{key}={value!r}: {kind} expected, like the default "
+                             f"{default!r}") from None
+    replace(TABLE2, **out).validate()
+    return out
 
 
 def docs() -> dict[str, str]:
@@ -60,11 +137,37 @@ def docs() -> dict[str, str]:
     import ast
     import inspect
 
-    tree = ast.parse(inspect.getsource(Defaults))
-    body = tree.body[0].body  # type: ignore[attr-defined]
+    body = ast.parse(inspect.getsource(Hyperparameters)).body[0].body  # type: ignore[attr-defined]
     out: dict[str, str] = {}
     for node, nxt in zip(body, body[1:], strict=False):
         if isinstance(node, ast.AnnAssign) and isinstance(nxt, ast.Expr) \
                 and isinstance(nxt.value, ast.Constant) and isinstance(nxt.value.value, str):
             out[node.target.id] = nxt.value.value  # type: ignore[union-attr]
     return out
+
+
+def _like(default: Any, value: Any, key: str) -> Any:
+    if default is None:  # skip_target: a string or None
+        if value is not None and not isinstance(value, str):
+            raise TypeError(value)
+        return value
+    if isinstance(default, bool) or isinstance(value, bool):
+        if type(value) is not type(default):
+            raise TypeError(value)
+        return value
+    if isinstance(default, int):
+        if not isinstance(value, int):
+            raise TypeError(value)
+        return value
+    if isinstance(default, float):
+        if isinstance(value, list | tuple | dict) or value is None:
+            raise TypeError(value)
+        return float(value)
+    if isinstance(default, tuple):
+        if not isinstance(value, list | tuple) or not value \
+                or (key == "adam_betas" and len(value) != len(default)):
+            raise TypeError(value)
+        return tuple(_like(default[0], v, key) for v in value)
+    if not isinstance(value, type(default)):
+        raise TypeError(value)
+    return value

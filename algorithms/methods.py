@@ -15,9 +15,9 @@ from typing import Any
 
 #: How a method uses the skip MDP (``skip_env.SkipMDPWrapper``):
 #: ``expert`` runs ``a`` then ``j - 1`` expert actions (eq. 1-2), ``repeat`` repeats ``a``
-#: ``j`` times (TempoRL), ``none`` is plain TD3 (``j = 1``), ``dagger`` executes the
-#: expert's action with probability β and records it as a label.
-MODES = ("expert", "repeat", "none", "dagger")
+#: ``j`` times (TempoRL), ``none`` is plain TD3 (``j = 1``), ``mix`` executes the
+#: expert's action with probability β and records it as a label (DAgger).
+MODES = ("expert", "repeat", "none", "mix")
 
 
 @dataclass(frozen=True)
@@ -54,7 +54,7 @@ class Method:
     @property
     def uses_expert(self) -> bool:
         """It queries the expert during training (a sweep pairs it with each expert)."""
-        return self.mode in ("expert", "dagger")
+        return self.mode in ("expert", "mix")
 
     @property
     def uses_skips(self) -> bool:
@@ -69,7 +69,7 @@ _ROWS = (
     Method("ours", "Ours", "tab:blue", "expert", beta_schedule="paper", beta_axis=True),
     Method("ours_o", "Ours_O", "tab:orange", "expert", beta_schedule="constant",
            beta_kwargs={"value": 1.0}, beta_axis=True),
-    Method("dagger", "DAgger", "tab:purple", "dagger", beta_schedule="paper",
+    Method("dagger", "DAgger", "tab:purple", "mix", beta_schedule="paper",
            beta_kwargs={"offset": 0.0}, imitation=True),
     Method("temporl", "TempoRL", "tab:green", "repeat", skip_target="critic"),
     Method("td3", "TD3", "tab:red", "none"),
@@ -109,6 +109,10 @@ def beta_axis_methods() -> frozenset[str]:
 def labels() -> dict[str, str]:
     """method -> its label in figures and tables."""
     return {n: m.label for n, m in METHODS.items()}
+
+
+#: The methods a custom sweep (``tte.sweeps.run_custom``) compares unless told otherwise.
+CUSTOM_DEFAULT = ("ours", "td3")
 
 
 def order(name: str) -> int:

@@ -16,6 +16,8 @@ from collections.abc import Sequence
 import torch
 from torch import nn
 
+from tte.algorithms.defaults import TABLE2
+
 
 class FP32Linear(nn.Linear):
     """``nn.Linear`` that stays fp32 under CPU autocast (same parameters and state-dict keys;
@@ -49,7 +51,7 @@ def mlp(in_dim: int, out_dim: int, hidden: Sequence[int], out_act: nn.Module | N
 class Actor(nn.Module):
     """Deterministic low-level policy ``π(s) ∈ [-1, 1]^act_dim``."""
 
-    def __init__(self, obs_dim: int, act_dim: int, hidden: Sequence[int] = (400, 300)) -> None:
+    def __init__(self, obs_dim: int, act_dim: int, hidden: Sequence[int] = TABLE2.hidden) -> None:
         super().__init__()
         self.net = mlp(obs_dim, act_dim, hidden, nn.Tanh())
 
@@ -63,7 +65,7 @@ class TwinCritic(nn.Module):
     Each member is initialised as ``nn.Linear`` would be (uniform ±1/√fan_in), independently.
     """
 
-    def __init__(self, obs_dim: int, act_dim: int, hidden: Sequence[int] = (400, 300), n: int = 2) -> None:
+    def __init__(self, obs_dim: int, act_dim: int, hidden: Sequence[int] = TABLE2.hidden, n: int = 2) -> None:
         super().__init__()
         dims = [obs_dim + act_dim, *hidden, 1]
         self.n = n
@@ -100,7 +102,7 @@ class TwinCritic(nn.Module):
 class SkipCritic(nn.Module):
     """``Q̄(s, a, ·)``: one output per skip length, ``[B, J]``."""
 
-    def __init__(self, obs_dim: int, act_dim: int, max_skip: int, hidden: Sequence[int] = (400, 300)) -> None:
+    def __init__(self, obs_dim: int, act_dim: int, max_skip: int, hidden: Sequence[int] = TABLE2.hidden) -> None:
         super().__init__()
         self.net = mlp(obs_dim + act_dim, max_skip, hidden)
 

@@ -7,25 +7,61 @@ Modes:
   decision ``α_t ~ Bern(β_t)`` and ``α_t = 0`` forces ``j = 1`` (§3.3).
 - ``repeat``: TempoRL, execute ``a`` ``j`` times.
 - ``none``: TD3, ``j = 1``.
-- ``dagger``: ``j = 1``; with probability ``β_t`` the expert's action is executed instead of
+- ``mix`` (DAgger): ``j = 1``; with probability ``β_t`` the expert's action is executed instead of
   the agent's, and the expert's action is recorded as a label for every visited state.
 
 A skip stops early on termination or truncation.  The returned reward is the plain
 (undiscounted) sum, so RLlib's episode return stays the true return; everything the learner
-needs (the inner 1-step transitions) travels in ``info["tte_inner"]``.
+needs (the inner 1-step transitions) travels in ``info[SKIP_INFO_KEY]`` as
+:class:`SkipTransitions`.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import dataclass
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
 
+from tte.algorithms.methods import MODES
 from tte.experts.base import ExpertUnavailable
 
-MODES = ("expert", "repeat", "none", "dagger")
+#: The ``info`` key of every step's :class:`SkipTransitions`.
+SKIP_INFO_KEY = "tte_skip"
+
+
+@dataclass(frozen=True)
+class SkipTransitions:
+    """The ``n`` real env steps one skip decision executed (``n <= j``: a skip ends early on
+    termination, truncation or an unavailable expert), as 1-step transitions.
+
+    Actions are in the agent's ``[-1, 1]`` box.  One object, not a dict of arrays:
+    gymnasium's vector-env info merge pre-allocates arrays shaped like the first sub-env's
+    values and breaks on differing skip lengths, while an object goes into an object array
+    whole (tested).
+    """
+
+    obs: np.ndarray
+    """``[n, obs_dim]`` float32: the state before each inner step."""
+    act: np.ndarray
+    """``[n, act_dim]`` float32: the executed action (the agent's first, then the expert's
+    or the repeated one)."""
+    rew: np.ndarray
+    """``[n]`` float32: the env's reward of each step."""
+    next_obs: np.ndarray
+    """``[n, obs_dim]`` float32: the state after each step."""
+    term: np.ndarray
+    """``[n]`` bool: the step terminated the episode (not a truncation)."""
+    by_expert: np.ndarray
+    """``[n]`` bool: the expert chose that step's action."""
+    labels: np.ndarray | None = None
+    """DAgger only, ``[n, act_dim]`` float32: the expert's action in each state (NaN where
+    the expert was unavailable); None in the other modes."""
+
+    def __len__(self) -> int:
+        return len(self.rew)
 
 
 def unit_action_env(env: gym.Env) -> gym.Env:
@@ -43,7 +79,7 @@ class SkipMDPWrapper(gym.Wrapper):
         env: the base env; its actions are rescaled to ``[-1, 1]`` if they are not already
             (agent actions and recorded transitions live in ``[-1, 1]``).
         expert: an object with ``act(obs)`` answering in the env's own action space (needed
-            by ``expert`` and ``dagger`` modes), or a zero-arg factory returning one (called
+            by the ``expert`` and ``mix`` modes), or a zero-arg factory returning one (called
             lazily, inside the env-runner process).
         mode: one of :data:`MODES`.
         max_skip: ``J``.
@@ -72,9 +108,9 @@ class SkipMDPWrapper(gym.Wrapper):
         unit = unit_action_env(env)  # the agent acts in [-1, 1]; the expert in the env's own space
         self._rescaled = unit is not env
         super().__init__(unit)
-        if mode in ("none", "dagger"):
+        if mode in ("none", "mix"):
             max_skip = 1
-        if mode in ("expert", "dagger") and expert is None:
+        if mode in ("expert", "mix") and expert is None:
             raise ValueError(f"mode {mode!r} needs an expert")
         self.mode = mode
         self.max_skip = int(max_skip)
@@ -140,7 +176,7 @@ class SkipMDPWrapper(gym.Wrapper):
         info: dict = {}
         for k in range(j):
             a, by_expert = a0, False
-            if self.mode == "dagger":
+            if self.mode == "mix":
                 label = self._expert_action(s)
                 labels.append(label if label is not None else np.full_like(a0, np.nan))
                 if label is not None and self._rng.random() < self.beta(self.real_steps):
@@ -165,18 +201,16 @@ class SkipMDPWrapper(gym.Wrapper):
         self._obs = s
         ret = float(np.sum(rew_l))
         self._episode_return += ret
-        inner = (
-            np.asarray(obs_l, np.float32),
-            np.asarray(act_l, np.float32),
-            np.asarray(rew_l, np.float32),
-            np.asarray(next_l, np.float32),
-            np.asarray(term_l, bool),
-            np.asarray(from_expert, bool),
-            np.asarray(labels, np.float32) if labels else None,
+        inner = SkipTransitions(
+            obs=np.asarray(obs_l, np.float32),
+            act=np.asarray(act_l, np.float32),
+            rew=np.asarray(rew_l, np.float32),
+            next_obs=np.asarray(next_l, np.float32),
+            term=np.asarray(term_l, bool),
+            by_expert=np.asarray(from_expert, bool),
+            labels=np.asarray(labels, np.float32) if labels else None,
         )
-        # One tuple, not a dict of arrays: gymnasium's vector-env info merge pre-allocates
-        # fixed shapes from the first sub-env and breaks on differing skip lengths.
-        out_info = {"tte_inner": inner, "tte_fallbacks": self.expert_fallbacks - fallbacks_before}
+        out_info = {SKIP_INFO_KEY: inner, "tte_fallbacks": self.expert_fallbacks - fallbacks_before}
         if terminated or truncated:
             out_info["tte_episode_return"] = self._episode_return
         for key in ("band", "lower", "upper"):  # pass through what plots may need

@@ -33,7 +33,7 @@ def main() -> None:
 
     ray.init(address="local", include_dashboard=False, log_to_driver=False)
     config = build_config("ours", "cartpole", "mpc", seed=tune.grid_search(list(range(args.seeds))),
-                          total_steps=args.steps, eval_interval=args.eval_interval, eval_episodes=5,
+                          beta_horizon=args.steps, eval_interval=args.eval_interval, eval_episodes=5,
                           skip_target=tune.grid_search(["eq4", "critic"]), sample_chunk=8)
     t0 = time.time()
     grid = tune.Tuner(config.algo_class, param_space=config, run_config=tune.RunConfig(

@@ -9,36 +9,47 @@ from __future__ import annotations
 
 import torch
 
+from tte.algorithms import methods
 from tte.algorithms.buffer import SkipReplayBuffer
-from tte.algorithms.config import METHODS, default_max_skip, make_base_env
+from tte.algorithms.defaults import TABLE2
 from tte.algorithms.losses import actor_loss, compile_loss, critic_loss, polyak_update, skip_loss
-from tte.algorithms.rl_module import TTETorchRLModule
-from tte.algorithms.schedules import make_beta_schedule
-from tte.algorithms.skip_env import SkipMDPWrapper
+from tte.algorithms.rllib import compat
+from tte.algorithms.rllib.rl_module import TTETorchRLModule
+from tte.algorithms.settings import SkipEnvSettings, default_max_skip, make_base_env
+from tte.algorithms.skip_env import SKIP_INFO_KEY, SkipMDPWrapper
+
+hp = TABLE2
 
 
 class RawLoop:
     """``method`` on ``env_name``; ``advance(n)`` runs at least ``n`` more real env steps."""
 
-    def __init__(self, method: str, env_name: str, expert=None, *, learning_starts: int = 1000,
-                 batch_size: int = 256, seed: int = 0, total_steps: int = 100_000,
-                 bf16: bool = False, compile_losses: bool = False) -> None:
+    def __init__(self, method: str, env_name: str, expert=None, *,
+                 learning_starts: int = hp.learning_starts, batch_size: int = hp.batch_size,
+                 seed: int = 0, beta_horizon: int = 100_000, bf16: bool = False,
+                 compile_losses: bool = False) -> None:
         torch.manual_seed(seed)
-        spec = METHODS[method]
-        self.skip_target = spec.get("skip_target", "eq4")
-        J = 1 if spec["mode"] in ("none", "dagger") else default_max_skip(env_name)
-        beta = make_beta_schedule(spec.get("beta_schedule", "constant"), total_steps, **spec.get("beta_kwargs", {}))
-        self.env = SkipMDPWrapper(make_base_env(env_name), expert=expert, mode=spec["mode"], max_skip=J,
-                                  beta=beta, random_steps=learning_starts, seed=seed)
+        row = methods.get(method)
+        self.skip_target = row.skip_target
+        settings = SkipEnvSettings.for_method(row, env_name, expert=expert,
+                                              max_skip=default_max_skip(env_name),
+                                              beta_horizon=beta_horizon,
+                                              learning_starts=learning_starts)
+        self.env = SkipMDPWrapper(make_base_env(env_name), expert=settings.expert, mode=settings.mode,
+                                  max_skip=settings.max_skip, beta=settings.beta(),
+                                  random_steps=settings.random_steps, seed=seed)
         m = TTETorchRLModule(observation_space=self.env.observation_space, action_space=self.env.action_space,
-                             model_config={"hidden": (400, 300)})
+                             model_config={"hidden": hp.hidden})
         m.make_target_networks()
         self.m = m
-        self.opt_pi = torch.optim.Adam(m.pi.parameters(), lr=3e-4, fused=True)
-        self.opt_q = torch.optim.Adam(m.q.parameters(), lr=3e-4, fused=True)
-        self.opt_skip = torch.optim.Adam(m.skip_q.parameters(), lr=3e-4, fused=True) if m.skip_q is not None else None
-        self.buffer = SkipReplayBuffer(1_000_000, self.env.observation_space.shape[0],
-                                       self.env.action_space[0].shape[0], J, 0.99, seed=seed)
+        adam = {"betas": hp.adam_betas, "fused": hp.fused_adam}
+        self.opt_pi = torch.optim.Adam(m.pi.parameters(), lr=hp.actor_lr, **adam)
+        self.opt_q = torch.optim.Adam(m.q.parameters(), lr=hp.critic_lr, **adam)
+        self.opt_skip = (torch.optim.Adam(m.skip_q.parameters(), lr=hp.critic_lr, **adam)
+                         if m.skip_q is not None else None)
+        self.buffer = SkipReplayBuffer(hp.buffer_capacity, self.env.observation_space.shape[0],
+                                       self.env.action_space[0].shape[0], settings.max_skip,
+                                       hp.gamma, seed=seed)
         self.learning_starts, self.batch_size = learning_starts, batch_size
         self.obs, _ = self.env.reset(seed=seed)
         self.n_updates = 0
@@ -59,12 +70,9 @@ class RawLoop:
 
     def _decision(self) -> None:
         m, env = self.m, self.env
-        with torch.no_grad():
-            out = m._forward_exploration({"obs": torch.as_tensor(self.obs[None], dtype=torch.float32)})
-        a, j = out["actions"]
+        a, j = compat.explore(m, torch.as_tensor(self.obs[None], dtype=torch.float32))
         self.obs, _, term, trunc, info = env.step((a[0].numpy(), int(j[0])))
-        o, act, r, o2, d, _, labels = info["tte_inner"]
-        n = self.buffer.add_skip(o, act, r, o2, d, labels)
+        n = self.buffer.add_skip(info[SKIP_INFO_KEY])
         if term or trunc:
             self.obs, _ = env.reset()
         if env.real_steps >= self.learning_starts:
@@ -79,19 +87,19 @@ class RawLoop:
         m = self.m
         batch = {k: torch.from_numpy(v) for k, v in self.buffer.sample(self.batch_size).items()}
         self.n_updates += 1
-        loss = self.critic_loss(m, batch, 0.99, 0.2, 0.5)
+        loss = self.critic_loss(m, batch, hp.gamma, hp.target_noise, hp.noise_clip)
         self.opt_q.zero_grad(set_to_none=True)
         loss.backward()
         self.opt_q.step()
         if self.opt_skip is not None and "skip_obs" in batch:
-            loss = self.skip_loss(m, batch, self.skip_target, 0.2, 0.5)
+            loss = self.skip_loss(m, batch, self.skip_target, hp.target_noise, hp.noise_clip)
             self.opt_skip.zero_grad(set_to_none=True)
             loss.backward()
             self.opt_skip.step()
-        if self.n_updates % 2 == 0:
+        if self.n_updates % hp.policy_delay == 0:
             loss = self.actor_loss(m, batch)
             self.opt_pi.zero_grad(set_to_none=True)
             loss.backward()  # also fills Q's grads; they are zeroed before Q's next step
             self.opt_pi.step()
             for main, target in m.get_target_network_pairs():
-                polyak_update(main, target, 0.005)
+                polyak_update(main, target, hp.tau)

@@ -24,7 +24,7 @@ def train_once(method: str, steps: int) -> str:
 
     ray.init(num_cpus=1, include_dashboard=False, log_to_driver=False, configure_logging=False)
     cfg = build_config(method, "lunarlander-nowind", None if method == "td3" else "ppo", seed=1,
-                       total_steps=300_000, eval_interval=steps // 2, steps_per_iteration=steps // 2)
+                       beta_horizon=300_000, eval_interval=steps // 2, steps_per_iteration=steps // 2)
     algo = cfg.build_algo()
     for _ in range(2):
         r = algo.train()["tte"]

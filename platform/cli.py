@@ -136,46 +136,20 @@ def _override(text: str) -> tuple[str, Any]:
     converted to the type of the setting's default (``1e-3`` for a float is 0.001)."""
     import yaml
 
-    from tte.algorithms.config import TTEConfig, training_keys  # imports RLlib: only here
+    from tte.algorithms.defaults import check_overrides  # pure: no Ray, no RLlib
 
     key, sep, raw = text.partition("=")
     key = key.strip()
     if not sep or not key:
         raise UsageError(f"--override {text!r}: expected KEY=VALUE")
-    if key not in training_keys():
-        raise UsageError(f"--override {key}: not a learner setting; known: "
-                         f"{', '.join(sorted(training_keys()))}")
     try:
         value = yaml.safe_load(raw)
     except yaml.YAMLError:
         raise UsageError(f"--override {text!r}: VALUE is not YAML") from None
-    default = getattr(TTEConfig(), key)
     try:
-        return key, _like(default, value)
-    except (TypeError, ValueError):
-        raise UsageError(f"--override {key}={raw}: {type(default).__name__} expected, like the "
-                         f"default {default!r}") from None
-
-
-def _like(default: Any, value: Any) -> Any:
-    """``value`` as the type of ``default``; raises ``TypeError``/``ValueError`` if it is not one."""
-    if isinstance(default, bool) or isinstance(value, bool):
-        if type(value) is not type(default):
-            raise TypeError(value)
-        return value
-    if isinstance(default, int):
-        if not isinstance(value, int):
-            raise TypeError(value)
-        return value
-    if isinstance(default, float):
-        return float(value)  # YAML reads 1e-3 as a string; float() takes it
-    if isinstance(default, tuple):
-        if not isinstance(value, list | tuple) or len(value) != len(default):
-            raise TypeError(value)
-        return tuple(_like(d, v) for d, v in zip(default, value, strict=True))
-    if not isinstance(value, type(default)):
-        raise TypeError(value)
-    return value
+        return key, check_overrides({key: value})[key]
+    except ValueError as exc:
+        raise UsageError(f"--override {exc}") from None
 
 
 def resume_command(args: argparse.Namespace) -> str:

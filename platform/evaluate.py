@@ -32,8 +32,8 @@ from tte.platform.plots import PlotError, paired_difference_ci, results_dir
 
 def evaluate_module(module: Any, env_name: str, episodes: int, seed: int) -> dict[str, Any]:
     """Returns, time-limit count and termination causes of ``module.pi`` on seeded episodes."""
-    from tte.algorithms.config import make_base_env
     from tte.algorithms.evaluation import evaluate_episodes
+    from tte.algorithms.settings import make_base_env
     from tte.algorithms.skip_env import unit_action_env
 
     env = unit_action_env(make_base_env(env_name))

@@ -307,9 +307,10 @@ def ran_beta_schedule(run: RunData) -> str:
     schedule = run.get("beta_schedule")
     if schedule not in ("default", "none"):
         return schedule
-    from tte.algorithms.config import METHODS  # lazy: pulls in the learner's imports
+    from tte.algorithms.methods import METHODS
 
-    return METHODS.get(run.get("method"), {}).get("beta_schedule", "none")
+    row = METHODS.get(run.get("method"))
+    return row.beta_schedule if row is not None and row.uses_expert else "none"
 
 
 #: trial params that may differ between trials that are otherwise the same experiment
@@ -536,9 +537,10 @@ def _schedule_params(run: RunData, sweep_kwargs: Mapping[str, Mapping]) -> dict:
     """The β schedule parameters a trial ran with: its method's for a ``default``
     schedule, else the sweep definition's ``beta_kwargs``."""
     if run.get("beta_schedule") in ("default", "none"):
-        from tte.algorithms.config import METHODS
+        from tte.algorithms.methods import METHODS
 
-        return dict(METHODS.get(run.get("method"), {}).get("beta_kwargs", {}))
+        row = METHODS.get(run.get("method"))
+        return dict(row.beta_kwargs) if row is not None else {}
     return dict(sweep_kwargs.get(run.get("beta_schedule"), {}))
 
 

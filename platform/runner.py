@@ -33,8 +33,9 @@ import ray
 from ray import tune
 from ray.tune.result import AUTO_RESULT_KEYS
 
+from tte.algorithms import methods
 from tte.platform import tracking
-from tte.sweeps.spec import METHOD_LABELS, SweepError, SweepSpec, TrialPoint
+from tte.sweeps.spec import SweepError, SweepSpec, TrialPoint
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
 SPEC_FILE = "tte_sweep.pkl"  # the SweepSpec, for resume (cloudpickle: may hold objects)
@@ -101,7 +102,7 @@ class TTETrainable(tune.Trainable):
 
         p = check_resolved(config["tte"])
         kwargs: dict[str, Any] = dict(
-            seed=p["seed"], total_steps=p["steps"], beta_schedule=p["beta_schedule"],
+            seed=p["seed"], beta_horizon=p["steps"], beta_schedule=p["beta_schedule"],
             beta_kwargs=p["beta_kwargs"] or None, eval_interval=p["eval_interval"],
             eval_episodes=p["eval_episodes"], steps_per_iteration=p["steps_per_iteration"],
             **p["overrides"])
@@ -292,7 +293,7 @@ def parent_params(spec: SweepSpec) -> dict[str, str]:
 
 def parent_tags(spec: SweepSpec) -> dict[str, str]:
     plot = {"panels": spec.plot.panels, "lines": spec.plot.lines, "labels": spec.plot.labels,
-            "threshold": spec.threshold, "method_labels": METHOD_LABELS}
+            "threshold": spec.threshold, "method_labels": methods.labels()}
     return {"tte.sweep": spec.name, "tte.scale": spec.scale, "tte.plot": json.dumps(plot),
             "description": spec.description or spec.describe()}
 
@@ -438,6 +439,13 @@ def run_sweep(spec: SweepSpec, resume: bool = False, trainable: type | None = No
         while exp_dir.exists():  # two starts in one second
             time.sleep(1.0)
             exp_dir = sweep_root(spec.name) / f"{spec.scale}-{time.strftime('%Y%m%d-%H%M%S')}"
+    if trainable is TTETrainable:  # a bad learner setting fails here, not in every trial
+        from tte.algorithms.defaults import check_overrides
+
+        try:
+            check_overrides(spec.overrides)
+        except ValueError as exc:
+            raise SweepError(f"sweep {spec.name!r}: override {exc}") from None
     print(f"[tte] {spec.describe()}", flush=True)
     print(f"[tte] Tune experiment: {exp_dir}", flush=True)
 

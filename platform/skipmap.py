@@ -68,8 +68,8 @@ def skip_stats(trajectories: Sequence[Trajectory], index: int = 0, threshold: fl
 
 def rollout(module: Any, env_name: str, expert: Any, episodes: int = 5, seed: int = 0) -> list[Trajectory]:
     """``episodes`` deterministic episodes of the skip MDP with the expert always available."""
-    from tte.algorithms.config import make_base_env
-    from tte.algorithms.skip_env import SkipMDPWrapper
+    from tte.algorithms.settings import make_base_env
+    from tte.algorithms.skip_env import SKIP_INFO_KEY, SkipMDPWrapper
 
     env = SkipMDPWrapper(make_base_env(env_name), expert=expert, mode="expert",
                          max_skip=int(module.max_skip), beta=lambda t: 1.0, random_steps=0, seed=seed)
@@ -84,7 +84,7 @@ def rollout(module: Any, env_name: str, expert: Any, episodes: int = 5, seed: in
             decisions.append(np.asarray(obs))
             obs, r, term, trunc, info = env.step((a[0].numpy(), int(j[0])))
             skips.append(int(j[0]) + 1)  # the chosen j (a skip may end early on termination)
-            path.extend(np.asarray(info["tte_inner"][3]))
+            path.extend(info[SKIP_INFO_KEY].next_obs)
             ret += float(r)  # the plain sum of the skip's rewards
             done = term or trunc
         out.append(Trajectory(np.array(decisions), np.array(skips), np.array(path), ret))

@@ -26,20 +26,9 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from tte.sweeps.spec import (
-    BETA_SCHEDULES,
-    EXPERT_METHODS,
-    METHOD_LABELS,
-    METHODS,
-    PlotSpec,
-    SweepError,
-    SweepSpec,
-    TrialPoint,
-    custom,
-    load,
-    names,
-    scales,
-)
+from tte.algorithms.methods import CUSTOM_DEFAULT
+from tte.sweeps.definitions import load, names, scales
+from tte.sweeps.spec import PlotSpec, SweepError, SweepSpec, TrialPoint, custom
 
 
 def run(name: str | SweepSpec, scale: str = "smoke", seeds: int | None = None,
@@ -58,7 +47,7 @@ def run(name: str | SweepSpec, scale: str = "smoke", seeds: int | None = None,
     return run_sweep(spec, resume=resume, **runner_kwargs)
 
 
-def run_custom(env: Any, expert: Any = None, methods: Sequence[str] = ("ours", "td3"),
+def run_custom(env: Any, expert: Any = None, methods: Sequence[str] = CUSTOM_DEFAULT,
                seeds: int | Sequence[int] = 3, steps: int = 50_000, name: str = "custom",
                resume: bool = False, runner_kwargs: dict[str, Any] | None = None,
                **spec_kwargs: Any) -> Path:
@@ -78,10 +67,6 @@ def run_custom(env: Any, expert: Any = None, methods: Sequence[str] = ("ours", "
 
 
 __all__ = [
-    "BETA_SCHEDULES",
-    "EXPERT_METHODS",
-    "METHODS",
-    "METHOD_LABELS",
     "PlotSpec",
     "SweepError",
     "SweepSpec",

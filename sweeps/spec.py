@@ -1,7 +1,7 @@
 """Sweep specifications: a grid of method × expert × env × β schedule × seed.
 
 A :class:`SweepSpec` is built in Python (``run_custom``) or loaded from a YAML definition
-(``sweeps/<name>.yaml``, see :func:`load`).  ``spec.points()`` expands it into one
+(``sweeps/<name>.yaml``, see :func:`tte.sweeps.definitions.load`).  ``spec.points()`` expands it into one
 :class:`TrialPoint` per Tune trial.  Axes only multiply where they matter: methods that
 use no expert (``td3``, ``temporl``) run once per env and seed whatever the expert axis
 holds, and the β axis only applies to methods that use the expert.
@@ -14,22 +14,14 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
-from pathlib import Path
 from typing import Any
 
-import yaml
+from tte.algorithms import methods as method_table
+from tte.algorithms.defaults import TABLE2
+from tte.algorithms.schedules import SCHEDULES
 
-# The learner's vocabulary (docs/interfaces.md); tests check it against tte.algorithms.
-METHODS: tuple[str, ...] = ("ours", "ours_o", "temporl", "td3", "dagger")
-EXPERT_METHODS: frozenset[str] = frozenset({"ours", "ours_o", "dagger"})
-BETA_METHODS: frozenset[str] = frozenset({"ours", "ours_o"})
-BETA_SCHEDULES: tuple[str, ...] = ("paper", "constant", "linear", "exponential", "sinusoidal")
-# Experts that are expensive to build/query: served once per cluster (platform/services.py).
+# Experts that are expensive to build/query: served once per cluster (platform services).
 SERVICE_EXPERTS: tuple[str, ...] = ("mpc", "mpc_mismatched")
-METHOD_LABELS: dict[str, str] = {
-    "ours": "Ours", "ours_o": "Ours_O", "temporl": "TempoRL", "td3": "TD3", "dagger": "DAgger",
-}
-DEFINITIONS_DIR = Path(__file__).resolve().parent
 
 
 class SweepError(ValueError):
@@ -137,9 +129,9 @@ class SweepSpec:
     seeds: int | list[int] = 10
     steps: int = 100_000
     scale: str = "custom"
-    eval_interval: int = 5000
-    eval_episodes: int = 5
-    steps_per_iteration: int = 1000
+    eval_interval: int = TABLE2.eval_interval
+    eval_episodes: int = TABLE2.eval_episodes
+    steps_per_iteration: int = TABLE2.steps_per_iteration
     max_skip: int | None = None
     overrides: dict[str, Any] = field(default_factory=dict)
     checkpoint_every: int = 10  # iterations between checkpoints (and one at the end)
@@ -175,8 +167,9 @@ class SweepSpec:
         out: list[TrialPoint] = []
         seen: set[str] = set()
         for method in self.methods:
-            experts = self.experts if method in EXPERT_METHODS else [None]
-            betas = self.beta_schedules if method in BETA_METHODS else [None]
+            row = method_table.get(method)
+            experts = self.experts if row.uses_expert else [None]
+            betas = self.beta_schedules if row.beta_axis else [None]
             for env in self.envs:
                 for expert in experts:
                     for beta in betas:
@@ -227,12 +220,13 @@ class SweepSpec:
 
 # ------------------------------------------------------------------------- validation
 
-def _is_int(x: Any) -> bool:
+def is_int(x: Any) -> bool:
+    """An int that is not a bool."""
     return isinstance(x, int) and not isinstance(x, bool)
 
 
 def _check_positive_int(name: str, value: Any, where: str) -> None:
-    if not _is_int(value) or value <= 0:
+    if not is_int(value) or value <= 0:
         raise SweepError(f"{where}: {name} must be a positive integer, got {value!r}")
 
 
@@ -246,12 +240,12 @@ def validate(spec: SweepSpec) -> None:
         if not isinstance(values, list | tuple) or not values:
             raise SweepError(f"{where}: {axis} must be a non-empty list, got {values!r}")
     for m in spec.methods:
-        if m not in METHODS:
-            raise SweepError(f"{where}: unknown method {m!r}; known: {', '.join(METHODS)}")
+        if m not in method_table.METHODS:
+            raise SweepError(f"{where}: unknown method {m!r}; known: {', '.join(method_table.names())}")
     if not isinstance(spec.experts, list | tuple):
         raise SweepError(f"{where}: experts must be a list, got {spec.experts!r}")
-    if any(m in EXPERT_METHODS for m in spec.methods) and not spec.experts:
-        needs = sorted(set(spec.methods) & EXPERT_METHODS)
+    if any(m in method_table.expert_methods() for m in spec.methods) and not spec.experts:
+        needs = sorted(set(spec.methods) & method_table.expert_methods())
         raise SweepError(f"{where}: methods {', '.join(needs)} need an expert; experts is empty")
     for env in spec.envs:
         _check_env(env, where)
@@ -261,19 +255,19 @@ def validate(spec: SweepSpec) -> None:
         raise SweepError(f"{where}: beta_schedules must be a non-empty list (use [null] for the "
                          f"method default)")
     for b in spec.beta_schedules:
-        if b is not None and b not in BETA_SCHEDULES:
+        if b is not None and b not in SCHEDULES:
             raise SweepError(f"{where}: unknown beta schedule {b!r}; known: "
-                             f"{', '.join(BETA_SCHEDULES)} (or null for the method default)")
+                             f"{', '.join(SCHEDULES)} (or null for the method default)")
     if not isinstance(spec.beta_kwargs, dict) or not all(
             isinstance(v, dict) for v in spec.beta_kwargs.values()):
         raise SweepError(f"{where}: beta_kwargs must map a schedule to a dict of parameters")
     for b in spec.beta_kwargs:
-        if b not in BETA_SCHEDULES:
+        if b not in SCHEDULES:
             raise SweepError(f"{where}: beta_kwargs names unknown schedule {b!r}")
-    if _is_int(spec.seeds):
+    if is_int(spec.seeds):
         _check_positive_int("seeds", spec.seeds, where)
     elif not (isinstance(spec.seeds, list | tuple) and spec.seeds
-              and all(_is_int(s) and s >= 0 for s in spec.seeds)
+              and all(is_int(s) and s >= 0 for s in spec.seeds)
               and len(set(spec.seeds)) == len(spec.seeds)):
         raise SweepError(f"{where}: seeds must be a positive integer (a count) or a list of "
                          f"distinct non-negative integers, got {spec.seeds!r}")
@@ -282,7 +276,7 @@ def validate(spec: SweepSpec) -> None:
         _check_positive_int(name, getattr(spec, name), where)
     if spec.max_skip is not None:
         _check_positive_int("max_skip", spec.max_skip, where)
-    if not _is_int(spec.max_failures) or spec.max_failures < -1:
+    if not is_int(spec.max_failures) or spec.max_failures < -1:
         raise SweepError(f"{where}: max_failures must be an integer >= -1, got "
                          f"{spec.max_failures!r}")
     if not isinstance(spec.service_num_cpus, int | float) or spec.service_num_cpus < 0:
@@ -323,137 +317,8 @@ def _check_expert(expert: Any, where: str) -> None:
                          f"factory, got {expert!r}")
 
 
-# --------------------------------------------------------------------------- loading
-
-_TOP_KEYS = {"name", "description", "grid", "seeds", "threshold", "scales", "beta_kwargs",
-             "plot", "service", "max_failures", "max_skip"}
-_GRID_KEYS = {"method", "expert", "env", "beta_schedule"}
-_SCALE_KEYS = {"steps", "seeds", "eval_interval", "eval_episodes", "steps_per_iteration",
-               "checkpoint_every", "max_skip", "overrides"}
-_SERVICE_KEYS = {"experts", "replicas", "num_cpus"}
-_PLOT_KEYS = {"panels", "lines", "labels"}
-
-
-def names() -> list[str]:
-    """The built-in sweeps (``sweeps/*.yaml``)."""
-    return sorted(p.stem for p in DEFINITIONS_DIR.glob("*.yaml"))
-
-
-def definition_path(name: str) -> Path:
-    """``cartpole`` -> the packaged YAML; a path to a ``.yaml`` file is used as is."""
-    if name.endswith((".yaml", ".yml")):
-        path = Path(name)
-        if not path.is_file():
-            raise SweepError(f"sweep definition {name!r} does not exist")
-        return path
-    path = DEFINITIONS_DIR / f"{name}.yaml"
-    if not path.is_file():
-        raise SweepError(f"unknown sweep {name!r}; known: {', '.join(names())} "
-                         f"(or a path to a .yaml definition)")
-    return path
-
-
-def read_definition(name: str) -> dict[str, Any]:
-    """The raw (checked) mapping of a YAML sweep definition."""
-    path = definition_path(name)
-    try:
-        raw = yaml.safe_load(path.read_text())
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        at = f" (line {mark.line + 1})" if mark is not None else ""
-        raise SweepError(f"{path.name}: not valid YAML{at}") from None
-    where = path.name
-    if not isinstance(raw, dict):
-        raise SweepError(f"{where}: a sweep definition must be a mapping")
-    _check_keys(raw, _TOP_KEYS, where)
-    for key in ("grid", "scales"):
-        if not isinstance(raw.get(key), dict):
-            raise SweepError(f"{where}: '{key}' must be a mapping")
-    _check_keys(raw["grid"], _GRID_KEYS, f"{where}: grid")
-    for key in ("method", "env"):
-        if key not in raw["grid"]:
-            raise SweepError(f"{where}: grid needs '{key}'")
-    for key, values in raw["grid"].items():
-        if not isinstance(values, list):
-            raise SweepError(f"{where}: grid.{key} must be a list, got {values!r}")
-        if key != "beta_schedule" and not all(isinstance(v, str) for v in values):
-            raise SweepError(f"{where}: grid.{key} must be a list of names, got {values!r}")
-    for scale, body in raw["scales"].items():
-        if not isinstance(body, dict):
-            raise SweepError(f"{where}: scale {scale!r} must be a mapping")
-        _check_keys(body, _SCALE_KEYS, f"{where}: scale {scale!r}")
-        if "steps" not in body:
-            raise SweepError(f"{where}: scale {scale!r} needs 'steps'")
-    for key, allowed in (("service", _SERVICE_KEYS), ("plot", _PLOT_KEYS)):
-        if key in raw:
-            if not isinstance(raw[key], dict):
-                raise SweepError(f"{where}: '{key}' must be a mapping")
-            _check_keys(raw[key], allowed, f"{where}: {key}")
-    if "name" in raw and raw["name"] != path.stem:
-        raise SweepError(f"{where}: name {raw['name']!r} differs from the file name {path.stem!r}")
-    return raw
-
-
-def _check_keys(mapping: dict, allowed: set[str], where: str) -> None:
-    unknown = sorted(set(map(str, mapping)) - allowed)
-    if unknown:
-        raise SweepError(f"{where}: unknown key {unknown[0]!r}; allowed: {', '.join(sorted(allowed))}")
-
-
-def scales(name: str) -> list[str]:
-    """The scales a sweep defines (``paper``, ``smoke``, ...)."""
-    return list(read_definition(name)["scales"])
-
-
-def load(name: str, scale: str = "smoke", seeds: int | None = None,
-         steps: int | None = None) -> SweepSpec:
-    """The :class:`SweepSpec` of a built-in sweep (or a YAML path) at ``scale``.
-
-    ``seeds`` (a count) and ``steps`` (real env steps) override the scale's values.
-    Raises :class:`SweepError` with one line on any problem.
-    """
-    raw = read_definition(name)
-    path = definition_path(name)
-    if scale not in raw["scales"]:
-        raise SweepError(f"sweep {path.stem!r} has no scale {scale!r}; known: "
-                         f"{', '.join(raw['scales'])}")
-    for label, value in (("seeds", seeds), ("steps", steps)):
-        if value is not None and (not _is_int(value) or value <= 0):
-            raise SweepError(f"{label} must be a positive integer, got {value!r}")
-    body = raw["scales"][scale]
-    grid = raw["grid"]
-    service = raw.get("service", {})
-    plot = raw.get("plot", {})
-    steps_ = steps if steps is not None else body["steps"]
-    eval_interval = body.get("eval_interval", 5000)
-    if steps is not None and _is_int(eval_interval):
-        eval_interval = min(eval_interval, steps)
-    kwargs: dict[str, Any] = dict(
-        name=path.stem, scale=scale, methods=list(grid["method"]), envs=list(grid["env"]),
-        experts=list(grid.get("expert", [])),
-        beta_schedules=list(grid.get("beta_schedule", [None])),
-        beta_kwargs=raw.get("beta_kwargs", {}) or {},
-        seeds=seeds if seeds is not None else body.get("seeds", raw.get("seeds", 10)),
-        steps=steps_, eval_interval=eval_interval,
-        eval_episodes=body.get("eval_episodes", 5),
-        steps_per_iteration=body.get("steps_per_iteration", 1000),
-        checkpoint_every=body.get("checkpoint_every", 10),
-        max_skip=body.get("max_skip", raw.get("max_skip")),
-        overrides=body.get("overrides", {}) or {},
-        max_failures=raw.get("max_failures", 3),
-        service_experts=list(service.get("experts", SERVICE_EXPERTS)),
-        service_replicas=service.get("replicas", 1),
-        service_num_cpus=service.get("num_cpus", 1.0),
-        threshold=raw.get("threshold"), description=str(raw.get("description", "")).strip(),
-        plot=PlotSpec(panels=list(plot.get("panels", ["env", "expert"])),
-                      lines=list(plot.get("lines", ["method", "beta_schedule"])),
-                      labels=dict(plot.get("labels", {}))),
-    )
-    return SweepSpec(**kwargs)
-
-
 def custom(name: str, env: Any | Sequence[Any], expert: Any | Sequence[Any] | None = None,
-           methods: Sequence[str] = ("ours", "td3"), seeds: int | Sequence[int] = 3,
+           methods: Sequence[str] = method_table.CUSTOM_DEFAULT, seeds: int | Sequence[int] = 3,
            steps: int = 50_000, **kwargs: Any) -> SweepSpec:
     """A :class:`SweepSpec` for your own env(s) and expert(s) (see ``tte.sweeps.run_custom``)."""
     envs = list(env) if isinstance(env, list | tuple) else [env]
@@ -463,7 +328,7 @@ def custom(name: str, env: Any | Sequence[Any], expert: Any | Sequence[Any] | No
         experts = list(expert) if isinstance(expert, list | tuple) else [expert]
     if not isinstance(methods, list | tuple):
         raise SweepError(f"sweep {name!r}: methods must be a list, got {methods!r}")
-    kwargs.setdefault("eval_interval", max(1, min(5000, steps // 10)))
+    kwargs.setdefault("eval_interval", max(1, min(TABLE2.eval_interval, steps // 10)))
     return SweepSpec(name=name, methods=list(methods), envs=envs, experts=experts,
                      seeds=list(seeds) if isinstance(seeds, list | tuple) else seeds,
                      steps=steps, **kwargs)

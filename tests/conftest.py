@@ -75,7 +75,7 @@ class ConstantExpert:
 from tte.envs.point_reach import PointReachEnv, PointReachExpert, make_point_reach  # noqa: E402,F401
 
 # -- the learner on PointReach, small and fast (shared by the learner tests) ---------------
-SMALL = dict(hidden=(64, 64), train_batch_size_per_learner=64, learning_starts=200,
+SMALL = dict(hidden=(64, 64), batch_size=64, learning_starts=200,
              eval_interval=500, eval_episodes=5, steps_per_iteration=500)
 
 
@@ -84,7 +84,7 @@ def small_config(method="ours", seed=0, **kw):
     from tte.algorithms import build_config
 
     expert = PointReachExpert() if method in ("ours", "ours_o", "dagger") else None
-    return build_config(method, make_point_reach, expert, seed=seed, total_steps=4000, max_skip=3,
+    return build_config(method, make_point_reach, expert, seed=seed, beta_horizon=4000, max_skip=3,
                         **(SMALL | kw))
 
 

@@ -8,10 +8,11 @@ import pytest
 import torch
 from ray.rllib.env.single_agent_env_runner import SingleAgentEnvRunner
 
-from tte.algorithms.env_runner import TTEEnvRunner
 from tte.algorithms.losses import compile_loss, critic_loss
 from tte.algorithms.networks import Actor, SkipCritic, TwinCritic
-from tte.algorithms.rl_module import TTETorchRLModule
+from tte.algorithms.rllib.env_runner import TTEEnvRunner
+from tte.algorithms.rllib.rl_module import TTETorchRLModule
+from tte.algorithms.skip_env import SKIP_INFO_KEY
 
 from conftest import module_state, small_config
 
@@ -79,7 +80,7 @@ def test_lean_runner_stops_at_max_steps_and_acts_with_the_learner_module(ray_loc
     assert isinstance(runner, TTEEnvRunner) and algo._acts_with_learner_module
     assert runner.module is algo.learner_group._learner.module["default_policy"]
     infos = runner.sample(num_decisions=50, max_steps=5)
-    steps = [len(i["tte_inner"][2]) for i in infos]
+    steps = [len(i[SKIP_INFO_KEY]) for i in infos]
     assert sum(steps[:-1]) < 5 <= sum(steps) < 5 + 3  # stops once 5 real steps are done (J = 3)
     algo.stop()
 

@@ -9,7 +9,7 @@ import pytest
 import torch
 
 from tte.algorithms import build_config
-from tte.algorithms.algorithm import _skip_wrappers
+from tte.algorithms.rllib.algorithm import _skip_wrappers
 
 from conftest import PointReachExpert, module_state, small_config
 
@@ -28,13 +28,13 @@ def test_method_defaults_and_overrides():
     assert build_config("temporl", "cartpole").skip_target == "critic"  # TempoRL's bootstrap
     assert build_config("ours", "cartpole", "mpc", skip_target="critic").skip_target == "critic"
     ours = build_config("ours", "lunarlander-wind", "ppo")
-    assert ours.env_config["max_skip"] == 10 and ours.env_config["mode"] == "expert"
-    assert build_config("td3", "cartpole").env_config["max_skip"] == 1
-    assert build_config("ours_o", "cartpole", "mpc").env_config["beta"](10**6) == 1.0
+    assert ours.skip_env_settings.max_skip == 10 and ours.skip_env_settings.mode == "expert"
+    assert build_config("td3", "cartpole").skip_env_settings.max_skip == 1
+    assert build_config("ours_o", "cartpole", "mpc").skip_env_settings.beta()(10**6) == 1.0
     c = build_config("ours", "cartpole", "mpc")
     assert (c.gamma, c.tau, c.train_batch_size_per_learner, c.policy_delay) == (0.99, 0.005, 256, 2)
     assert (c.target_noise, c.noise_clip, c.learning_starts, c.buffer_capacity) == (0.2, 0.5, 1000, 10**6)
-    assert c.env_config["max_skip"] == 4 and c.actor_lr == c.critic_lr == 3e-4
+    assert c.skip_env_settings.max_skip == 4 and c.actor_lr == c.critic_lr == 3e-4
 
 
 def test_checkpoint_restore_gives_the_identical_next_update(ray_local, tmp_path):

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from tte.algorithms.buffer import SkipReplayBuffer
-from tte.algorithms.skip_env import SkipMDPWrapper
+from tte.algorithms.skip_env import SKIP_INFO_KEY, SkipMDPWrapper
 from tte.experts import ExpertUnavailable
 
 from conftest import ChainEnv, ConstantExpert
@@ -24,10 +24,10 @@ def test_expert_mode_executes_a_then_j_minus_1_expert_actions():
     w, env = make()
     obs, ret, term, trunc, info = w.step((np.array([-0.3]), 2))  # j = 3
     assert env.actions == pytest.approx([-0.3, 0.5, 0.5])
-    o, a, r, o2, d, by_expert, labels = info["tte_inner"]
-    assert r.tolist() == [1.0, 2.0, 3.0] and ret == 6.0  # plain sum for RLlib's return
-    assert by_expert.tolist() == [False, True, True] and labels is None
-    assert obs[0] == 3 and o2[-1][0] == 3 and not term
+    skip = info[SKIP_INFO_KEY]
+    assert skip.rew.tolist() == [1.0, 2.0, 3.0] and ret == 6.0  # plain sum for RLlib's return
+    assert skip.by_expert.tolist() == [False, True, True] and skip.labels is None
+    assert obs[0] == 3 and skip.next_obs[-1][0] == 3 and not term
 
 
 def test_early_termination_inside_a_skip_and_buffer_harvest():
@@ -35,8 +35,7 @@ def test_early_termination_inside_a_skip_and_buffer_harvest():
     _, ret, term, _, info = w.step((np.array([0.0]), 3))  # asks j = 4, episode ends after 2
     assert term and len(env.actions) == 2 and info["tte_episode_return"] == 3.0
     buf = SkipReplayBuffer(100, 1, 1, max_skip=4, gamma=0.9, seed=0)
-    o, a, r, o2, d, _, labels = info["tte_inner"]
-    assert buf.add_skip(o, a, r, o2, d, labels) == 2
+    assert buf.add_skip(info[SKIP_INFO_KEY]) == 2
     assert buf.one.size == 2 and buf.skip.size == 3  # (0,1), (0,2), (1,1)
     rows = {(int(oo[0]), int(n)): (R, g, t) for oo, n, R, g, t in zip(
         buf.skip.data["obs"][:3], buf.skip.data["len"][:3], buf.skip.data["ret"][:3],
@@ -80,13 +79,13 @@ def test_unavailable_expert_ends_the_skip_and_is_counted():
 
 
 def test_dagger_mode_labels_every_state_and_mixes_by_beta():
-    w, env = make(mode="dagger", beta=lambda t: 1.0)
+    w, env = make(mode="mix", beta=lambda t: 1.0)
     _, _, _, _, info = w.step((np.array([-0.9]), 0))
     assert env.actions == pytest.approx([0.5])  # β = 1: the expert acts
-    assert info["tte_inner"][6].tolist() == [[0.5]]
-    w, env = make(mode="dagger", beta=lambda t: 0.0)
+    assert info[SKIP_INFO_KEY].labels.tolist() == [[0.5]]
+    w, env = make(mode="mix", beta=lambda t: 0.0)
     _, _, _, _, info = w.step((np.array([-0.9]), 0))
-    assert env.actions == pytest.approx([-0.9]) and info["tte_inner"][6].tolist() == [[0.5]]
+    assert env.actions == pytest.approx([-0.9]) and info[SKIP_INFO_KEY].labels.tolist() == [[0.5]]
 
 
 def test_warmup_draws_uniform_actions_and_skips():
@@ -96,7 +95,7 @@ def test_warmup_draws_uniform_actions_and_skips():
     lengths = []
     while w.real_steps < 50:
         _, _, _, _, info = w.step((np.array([0.0]), 0))
-        lengths.append(len(info["tte_inner"][2]))
+        lengths.append(len(info[SKIP_INFO_KEY]))
     assert len(set(lengths)) > 1  # j drawn at random, not the agent's j = 1
     assert any(abs(a) > 0.05 and a != 0.5 for a in env.actions)
 
@@ -121,7 +120,7 @@ def test_expert_answers_in_the_env_units_and_is_rescaled():
     w.reset(seed=0)
     _, _, _, _, info = w.step((np.array([0.5]), 1))
     assert env.actions == pytest.approx([1.0, 1.0])  # agent 0.5 in [-1, 1] -> 1.0; expert 1.0 as is
-    assert info["tte_inner"][1].ravel().tolist() == pytest.approx([0.5, 0.5])  # stored in [-1, 1]
+    assert info[SKIP_INFO_KEY].act.ravel().tolist() == pytest.approx([0.5, 0.5])  # stored in [-1, 1]
 
 
 def test_unit_action_env_rescales_only_when_needed():

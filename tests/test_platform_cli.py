@@ -25,6 +25,8 @@ BAD = {
     "unknown beta schedule": (["sweep", "beta", "--betas", "cosine"], "unknown beta schedule"),
     "malformed definition": (["sweep", "{bad_yaml}"], "unknown expert 'oracle'"),
     "missing definition": (["sweep", "{tmp}/absent.yaml"], "does not exist"),
+    "bad override in a definition": (["sweep", "{bad_override}", "--no-dashboard"],
+                                     "override skip_target must be one of eq4, critic"),
     "nothing to resume": (["sweep", "cartpole", "--resume"], "nothing to resume"),
     "no command": ([], "required"),
     "unknown command": (["fly"], "invalid choice"),
@@ -50,7 +52,11 @@ def test_bad_inputs_one_line_exit_2_nothing_started(tmp_path):
     bad_yaml = tmp_path / "bad.yaml"
     bad_yaml.write_text("name: bad\ngrid: {method: [ours], expert: [oracle], env: [cartpole]}\n"
                         "scales: {smoke: {steps: 100}}\n")
-    cases = {name: [a.format(bad_yaml=bad_yaml, tmp=tmp_path) for a in argv]
+    bad_override = tmp_path / "bad_override.yaml"
+    bad_override.write_text("name: bad_override\ngrid: {method: [td3], env: [cartpole]}\n"
+                            "scales: {smoke: {steps: 100, overrides: {skip_target: temporl}}}\n")
+    cases = {name: [a.format(bad_yaml=bad_yaml, bad_override=bad_override, tmp=tmp_path)
+                    for a in argv]
              for name, (argv, _) in BAD.items()}
     env = {**os.environ, "TTE_RUNS_DIR": str(tmp_path / "runs"),
            "MLFLOW_TRACKING_URI": f"sqlite:///{tmp_path / 'mlflow.db'}"}
@@ -249,11 +255,11 @@ def test_override_sets_a_learner_setting_for_every_trial(capsys):
 
     args = build_parser().parse_args(["sweep", "cartpole", "--override", "bf16_autocast=true",
                                       "--override", "tau=1e-2", "--override", "learning_starts=100",
-                                      "--override", "adam_betas=[0.9, 1]", "--override",
-                                      "skip_target=temporl"])
+                                      "--override", "adam_betas=[0.9, 0.99]", "--override",
+                                      "skip_target=critic"])
     spec = sweep_spec(args)
     assert spec.overrides == {"learning_starts": 100, "bf16_autocast": True, "tau": 0.01,  # smoke's
-                              "adam_betas": (0.9, 1.0), "skip_target": "temporl"}  # replaced
+                              "adam_betas": (0.9, 0.99), "skip_target": "critic"}  # replaced
     assert {p.params()["override.tau"] for p in spec.points()} == {"0.01"}
     for bad, message in ((["--override", "nope=1"], "not a learner setting"),
                          (["--override", "tau"], "expected KEY=VALUE"),
@@ -262,7 +268,11 @@ def test_override_sets_a_learner_setting_for_every_trial(capsys):
                          (["--override", "tau=abc"], "float expected, like the default 0.005"),
                          (["--override", "policy_delay=2.5"], "int expected"),
                          (["--override", "bf16_autocast=1"], "bool expected"),
-                         (["--override", "adam_betas=[0.9]"], "tuple expected")):
+                         (["--override", "adam_betas=[0.9]"], "tuple expected"),
+                         (["--override", "adam_betas=[0.9, 1]"], "adam_betas must be in [0, 1)"),
+                         (["--override", "skip_target=temporl"],
+                          "skip_target must be one of eq4, critic"),
+                         (["--override", "gamma=1.5"], "gamma must be in (0.0, 1.0]")):
         assert main(["sweep", "cartpole", *bad]) == 2
         err = capsys.readouterr().err
         assert message in err and "Traceback" not in err and err.count("\n") == 1

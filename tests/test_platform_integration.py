@@ -40,8 +40,8 @@ def _scenario() -> dict:
         start_service(SERVICE, ExpertFactory("point_reach"), num_cpus=0)
         config = build_config(
             "ours_o", "tte/PointReach-v0", ServiceExpertFactory(SERVICE, timeout_s=0.5, report_interval_s=0.5),
-            seed=tune.grid_search([0, 1]), total_steps=STEPS, max_skip=3, hidden=(32, 32),
-            train_batch_size_per_learner=32, learning_starts=200, eval_interval=500, eval_episodes=2,
+            seed=tune.grid_search([0, 1]), beta_horizon=STEPS, max_skip=3, hidden=(32, 32),
+            batch_size=32, learning_starts=200, eval_interval=500, eval_episodes=2,
             steps_per_iteration=250)
 
         killed = {}

@@ -20,8 +20,8 @@ from pathlib import Path
 import pytest
 
 import tte.sweeps as sweeps
+from tte.algorithms.schedules import SCHEDULES
 from tte.sweeps import SweepError, SweepSpec
-from tte.sweeps.spec import BETA_SCHEDULES, EXPERT_METHODS, METHODS
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -51,8 +51,8 @@ def test_builtin_sweeps_match_the_paper():
     assert ll.steps == 1_000_000 and ll.threshold == 200
     assert set(ll.envs) == {"lunarlander-nowind", "lunarlander-wind"} and ll.experts == ["ppo"]
     beta = sweeps.load("beta", "paper")
-    assert set(beta.beta_schedules) == set(BETA_SCHEDULES)
-    assert {p.beta_schedule for p in beta.points()} == set(BETA_SCHEDULES)
+    assert set(beta.beta_schedules) == set(SCHEDULES)
+    assert {p.beta_schedule for p in beta.points()} == set(SCHEDULES)
     assert set(sweeps.load("half", "paper").experts) == {"ppo", "half"}
     # the wind sweep is the windy part of the lunarlander grid, trial for trial
     wind = sweeps.load("wind", "paper")
@@ -111,15 +111,6 @@ def test_overrides_and_params():
         assert key in params
     assert params["steps"] == "4000" and params["scale"] == "paper"
     assert p.name == "ours-mpc-cartpole-s0"
-
-
-def test_vocabulary_matches_the_learner():
-    algorithms = pytest.importorskip("tte.algorithms")
-    assert set(METHODS) == set(algorithms.METHODS)
-    assert set(EXPERT_METHODS) == set(algorithms.USES_EXPERT)
-    from tte.algorithms.schedules import SCHEDULES
-
-    assert set(BETA_SCHEDULES) == set(SCHEDULES)
 
 
 # ------------------------------------------------------------------ validation

@@ -5,7 +5,7 @@ decisions, explode each into 1-step and (sub-)skip transitions in the replay buf
 gradient update per new real step (after ``learning_starts``), sync the actor to the env
 runners, and every ``eval_interval`` real steps evaluate the low-level policy alone.
 
-Sampling uses :class:`~tte.algorithms.env_runner.TTEEnvRunner` (the default); RLlib's
+Sampling uses :class:`~tte.algorithms.rllib.env_runner.TTEEnvRunner` (the default); RLlib's
 ``SingleAgentEnvRunner`` also works (``config.env_runners(env_runner_cls=...)``), slower.
 With the runner and the learner in this process (the default, one CPU per trial) the runner
 acts with the learner's own module, so there are no weights to sync.
@@ -25,11 +25,13 @@ from ray.rllib.policy.sample_batch import MultiAgentBatch, SampleBatch
 from ray.rllib.utils.metrics import ENV_RUNNER_RESULTS, LEARNER_RESULTS
 
 from tte.algorithms.buffer import SkipReplayBuffer
-from tte.algorithms.config import TTEConfig, make_base_env
-from tte.algorithms.env_runner import TTEEnvRunner
 from tte.algorithms.evaluation import evaluate_policy
 from tte.algorithms.networks import Actor
-from tte.algorithms.skip_env import SkipMDPWrapper, unit_action_env
+from tte.algorithms.rllib import compat
+from tte.algorithms.rllib.config import TTEConfig
+from tte.algorithms.rllib.env_runner import TTEEnvRunner
+from tte.algorithms.settings import make_base_env
+from tte.algorithms.skip_env import SKIP_INFO_KEY, SkipMDPWrapper, unit_action_env
 
 STATE_KEY = "tte"
 
@@ -59,7 +61,7 @@ class TTE(Algorithm):
 
     @classmethod
     def get_default_config(cls) -> TTEConfig:
-        return TTEConfig()
+        return TTEConfig(algo_class=cls)
 
     def setup(self, config: TTEConfig) -> None:
         torch.set_num_threads(config.torch_num_threads)
@@ -69,9 +71,9 @@ class TTE(Algorithm):
         self.buffer = SkipReplayBuffer(
             config.buffer_capacity, obs_space.shape[0], box.shape[0], skips.n, config.gamma,
             with_labels=config.imitation, seed=config.seed)
-        env_config = dict(config.env_config)
-        self._beta = env_config.get("beta") or (lambda t: 1.0)
-        self._eval_env = unit_action_env(make_base_env(env_config["env"], env_config.get("env_kwargs")))
+        skip_env = config.skip_env_settings
+        self._beta = skip_env.beta()
+        self._eval_env = unit_action_env(make_base_env(skip_env.env, skip_env.env_kwargs))
         self._eval_seed = 10_000 + 1000 * int(config.seed or 0)
         self.real_steps = 0
         self.episodes = 0
@@ -82,7 +84,7 @@ class TTE(Algorithm):
                            "eval_return_max": math.nan, "eval_at_steps": -1}
         self._losses = {"critic_loss": math.nan, "actor_loss": math.nan, "skip_critic_loss": math.nan}
         self._acts_with_learner_module = False
-        learner = getattr(self.learner_group, "_learner", None)  # None: remote learners
+        learner = compat.local_learner(self.learner_group)  # None: remote learners
         if isinstance(self.env_runner, TTEEnvRunner) and learner is not None \
                 and self.env_runner_group.num_remote_env_runners() == 0:
             self.env_runner.share_module(learner.module[DEFAULT_MODULE_ID])
@@ -147,12 +149,12 @@ class TTE(Algorithm):
         """Adds the inner transitions of every sampled decision; returns new real steps."""
         n_total = 0
         for info in infos:
-            obs, act, rew, next_obs, term, by_expert, labels = info["tte_inner"]
-            n = self.buffer.add_skip(obs, act, rew, next_obs, term, labels)
+            skip = info[SKIP_INFO_KEY]
+            n = self.buffer.add_skip(skip)
             n_total += n
             it["steps"] += n
             it["decisions"] += 1
-            it["expert_steps"] += int(by_expert.sum())
+            it["expert_steps"] += int(skip.by_expert.sum())
             self.expert_fallbacks += int(info.get("tte_fallbacks", 0))
             if "tte_episode_return" in info:
                 it["returns"].append(float(info["tte_episode_return"]))
@@ -173,13 +175,13 @@ class TTE(Algorithm):
     # -- evaluation of the low-level policy alone -----------------------------------
     def actor(self) -> torch.nn.Module:
         """The current low-level policy π (a torch module ``obs [B, d] -> a [B, k]``)."""
-        learner = getattr(self.learner_group, "_learner", None)
+        learner = compat.local_learner(self.learner_group)
         if learner is not None:
             return learner.module[DEFAULT_MODULE_ID].unwrapped().pi
         weights = self.learner_group.get_weights()[DEFAULT_MODULE_ID]
         obs_dim = self._eval_env.observation_space.shape[0]
         act_dim = self._eval_env.action_space.shape[0]
-        pi = Actor(obs_dim, act_dim, self.config.model_config.get("hidden", (400, 300)))
+        pi = Actor(obs_dim, act_dim, self.config.model_config["hidden"])
         pi.load_state_dict({k[3:]: torch.as_tensor(v) for k, v in weights.items() if k.startswith("pi.")})
         return pi
 

@@ -1,7 +1,7 @@
 """``TTEEnvRunner``: RLlib's ``EnvRunner`` for the skip MDP, without connectors or episodes.
 
 The learner needs from sampling only what the skip env already puts in ``info``: the inner
-transitions of every decision (``info["tte_inner"]``), fallbacks and finished-episode
+transitions of every decision (``info[SKIP_INFO_KEY]``), fallbacks and finished-episode
 returns.  RLlib's ``SingleAgentEnvRunner`` builds a ``SingleAgentEpisode`` per step and runs
 two connector pipelines around the module (about 0.7 ms per decision on one core, measured
 by ``make bench-learner``); this runner steps one ``SkipMDPWrapper`` with the module's
@@ -22,7 +22,6 @@ import numpy as np
 import ray
 import torch
 from ray.rllib.core import COMPONENT_RL_MODULE, DEFAULT_MODULE_ID
-from ray.rllib.core.columns import Columns
 from ray.rllib.env import INPUT_ENV_SINGLE_SPACES, INPUT_ENV_SPACES
 from ray.rllib.env.env_runner import EnvRunner
 from ray.rllib.utils.checkpoints import Checkpointable
@@ -38,7 +37,9 @@ from ray.rllib.utils.metrics import (
     WEIGHTS_SEQ_NO,
 )
 
-from tte.algorithms.skip_env import SkipMDPWrapper
+from tte.algorithms.rllib import compat
+from tte.algorithms.settings import make_skip_env
+from tte.algorithms.skip_env import SKIP_INFO_KEY, SkipMDPWrapper
 
 
 class TTEEnvRunner(EnvRunner, Checkpointable):
@@ -56,8 +57,6 @@ class TTEEnvRunner(EnvRunner, Checkpointable):
 
     # -- construction --------------------------------------------------------------
     def make_env(self) -> None:
-        from tte.algorithms.config import make_skip_env
-
         if self.env is not None:
             self.env.close()
         self.env: SkipMDPWrapper = make_skip_env(self.config.env_config)
@@ -96,11 +95,11 @@ class TTEEnvRunner(EnvRunner, Checkpointable):
                 self._obs, _ = self.env.reset(seed=self._seed if self._first_reset else None)
                 self._first_reset = False
             obs = torch.from_numpy(np.asarray(self._obs, dtype=np.float32)[None])
-            a, j = self.module._forward_exploration({Columns.OBS: obs})[Columns.ACTIONS]
+            a, j = compat.explore(self.module, obs)
             next_obs, _, terminated, truncated, info = self.env.step((a[0].numpy(), int(j[0])))
             self._obs = None if (terminated or truncated) else next_obs
             infos.append(info)
-            n = len(info["tte_inner"][2])
+            n = len(info[SKIP_INFO_KEY])
             steps += n
             self._episode_len += n
             if "tte_episode_return" in info:

@@ -24,6 +24,7 @@ from tte.algorithms.losses import (
     polyak_update,
     skip_loss,
 )
+from tte.algorithms.rllib import compat
 
 NUM_UPDATES = "tte_num_updates"
 
@@ -106,7 +107,7 @@ class TTETorchLearner(TorchLearner):
 
     # -- gradients: each loss reaches only its own network -------------------------
     def compute_gradients(self, loss_per_module: dict, **kwargs) -> dict:
-        for optim in self._optimizer_parameters:
+        for optim in compat.optimizers(self):
             optim.zero_grad(set_to_none=True)
         grads: dict = {}
         for module_id, losses in self._pending.items():

@@ -14,6 +14,7 @@ from ray.rllib.core.learner.utils import make_target_network
 from ray.rllib.core.rl_module.apis import InferenceOnlyAPI, TargetNetworkAPI
 from ray.rllib.core.rl_module.torch import TorchRLModule
 
+from tte.algorithms.defaults import TABLE2
 from tte.algorithms.networks import Actor, SkipCritic, TwinCritic
 
 
@@ -24,10 +25,10 @@ class TTETorchRLModule(TorchRLModule, TargetNetworkAPI, InferenceOnlyAPI):
         cfg = self.model_config
         box, skips = self.action_space[0], self.action_space[1]
         obs_dim, act_dim = self.observation_space.shape[0], box.shape[0]
-        hidden = tuple(cfg.get("hidden", (400, 300)))
+        hidden = tuple(cfg.get("hidden", TABLE2.hidden))
         self.act_dim, self.max_skip = act_dim, int(skips.n)
-        self.exploration_noise = float(cfg.get("exploration_noise", 0.1))
-        self.skip_epsilon = float(cfg.get("skip_epsilon", 0.1))
+        self.exploration_noise = float(cfg.get("exploration_noise", TABLE2.exploration_noise))
+        self.skip_epsilon = float(cfg.get("skip_epsilon", TABLE2.skip_epsilon))
         self.pi = Actor(obs_dim, act_dim, hidden)
         self.skip_q = SkipCritic(obs_dim, act_dim, self.max_skip, hidden) if self.max_skip > 1 else None
         if not self.inference_only:

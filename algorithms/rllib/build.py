@@ -1,0 +1,75 @@
+"""``build_config``: a ready ``TTEConfig`` for one method of the method table on one env."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import fields, replace
+from typing import Any
+
+import gymnasium as gym
+
+from tte.algorithms import methods
+from tte.algorithms.defaults import TABLE2, Hyperparameters
+from tte.algorithms.rllib.algorithm import TTE
+from tte.algorithms.rllib.config import LEARNER_SETTINGS, SKIP_ENV, TTEConfig
+from tte.algorithms.schedules import SCHEDULES
+from tte.algorithms.settings import SkipEnvSettings, default_max_skip
+
+
+def build_config(
+    method: str,
+    env: str | Callable[..., gym.Env],
+    expert: Any = None,
+    *,
+    seed: int = 0,
+    beta_horizon: int = 100_000,
+    beta_schedule: str | None = None,
+    beta_kwargs: dict | None = None,
+    max_skip: int | None = None,
+    env_kwargs: dict | None = None,
+    **settings: Any,
+) -> TTEConfig:
+    """A ready ``TTEConfig`` for ``method`` on ``env`` with ``expert`` (see docs/interfaces.md).
+
+    ``expert``: an expert name (``tte.experts.make``), an object with ``act``, or a picklable
+    zero-arg factory returning one.  ``beta_horizon``: T of the β schedule in real env steps
+    (independent of how long the run trains).  ``max_skip``: J (default: 10 on LunarLander,
+    4 otherwise).  ``settings``: any field of :class:`~tte.algorithms.defaults.Hyperparameters`
+    (Table 2 and the learner's other settings); the rest keep their defaults.
+    """
+    row = methods.get(method)
+    if row.uses_expert and expert is None:
+        raise ValueError(f"method {method!r} needs an expert")
+    if isinstance(expert, str):
+        from tte.experts import ExpertFactory, names
+
+        if expert not in names():
+            raise ValueError(f"unknown expert {expert!r}; known: {', '.join(names())}")
+        expert = ExpertFactory(expert)
+    if beta_schedule is not None and beta_schedule not in SCHEDULES:
+        raise ValueError(f"unknown beta schedule {beta_schedule!r}; known: {', '.join(SCHEDULES)}")
+    known = {f.name for f in fields(Hyperparameters)}
+    unknown = sorted(set(settings) - known)
+    if unknown:
+        raise ValueError(f"unknown learner setting {unknown[0]!r}; known: {', '.join(sorted(known))}")
+    hp = replace(TABLE2, **settings)
+    hp.validate()
+    skip_env = SkipEnvSettings.for_method(
+        row, env, expert=expert, max_skip=max_skip if max_skip is not None else default_max_skip(env),
+        beta_horizon=beta_horizon, learning_starts=hp.learning_starts,
+        beta_schedule=beta_schedule, beta_kwargs=beta_kwargs, env_kwargs=env_kwargs)
+    learner = {k: getattr(hp, k) for k in LEARNER_SETTINGS if hasattr(hp, k)}
+    learner |= {"skip_target": hp.skip_target or row.skip_target, "imitation": row.imitation}
+    return (
+        TTE.get_default_config()
+        .environment(SKIP_ENV, env_config=skip_env.as_env_config())
+        .framework("torch")
+        .env_runners(num_env_runners=0, num_envs_per_env_runner=1,
+                     rollout_fragment_length=hp.sample_chunk)
+        .learners(num_learners=0)
+        .rl_module(model_config={"hidden": tuple(hp.hidden),
+                                 "exploration_noise": hp.exploration_noise,
+                                 "skip_epsilon": hp.skip_epsilon})
+        .debugging(seed=seed)
+        .training(gamma=hp.gamma, train_batch_size_per_learner=hp.batch_size, **learner)
+    )

@@ -1,0 +1,87 @@
+"""``TTEConfig``: RLlib's config builder for the skip-MDP learner.
+
+The defaults are Table 2 of the paper (:data:`tte.algorithms.defaults.TABLE2`); the skip env
+of a trial is described by one :class:`~tte.algorithms.settings.SkipEnvSettings` in
+``env_config``.  ``tte.algorithms.build_config`` fills both in from the method table.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from ray.rllib.algorithms.algorithm_config import AlgorithmConfig
+from ray.rllib.core.rl_module.rl_module import RLModuleSpec
+from ray.tune.registry import register_env
+
+from tte.algorithms.defaults import TABLE2
+from tte.algorithms.methods import SKIP_TARGETS
+from tte.algorithms.rllib.env_runner import TTEEnvRunner
+from tte.algorithms.rllib.learner import TTETorchLearner
+from tte.algorithms.rllib.rl_module import TTETorchRLModule
+from tte.algorithms.settings import SkipEnvSettings, make_skip_env
+
+#: RLlib's name of the skip env (its creator takes the ``env_config`` of SkipEnvSettings).
+SKIP_ENV = "tte-skip-mdp"
+register_env(SKIP_ENV, make_skip_env)
+
+#: The learner's own settings (``config.training(...)``), beyond RLlib's ``gamma`` and
+#: ``train_batch_size_per_learner``.
+LEARNER_SETTINGS = ("tau", "actor_lr", "critic_lr", "adam_betas", "policy_delay", "target_noise",
+                    "noise_clip", "learning_starts", "buffer_capacity", "updates_per_step",
+                    "skip_target", "imitation", "steps_per_iteration", "eval_interval",
+                    "eval_episodes", "torch_num_threads", "fused_adam", "bf16_autocast",
+                    "compile_losses")
+
+
+class TTEConfig(AlgorithmConfig):
+    """Config of the :class:`~tte.algorithms.rllib.algorithm.TTE` algorithm (builder style);
+    ``TTE.get_default_config()`` gives one with its algorithm class set."""
+
+    def __init__(self, algo_class: type | None = None) -> None:
+        super().__init__(algo_class=algo_class)
+        self.gamma = TABLE2.gamma
+        self.lr = None
+        self.train_batch_size_per_learner = TABLE2.batch_size
+        for key in LEARNER_SETTINGS:
+            if key not in ("skip_target", "imitation"):
+                setattr(self, key, getattr(TABLE2, key))
+        self.skip_target = "eq4"  # the method's: "eq4" (the paper) or "critic" (TempoRL's)
+        self.imitation = False  # DAgger: regress the actor on expert labels
+        # RLlib plumbing: one CPU per trial, the skip env's own lean EnvRunner
+        self.env_runner_cls = TTEEnvRunner
+        self.num_env_runners = 0
+        self.rollout_fragment_length = TABLE2.sample_chunk  # skip decisions per sample()
+        self.min_sample_timesteps_per_iteration = 0
+        self.min_time_s_per_iteration = 0
+        self.min_train_timesteps_per_iteration = 0
+
+    def training(self, **kwargs: Any) -> TTEConfig:
+        """RLlib's ``training(...)``, plus the learner's own :data:`LEARNER_SETTINGS`."""
+        own = {k: kwargs.pop(k) for k in list(kwargs) if k in LEARNER_SETTINGS}
+        super().training(**kwargs)
+        for key, value in own.items():
+            setattr(self, key, value)
+        return self
+
+    @property
+    def skip_env_settings(self) -> SkipEnvSettings:
+        """The trial's skip-env settings (the one entry of ``env_config``)."""
+        return SkipEnvSettings.from_env_config(self.env_config)
+
+    def get_default_rl_module_spec(self) -> RLModuleSpec:
+        return RLModuleSpec(module_class=TTETorchRLModule)
+
+    def get_default_learner_class(self) -> type:
+        return TTETorchLearner
+
+    def validate(self) -> None:
+        super().validate()
+        if self.skip_target not in SKIP_TARGETS:
+            raise ValueError(f"skip_target must be one of {', '.join(SKIP_TARGETS)}, "
+                             f"got {self.skip_target!r}")
+        if self.env_runner_cls is TTEEnvRunner and self.num_envs_per_env_runner != 1:
+            raise ValueError("TTEEnvRunner steps one env: use num_env_runners for more, not "
+                             "num_envs_per_env_runner")
+        if self.evaluation_interval:
+            raise ValueError("RLlib's evaluation_interval is not used: the algorithm evaluates the "
+                             "policy alone every eval_interval real env steps")

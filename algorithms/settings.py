@@ -1,0 +1,111 @@
+"""``SkipEnvSettings``: everything the skip env of one trial needs, as one typed object.
+
+``build_config`` builds it from the method table (:mod:`tte.algorithms.methods`); RLlib
+carries it to every env runner as the only entry of ``env_config`` (:data:`ENV_CONFIG_KEY`),
+and :func:`make_skip_env` turns it into a :class:`~tte.algorithms.skip_env.SkipMDPWrapper`.
+The β horizon is its own field, independent of how long a run trains.
+
+Pure: importing it needs neither Ray nor torch.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import gymnasium as gym
+
+from tte.algorithms.methods import Method
+from tte.algorithms.schedules import make_beta_schedule
+from tte.algorithms.skip_env import SkipMDPWrapper
+
+#: The key of RLlib's ``env_config`` that holds the settings.
+ENV_CONFIG_KEY = "skip_env"
+
+
+@dataclass(frozen=True)
+class SkipEnvSettings:
+    """How one trial's env is built and how its skips are gated.
+
+    ``env``: a short name / gymnasium id (``tte.envs.make``) or ``factory(env_kwargs) -> Env``.
+    ``expert``: an object with ``act(obs)`` or a zero-arg factory (None for expert-free modes).
+    ``beta_horizon``: T of the β schedule, in real env steps (``β_t = 1(t < T/20)`` for the
+    paper's schedule).  ``random_steps``: real steps of uniform random ``(a, j)`` at the start.
+    """
+
+    env: str | Callable[..., gym.Env]
+    mode: str
+    max_skip: int
+    beta_schedule: str
+    beta_horizon: int
+    beta_kwargs: dict[str, Any] = field(default_factory=dict)
+    expert: Any = None
+    env_kwargs: dict[str, Any] = field(default_factory=dict)
+    random_steps: int = 0
+
+    @classmethod
+    def for_method(cls, method: Method, env: Any, *, expert: Any, max_skip: int,
+                   beta_horizon: int, learning_starts: int, beta_schedule: str | None = None,
+                   beta_kwargs: dict | None = None, env_kwargs: dict | None = None
+                   ) -> SkipEnvSettings:
+        """The settings of ``method`` (a row of the method table) on ``env``."""
+        if beta_horizon <= 0:
+            raise ValueError(f"beta_horizon must be positive, got {beta_horizon}")
+        return cls(
+            env=env, mode=method.mode,
+            max_skip=max_skip if method.uses_skips else 1,
+            beta_schedule=beta_schedule or method.beta_schedule,
+            beta_kwargs=dict(beta_kwargs if beta_kwargs is not None else method.beta_kwargs),
+            beta_horizon=int(beta_horizon),
+            expert=expert if method.uses_expert else None,
+            env_kwargs=dict(env_kwargs or {}),
+            random_steps=0 if method.imitation else int(learning_starts),
+        )
+
+    def beta(self) -> Callable[[int], float]:
+        """The picklable ``t -> β_t`` over real env steps."""
+        return make_beta_schedule(self.beta_schedule, self.beta_horizon, **self.beta_kwargs)
+
+    def as_env_config(self) -> dict[str, SkipEnvSettings]:
+        """RLlib's ``env_config``: these settings, nothing else."""
+        return {ENV_CONFIG_KEY: self}
+
+    @staticmethod
+    def from_env_config(env_config: Any) -> SkipEnvSettings:
+        """The settings inside RLlib's ``env_config`` (a dict or RLlib's ``EnvContext``)."""
+        settings = env_config.get(ENV_CONFIG_KEY) if hasattr(env_config, "get") else None
+        if not isinstance(settings, SkipEnvSettings):
+            raise TypeError(f"env_config has no SkipEnvSettings under {ENV_CONFIG_KEY!r}: "
+                            f"build the config with tte.algorithms.build_config")
+        return settings
+
+
+def default_max_skip(env: Any) -> int:
+    """J of §4: 10 on LunarLander, 4 on CartPole and otherwise."""
+    name = env if isinstance(env, str) else getattr(env, "__name__", "")
+    return 10 if "lunar" in name.lower() else 4
+
+
+def make_base_env(env: str | Callable[..., gym.Env], env_kwargs: dict | None = None) -> gym.Env:
+    """The plain env: a short name / gymnasium id (``tte.envs.make``) or ``factory(env_kwargs)``."""
+    import tte.envs  # registers the project's envs
+
+    env_kwargs = dict(env_kwargs or {})
+    if callable(env):
+        return env(env_kwargs)
+    return tte.envs.make(env, **env_kwargs)
+
+
+def make_skip_env(settings: SkipEnvSettings | Any) -> SkipMDPWrapper:
+    """The base env inside the skip-MDP wrapper; takes the settings or an ``env_config``."""
+    if not isinstance(settings, SkipEnvSettings):
+        settings = SkipEnvSettings.from_env_config(settings)
+    return SkipMDPWrapper(
+        make_base_env(settings.env, settings.env_kwargs),
+        expert=settings.expert,
+        mode=settings.mode,
+        max_skip=settings.max_skip,
+        beta=settings.beta(),
+        random_steps=settings.random_steps,
+    )

@@ -1,0 +1,144 @@
+"""The YAML sweep definitions (``sweeps/<name>.yaml``): reading, checking, and turning one
+scale of a definition into a :class:`~tte.sweeps.spec.SweepSpec`.
+
+Light (no Ray, no torch), like :mod:`tte.sweeps.spec`: the CLI checks a definition before
+anything starts.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from tte.algorithms.defaults import TABLE2
+from tte.sweeps.spec import SERVICE_EXPERTS, PlotSpec, SweepError, SweepSpec, is_int
+
+DEFINITIONS_DIR = Path(__file__).resolve().parent
+
+_TOP_KEYS = {"name", "description", "grid", "seeds", "threshold", "scales", "beta_kwargs",
+             "plot", "service", "max_failures", "max_skip"}
+_GRID_KEYS = {"method", "expert", "env", "beta_schedule"}
+_SCALE_KEYS = {"steps", "seeds", "eval_interval", "eval_episodes", "steps_per_iteration",
+               "checkpoint_every", "max_skip", "overrides"}
+_SERVICE_KEYS = {"experts", "replicas", "num_cpus"}
+_PLOT_KEYS = {"panels", "lines", "labels"}
+
+
+def names() -> list[str]:
+    """The built-in sweeps (``sweeps/*.yaml``)."""
+    return sorted(p.stem for p in DEFINITIONS_DIR.glob("*.yaml"))
+
+
+def definition_path(name: str) -> Path:
+    """``cartpole`` -> the packaged YAML; a path to a ``.yaml`` file is used as is."""
+    if name.endswith((".yaml", ".yml")):
+        path = Path(name)
+        if not path.is_file():
+            raise SweepError(f"sweep definition {name!r} does not exist")
+        return path
+    path = DEFINITIONS_DIR / f"{name}.yaml"
+    if not path.is_file():
+        raise SweepError(f"unknown sweep {name!r}; known: {', '.join(names())} "
+                         f"(or a path to a .yaml definition)")
+    return path
+
+
+def read_definition(name: str) -> dict[str, Any]:
+    """The raw (checked) mapping of a YAML sweep definition."""
+    path = definition_path(name)
+    try:
+        raw = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        at = f" (line {mark.line + 1})" if mark is not None else ""
+        raise SweepError(f"{path.name}: not valid YAML{at}") from None
+    where = path.name
+    if not isinstance(raw, dict):
+        raise SweepError(f"{where}: a sweep definition must be a mapping")
+    _check_keys(raw, _TOP_KEYS, where)
+    for key in ("grid", "scales"):
+        if not isinstance(raw.get(key), dict):
+            raise SweepError(f"{where}: '{key}' must be a mapping")
+    _check_keys(raw["grid"], _GRID_KEYS, f"{where}: grid")
+    for key in ("method", "env"):
+        if key not in raw["grid"]:
+            raise SweepError(f"{where}: grid needs '{key}'")
+    for key, values in raw["grid"].items():
+        if not isinstance(values, list):
+            raise SweepError(f"{where}: grid.{key} must be a list, got {values!r}")
+        if key != "beta_schedule" and not all(isinstance(v, str) for v in values):
+            raise SweepError(f"{where}: grid.{key} must be a list of names, got {values!r}")
+    for scale, body in raw["scales"].items():
+        if not isinstance(body, dict):
+            raise SweepError(f"{where}: scale {scale!r} must be a mapping")
+        _check_keys(body, _SCALE_KEYS, f"{where}: scale {scale!r}")
+        if "steps" not in body:
+            raise SweepError(f"{where}: scale {scale!r} needs 'steps'")
+    for key, allowed in (("service", _SERVICE_KEYS), ("plot", _PLOT_KEYS)):
+        if key in raw:
+            if not isinstance(raw[key], dict):
+                raise SweepError(f"{where}: '{key}' must be a mapping")
+            _check_keys(raw[key], allowed, f"{where}: {key}")
+    if "name" in raw and raw["name"] != path.stem:
+        raise SweepError(f"{where}: name {raw['name']!r} differs from the file name {path.stem!r}")
+    return raw
+
+
+def _check_keys(mapping: dict, allowed: set[str], where: str) -> None:
+    unknown = sorted(set(map(str, mapping)) - allowed)
+    if unknown:
+        raise SweepError(f"{where}: unknown key {unknown[0]!r}; allowed: {', '.join(sorted(allowed))}")
+
+
+def scales(name: str) -> list[str]:
+    """The scales a sweep defines (``paper``, ``smoke``, ...)."""
+    return list(read_definition(name)["scales"])
+
+
+def load(name: str, scale: str = "smoke", seeds: int | None = None,
+         steps: int | None = None) -> SweepSpec:
+    """The :class:`SweepSpec` of a built-in sweep (or a YAML path) at ``scale``.
+
+    ``seeds`` (a count) and ``steps`` (real env steps) override the scale's values.
+    Raises :class:`SweepError` with one line on any problem.
+    """
+    raw = read_definition(name)
+    path = definition_path(name)
+    if scale not in raw["scales"]:
+        raise SweepError(f"sweep {path.stem!r} has no scale {scale!r}; known: "
+                         f"{', '.join(raw['scales'])}")
+    for label, value in (("seeds", seeds), ("steps", steps)):
+        if value is not None and (not is_int(value) or value <= 0):
+            raise SweepError(f"{label} must be a positive integer, got {value!r}")
+    body = raw["scales"][scale]
+    grid = raw["grid"]
+    service = raw.get("service", {})
+    plot = raw.get("plot", {})
+    steps_ = steps if steps is not None else body["steps"]
+    eval_interval = body.get("eval_interval", TABLE2.eval_interval)
+    if steps is not None and is_int(eval_interval):
+        eval_interval = min(eval_interval, steps)
+    kwargs: dict[str, Any] = dict(
+        name=path.stem, scale=scale, methods=list(grid["method"]), envs=list(grid["env"]),
+        experts=list(grid.get("expert", [])),
+        beta_schedules=list(grid.get("beta_schedule", [None])),
+        beta_kwargs=raw.get("beta_kwargs", {}) or {},
+        seeds=seeds if seeds is not None else body.get("seeds", raw.get("seeds", 10)),
+        steps=steps_, eval_interval=eval_interval,
+        eval_episodes=body.get("eval_episodes", TABLE2.eval_episodes),
+        steps_per_iteration=body.get("steps_per_iteration", TABLE2.steps_per_iteration),
+        checkpoint_every=body.get("checkpoint_every", 10),
+        max_skip=body.get("max_skip", raw.get("max_skip")),
+        overrides=body.get("overrides", {}) or {},
+        max_failures=raw.get("max_failures", 3),
+        service_experts=list(service.get("experts", SERVICE_EXPERTS)),
+        service_replicas=service.get("replicas", 1),
+        service_num_cpus=service.get("num_cpus", 1.0),
+        threshold=raw.get("threshold"), description=str(raw.get("description", "")).strip(),
+        plot=PlotSpec(panels=list(plot.get("panels", ["env", "expert"])),
+                      lines=list(plot.get("lines", ["method", "beta_schedule"])),
+                      labels=dict(plot.get("labels", {}))),
+    )
+    return SweepSpec(**kwargs)

@@ -55,6 +55,9 @@ class SkipReplayBuffer:
         max_skip: J; 1 disables the skip ring.
         gamma: discount used for ``R_expert`` and ``γ^j``.
         with_labels: keep the expert's action per 1-step row (DAgger).
+        terminal_subskips: a skip that ended by termination also yields the longer skips
+            that would have ended at the same termination
+            (:func:`~tte.algorithms.skip_math.terminal_subskips`).
     """
 
     def __init__(
@@ -66,10 +69,12 @@ class SkipReplayBuffer:
         gamma: float,
         *,
         with_labels: bool = False,
+        terminal_subskips: bool = False,
         seed: int | None = None,
     ) -> None:
         f = np.float32
         self.max_skip, self.gamma, self.with_labels = int(max_skip), float(gamma), with_labels
+        self.terminal_subskips = terminal_subskips
         one = {"obs": ((obs_dim,), f), "act": ((act_dim,), f), "rew": ((), f),
                "next_obs": ((obs_dim,), f), "term": ((), f)}
         if with_labels:
@@ -96,7 +101,7 @@ class SkipReplayBuffer:
             cols = {k: v[keep] for k, v in cols.items()} | {"label": labels[keep]}
         self.one.add(**cols)
         if self.max_skip > 1:
-            sub = subskip_transitions(rew, term, self.gamma, self.max_skip)
+            sub = subskip_transitions(rew, term, self.gamma, self.max_skip, self.terminal_subskips)
             s, e = sub["start"], sub["end"]
             self.skip.add(obs=obs[s], act=act[s], len=sub["length"], ret=sub["ret"],
                           discount=sub["discount"], next_obs=next_obs[e],

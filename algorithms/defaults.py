@@ -12,7 +12,7 @@ import math
 from dataclasses import dataclass, fields, replace
 from typing import Any
 
-from tte.algorithms.methods import SKIP_TARGETS
+from tte.algorithms.methods import ACTOR_CRITICS, SKIP_TARGETS
 
 
 @dataclass(frozen=True)
@@ -51,6 +51,10 @@ class Hyperparameters:
     """Gradient updates per real env step."""
     skip_target: str | None = None
     """Skip-critic target, ``eq4`` or ``critic``; None: the method's (``methods.py``)."""
+    actor_critic: str | None = None
+    """The critic the actor maximises, ``skip`` or ``separate``; None: the method's."""
+    terminal_subskips: bool = True
+    """A skip ended by termination also teaches the longer skips it cut short."""
     eval_interval: int = 5000
     """Real env steps between evaluations of the policy alone."""
     eval_episodes: int = 5
@@ -94,6 +98,12 @@ class Hyperparameters:
         if self.skip_target is not None and self.skip_target not in SKIP_TARGETS:
             raise ValueError(f"skip_target must be one of {', '.join(SKIP_TARGETS)}, "
                              f"got {self.skip_target!r}")
+        if self.actor_critic is not None and self.actor_critic not in ACTOR_CRITICS:
+            raise ValueError(f"actor_critic must be one of {', '.join(ACTOR_CRITICS)}, "
+                             f"got {self.actor_critic!r}")
+        if self.actor_critic == "skip" and self.skip_target == "critic":
+            raise ValueError("skip_target 'critic' bootstraps on the 1-step critic, which "
+                             "actor_critic 'skip' does not learn")
 
 
 TABLE2 = Hyperparameters()
@@ -125,7 +135,7 @@ def check_overrides(overrides: dict[str, Any]) -> dict[str, Any]:
             out[key] = coerce(key, value)
         except (TypeError, ValueError):
             default = getattr(TABLE2, key)
-            kind = "a string or null" if key == "skip_target" else type(default).__name__
+            kind = "a string or null" if default is None else type(default).__name__
             raise ValueError(f"{key}={value!r}: {kind} expected, like the default "
                              f"{default!r}") from None
     replace(TABLE2, **out).validate()
@@ -147,7 +157,7 @@ def docs() -> dict[str, str]:
 
 
 def _like(default: Any, value: Any, key: str) -> Any:
-    if default is None:  # skip_target: a string or None
+    if default is None:  # skip_target, actor_critic: a string or None
         if value is not None and not isinstance(value, str):
             raise TypeError(value)
         return value

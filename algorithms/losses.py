@@ -1,4 +1,4 @@
-"""The learner's three losses on one minibatch, free of RLlib (used by the RLlib learner and
+"""The learner's losses on one minibatch, free of RLlib (used by the RLlib learner and
 by the raw-PyTorch benchmark loop alike).
 
 ``m`` holds ``pi, q, skip_q`` and their ``target_*`` copies (see ``rl_module.py``); ``batch``
@@ -53,6 +53,27 @@ def skip_loss(m: Any, batch: dict, skip_target: str, target_noise: float, noise_
     qbar = m.skip_q(batch["skip_obs"], batch["skip_act"])
     pred = qbar.gather(1, (batch["skip_len"].long() - 1).unsqueeze(1)).squeeze(1)
     return F.mse_loss(pred, y)
+
+
+def twin_skip_loss(m: Any, batch: dict, target_noise: float, noise_clip: float) -> torch.Tensor:
+    """Twin skip-critic loss with TD3's clipped double-Q in eq. (4) (``actor_critic="skip"``):
+    ``Σ_k MSE(Q̄_k(s, a, j), y)``, ``y = R + γ^j (1 - term) max_j' min_k Q̄~_k(s', π~(s') + ε, j')``."""
+    with torch.no_grad():
+        next_obs = batch["skip_next_obs"]
+        a2 = target_action(m, next_obs, target_noise, noise_clip)
+        y = skip_target_eq4(batch["skip_ret"], batch["skip_discount"], batch["skip_term"],
+                            m.target_skip_q.pessimistic(next_obs, a2))
+    qbar = m.skip_q(batch["skip_obs"], batch["skip_act"])  # [2, B, J]
+    col = (batch["skip_len"].long() - 1).view(1, -1, 1).expand(qbar.shape[0], -1, 1)
+    pred = qbar.gather(2, col).squeeze(-1)  # [2, B]
+    return F.mse_loss(pred[0], y) + F.mse_loss(pred[1], y)
+
+
+def skip_actor_loss(m: Any, batch: dict) -> torch.Tensor:
+    """The actor through the skip critic alone (Lemma 1: ``Q̄*(s, a, 1) = Q*(s, a)``):
+    ``-E[Q̄_1(s, π(s), 1)]``."""
+    obs = batch["obs"]
+    return -m.skip_q.q1(obs, m.pi(obs))[:, 0].mean()
 
 
 def actor_loss(m: Any, batch: dict) -> torch.Tensor:

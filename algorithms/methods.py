@@ -38,6 +38,9 @@ class Method:
     """Parameters of that schedule."""
     skip_target: str = "eq4"
     """Skip-critic target: ``eq4`` (the paper) or ``critic`` (TempoRL's bootstrap)."""
+    actor_critic: str = "separate"
+    """The critic the actor maximises: ``skip`` (one twin skip critic Q̄, Lemma 1, the paper)
+    or ``separate`` (a TD3 critic on 1-step data, TempoRL's layout)."""
     imitation: bool = False
     """The actor regresses on expert labels (DAgger) instead of maximising Q."""
     beta_axis: bool = False
@@ -50,6 +53,8 @@ class Method:
             raise ValueError(f"method {self.name!r}: unknown mode {self.mode!r}")
         if self.skip_target not in SKIP_TARGETS:
             raise ValueError(f"method {self.name!r}: unknown skip target {self.skip_target!r}")
+        if self.actor_critic not in ACTOR_CRITICS:
+            raise ValueError(f"method {self.name!r}: unknown actor critic {self.actor_critic!r}")
 
     @property
     def uses_expert(self) -> bool:
@@ -64,13 +69,16 @@ class Method:
 
 #: Targets of the skip critic Q̄ (``skip_math.skip_target_eq4`` / ``skip_target_critic``).
 SKIP_TARGETS = ("eq4", "critic")
+#: Which critic trains the actor (see ``Method.actor_critic``).
+ACTOR_CRITICS = ("skip", "separate")
 
 _ROWS = (
-    Method("ours", "Ours", "tab:blue", "expert", beta_schedule="paper", beta_axis=True),
+    Method("ours", "Ours", "tab:blue", "expert", beta_schedule="paper", actor_critic="skip",
+           beta_axis=True),
     Method("ours_o", "Ours_O", "tab:orange", "expert", beta_schedule="constant",
-           beta_kwargs={"value": 1.0}, beta_axis=True),
+           beta_kwargs={"value": 1.0}, actor_critic="skip", beta_axis=True),
     Method("dagger", "DAgger", "tab:purple", "mix", beta_schedule="paper",
-           beta_kwargs={"offset": 0.0}, imitation=True),
+           beta_kwargs={"floor": 0.0}, imitation=True),
     Method("temporl", "TempoRL", "tab:green", "repeat", skip_target="critic"),
     Method("td3", "TD3", "tab:red", "none"),
 )

@@ -63,11 +63,13 @@ class TwinCritic(nn.Module):
     """Two independent ``Q(s, a)`` MLPs evaluated together with batched matmuls.
 
     Each member is initialised as ``nn.Linear`` would be (uniform ±1/√fan_in), independently.
+    ``out_dim`` outputs per member (1 for ``Q(s, a)``; see :class:`TwinSkipCritic`).
     """
 
-    def __init__(self, obs_dim: int, act_dim: int, hidden: Sequence[int] = TABLE2.hidden, n: int = 2) -> None:
+    def __init__(self, obs_dim: int, act_dim: int, hidden: Sequence[int] = TABLE2.hidden, n: int = 2,
+                 out_dim: int = 1) -> None:
         super().__init__()
-        dims = [obs_dim + act_dim, *hidden, 1]
+        dims = [obs_dim + act_dim, *hidden, out_dim]
         self.n = n
         self.weights = nn.ParameterList()
         self.biases = nn.ParameterList()
@@ -76,8 +78,8 @@ class TwinCritic(nn.Module):
             self.weights.append(nn.Parameter(torch.empty(n, d_in, d_out).uniform_(-bound, bound)))
             self.biases.append(nn.Parameter(torch.empty(n, 1, d_out).uniform_(-bound, bound)))
 
-    def forward(self, obs: torch.Tensor, act: torch.Tensor) -> torch.Tensor:
-        """``[n, B]``: every member's ``Q(s, a)``."""
+    def members(self, obs: torch.Tensor, act: torch.Tensor) -> torch.Tensor:
+        """``[n, B, out_dim]``: every member's outputs."""
         x = torch.cat([obs, act], dim=-1).expand(self.n, -1, -1)
         last = len(self.weights) - 1
         for i, (w, b) in enumerate(zip(self.weights, self.biases, strict=True)):
@@ -85,10 +87,10 @@ class TwinCritic(nn.Module):
                 x = torch.relu(torch.baddbmm(b, x, w))
             else:
                 x = _fp32_affine(b, x, w)
-        return x.squeeze(-1)
+        return x
 
-    def q1(self, obs: torch.Tensor, act: torch.Tensor) -> torch.Tensor:
-        """``[B]``: the first member alone (the actor's objective)."""
+    def first(self, obs: torch.Tensor, act: torch.Tensor) -> torch.Tensor:
+        """``[B, out_dim]``: the first member alone (the actor's objective)."""
         x = torch.cat([obs, act], dim=-1)
         last = len(self.weights) - 1
         for i, (w, b) in enumerate(zip(self.weights, self.biases, strict=True)):
@@ -96,7 +98,37 @@ class TwinCritic(nn.Module):
                 x = torch.relu(torch.addmm(b[0], x, w[0]))
             else:
                 x = _fp32_affine(b[0], x, w[0])
-        return x.squeeze(-1)
+        return x
+
+    def forward(self, obs: torch.Tensor, act: torch.Tensor) -> torch.Tensor:
+        """``[n, B]``: every member's ``Q(s, a)``."""
+        return self.members(obs, act).squeeze(-1)
+
+    def q1(self, obs: torch.Tensor, act: torch.Tensor) -> torch.Tensor:
+        """``[B]``: the first member's ``Q(s, a)``."""
+        return self.first(obs, act).squeeze(-1)
+
+
+class TwinSkipCritic(TwinCritic):
+    """Two independent skip critics ``Q̄_k(s, a, ·)``, ``[2, B, J]`` (column ``j - 1`` is
+    ``Q̄_k(s, a, j)``): TD3's clipped double-Q for eq. (4) when the actor learns from ``Q̄``
+    (``actor_critic="skip"``)."""
+
+    def __init__(self, obs_dim: int, act_dim: int, max_skip: int,
+                 hidden: Sequence[int] = TABLE2.hidden) -> None:
+        super().__init__(obs_dim, act_dim, hidden, n=2, out_dim=max_skip)
+
+    def forward(self, obs: torch.Tensor, act: torch.Tensor) -> torch.Tensor:
+        """``[2, B, J]``."""
+        return self.members(obs, act)
+
+    def q1(self, obs: torch.Tensor, act: torch.Tensor) -> torch.Tensor:
+        """``[B, J]``: the first member."""
+        return self.first(obs, act)
+
+    def pessimistic(self, obs: torch.Tensor, act: torch.Tensor) -> torch.Tensor:
+        """``[B, J]``: ``min_k Q̄_k(s, a, j)`` (what the skip policy and the target use)."""
+        return self.members(obs, act).min(dim=0).values
 
 
 class SkipCritic(nn.Module):

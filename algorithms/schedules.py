@@ -11,14 +11,18 @@ import math
 from collections.abc import Callable
 from functools import partial
 
+#: β never falls below this, except where a schedule is told otherwise (``floor=``): a few
+#: expert actions stay through training (the paper's offset), and every schedule but
+#: ``constant`` shares it so that a comparison of schedules compares shapes, not floors.
+DEFAULT_FLOOR = 0.05
 
-def beta_paper(t: int, T: int, *, offset: float = 0.05, fraction: float = 1 / 20) -> float:
-    """Parameter-free schedule of Ross et al. adapted to RL: ``1(t < T/20)`` plus an offset.
 
-    ``β = 1`` for ``t < fraction·T``, then ``offset`` (a small floor that keeps a few expert
-    actions through training).
+def beta_paper(t: int, T: int, *, floor: float = DEFAULT_FLOOR, fraction: float = 1 / 20) -> float:
+    """Parameter-free schedule of Ross et al. adapted to RL: ``1(t < T/20)`` plus a floor.
+
+    ``β = 1`` for ``t < fraction·T``, then ``floor`` (the paper's offset).
     """
-    return 1.0 if t < fraction * T else offset
+    return 1.0 if t < fraction * T else floor
 
 
 def beta_constant(t: int, T: int, *, value: float = 1.0) -> float:
@@ -26,21 +30,27 @@ def beta_constant(t: int, T: int, *, value: float = 1.0) -> float:
     return value
 
 
-def beta_linear(t: int, T: int, *, start: float = 1.0, end: float = 0.0) -> float:
-    """Linear from ``start`` at ``t = 0`` to ``end`` at ``t = T``, constant after."""
+def beta_linear(t: int, T: int, *, start: float = 1.0, end: float = 0.0,
+                floor: float = DEFAULT_FLOOR) -> float:
+    """Linear from ``start`` at ``t = 0`` to ``end`` at ``t = T``, constant after; at least
+    ``floor``."""
     frac = min(max(t / T, 0.0), 1.0)
-    return start + (end - start) * frac
+    return max(start + (end - start) * frac, floor)
 
 
-def beta_exponential(t: int, T: int, *, start: float = 1.0, half_life: float = 0.05) -> float:
-    """Exponential decay ``start · 2^(-t / (half_life · T))`` (half-life as a fraction of T)."""
-    return start * 0.5 ** (t / (half_life * T))
+def beta_exponential(t: int, T: int, *, start: float = 1.0, half_life: float = 0.05,
+                     floor: float = DEFAULT_FLOOR) -> float:
+    """Exponential decay ``start · 2^(-t / (half_life · T))`` (half-life as a fraction of T);
+    at least ``floor``."""
+    return max(start * 0.5 ** (t / (half_life * T)), floor)
 
 
-def beta_sinusoidal(t: int, T: int, *, periods: float = 4.0, decay: bool = True) -> float:
-    """``½(1 + cos(2π · periods · t/T))``, times a linear decay to 0 at ``T`` if ``decay``."""
+def beta_sinusoidal(t: int, T: int, *, periods: float = 4.0, decay: bool = True,
+                    floor: float = DEFAULT_FLOOR) -> float:
+    """``½(1 + cos(2π · periods · t/T))``, times a linear decay to 0 at ``T`` if ``decay``;
+    at least ``floor``."""
     wave = 0.5 * (1.0 + math.cos(2.0 * math.pi * periods * t / T))
-    return wave * (max(1.0 - t / T, 0.0) if decay else 1.0)
+    return max(wave * (max(1.0 - t / T, 0.0) if decay else 1.0), floor)
 
 
 SCHEDULES: dict[str, Callable[..., float]] = {

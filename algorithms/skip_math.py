@@ -32,7 +32,8 @@ def subskips(n: int, max_skip: int) -> tuple[np.ndarray, np.ndarray]:
 
 
 def subskip_transitions(
-    rewards: np.ndarray, terminated: np.ndarray, gamma: float, max_skip: int
+    rewards: np.ndarray, terminated: np.ndarray, gamma: float, max_skip: int,
+    terminal_rows: bool = False,
 ) -> dict[str, np.ndarray]:
     """Skip-MDP transitions harvested from one executed skip.
 
@@ -40,23 +41,50 @@ def subskip_transitions(
         rewards: ``[n]`` rewards of the inner steps.
         terminated: ``[n]`` whether inner step k ended the episode by termination (only the
             last one can be True).
+        terminal_rows: when the skip ended by termination, also the skips that would have
+            ended there too: from inner step ``i`` every length ``m`` with
+            ``n - i < m <= max_skip`` executes the same ``n - i`` steps and the same crash
+            (:func:`terminal_subskips`).  Not for truncation or an expert fallback.
     Returns a dict of ``[M]`` arrays: ``start`` (index of the first inner step), ``length``
-    (m), ``ret`` (``Σ γ^k r``), ``discount`` (``γ^m``), ``terminated`` (at the last step),
+    (m, the skip length chosen), ``ret`` (``Σ γ^k r`` over the steps it executed),
+    ``discount`` (``γ^k`` for the k steps executed), ``terminated`` (at the last step),
     ``end`` (index of the last inner step; its next observation is the landing state).
     """
     rewards = np.asarray(rewards, dtype=np.float64)
-    starts, lengths = subskips(len(rewards), max_skip)
-    # discounted partial sums: S[i, m] = Σ_{k<m} γ^k r_{i+k}
-    ret = np.array([skip_return(rewards[i : i + m], gamma) for i, m in zip(starts, lengths, strict=True)])
-    end = starts + lengths - 1
+    n = len(rewards)
+    starts, lengths = subskips(n, max_skip)
+    executed = lengths
+    ended = bool(n) and bool(np.asarray(terminated, dtype=bool)[-1])
+    if terminal_rows and ended:
+        more_starts, more_lengths = terminal_subskips(n, max_skip)
+        starts = np.concatenate([starts, more_starts])
+        lengths = np.concatenate([lengths, more_lengths])
+        executed = np.concatenate([executed, n - more_starts])
+    ret = np.array([skip_return(rewards[i : i + k], gamma) for i, k in zip(starts, executed, strict=True)])
+    end = starts + executed - 1
     return {
         "start": starts,
         "length": lengths,
         "ret": ret.astype(np.float32),
-        "discount": (gamma**lengths).astype(np.float32),
+        "discount": (gamma**executed).astype(np.float32),
         "terminated": np.asarray(terminated, dtype=bool)[end] if len(end) else np.zeros(0, bool),
         "end": end,
     }
+
+
+def terminal_subskips(n: int, max_skip: int) -> tuple[np.ndarray, np.ndarray]:
+    """The longer skips that a termination after ``n`` inner steps cuts short.
+
+    Returns ``(starts, lengths)``: every pair with ``0 <= start < n`` and
+    ``n - start < length <= max_skip``.  For ``n = 2, max_skip = 3``: ``(0, 3)``, ``(1, 2)``,
+    ``(1, 3)``.
+    """
+    starts, lengths = [], []
+    for i in range(n):
+        for m in range(n - i + 1, max_skip + 1):
+            starts.append(i)
+            lengths.append(m)
+    return np.asarray(starts, dtype=np.int64), np.asarray(lengths, dtype=np.int64)
 
 
 def smoothed_target_action(

@@ -5,8 +5,8 @@
 # plot borrows paper from there (`tte plot beta --include cartpole`).
 name: beta
 description: >
-  Ours on CartPole with the MPC expert under five beta schedules: paper (1(t < T/20) plus
-  an offset), linear, exponential (decaying), sinusoidal, constant 0.5.
+  Ours on CartPole with the MPC expert under five beta schedules: paper (1(t < T/20) then
+  a floor of 0.05), linear, exponential (decaying), sinusoidal (the same floor), constant 0.5.
 grid:
   method: [ours]
   expert: [mpc]

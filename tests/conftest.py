@@ -92,3 +92,27 @@ def module_state(algo):
     """A detached copy of the learner module's state dict."""
     m = algo.learner_group._learner.module["default_policy"]
     return {k: v.detach().clone() for k, v in m.state_dict().items()}
+
+
+class OneStateBandit(gym.Env):
+    """One state, one step: reward ``-(a - best)²``, then the episode terminates.  Every skip
+    ends at that termination, so ``Q̄(s, a, j) = r(a)`` for every j and the best action is
+    known exactly."""
+
+    best = 0.4
+
+    def __init__(self) -> None:
+        self.observation_space = gym.spaces.Box(-1.0, 1.0, (1,), np.float32)
+        self.action_space = gym.spaces.Box(-1.0, 1.0, (1,), np.float32)
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        return np.array([0.5], np.float32), {}
+
+    def step(self, action):
+        a = float(np.asarray(action).reshape(-1)[0])
+        return np.array([0.5], np.float32), -((a - self.best) ** 2), True, False, {}
+
+
+def make_bandit(env_kwargs=None):
+    return OneStateBandit()

@@ -11,7 +11,14 @@ import torch
 from tte.algorithms import build_config
 from tte.algorithms.rllib.algorithm import _skip_wrappers
 
-from conftest import PointReachExpert, module_state, small_config
+from conftest import (
+    ConstantExpert,
+    OneStateBandit,
+    PointReachExpert,
+    make_bandit,
+    module_state,
+    small_config,
+)
 
 
 def test_unknown_method_and_missing_expert_are_clear_errors():
@@ -26,7 +33,13 @@ def test_unknown_method_and_missing_expert_are_clear_errors():
 def test_method_defaults_and_overrides():
     assert build_config("ours", "cartpole", "mpc").skip_target == "eq4"
     assert build_config("temporl", "cartpole").skip_target == "critic"  # TempoRL's bootstrap
-    assert build_config("ours", "cartpole", "mpc", skip_target="critic").skip_target == "critic"
+    assert build_config("ours", "cartpole", "mpc", skip_target="critic",
+                        actor_critic="separate").skip_target == "critic"
+    assert build_config("ours", "cartpole", "mpc").actor_critic == "skip"  # the paper's layout
+    assert build_config("temporl", "cartpole").actor_critic == "separate"  # TempoRL's
+    assert build_config("td3", "cartpole", actor_critic="skip").actor_critic == "separate"  # J = 1
+    with pytest.raises(ValueError, match="needs actor_critic 'separate'"):
+        build_config("ours", "cartpole", "mpc", skip_target="critic")
     ours = build_config("ours", "lunarlander-wind", "ppo")
     assert ours.skip_env_settings.max_skip == 10 and ours.skip_env_settings.mode == "expert"
     assert build_config("td3", "cartpole").skip_env_settings.max_skip == 1
@@ -83,8 +96,9 @@ def test_metrics_are_reported_against_real_steps(ray_local):
     assert r["real_env_steps"] >= 500 and len(at) == 2 and at[0] == 0 and 500 <= at[1] < 503
     assert r["eval_at_steps"] == at[1]
     assert 0.0 <= r["expert_fraction"] <= 1.0 and r["mean_skip_length"] >= 1.0
-    assert r["episodes"] >= 500 // 20 - 1 and not math.isnan(r["critic_loss"])
-    # β: paper schedule, 1 for t < T/20 = 200, then the offset
+    assert r["episodes"] >= 500 // 20 - 1 and not math.isnan(r["skip_loss"])
+    assert math.isnan(r["critic_loss"])  # the paper's layout learns no 1-step critic
+    # β: paper schedule, 1 for t < T/20 = 200, then the floor
     assert r["beta"] == pytest.approx(0.05)
     # every real step the env took reached the buffer exactly once
     (wrapper,) = _skip_wrappers(algo.env_runner)
@@ -110,6 +124,23 @@ def test_td3_learns_point_reach(ray_local, fast):
     final = max(final, algo._last_eval["eval_return_mean"])
     algo.stop()
     assert final > -4.0, f"TD3 did not learn PointReach: eval return {final:.2f}"
+
+
+def test_the_actor_finds_the_best_action_through_the_skip_critic_alone(ray_local):
+    """``actor_critic="skip"``: no 1-step critic exists, yet the actor converges to the
+    bandit's best action, learned from ``Q̄(s, π(s), 1)``."""
+    config = build_config("ours_o", make_bandit, ConstantExpert(-0.9), seed=0, max_skip=3,
+                          hidden=(32, 32), batch_size=64, learning_starts=200,
+                          eval_interval=1000, eval_episodes=1, steps_per_iteration=1000)
+    algo = config.build_algo()
+    m = algo.learner_group._learner.module["default_policy"].unwrapped()
+    assert m.q is None and m.actor_critic == "skip"
+    for _ in range(2):
+        algo.train()
+    with torch.no_grad():
+        a = float(m.pi(torch.tensor([[0.5]]))[0, 0])
+    algo.stop()
+    assert abs(a - OneStateBandit.best) < 0.05, f"actor at {a:.3f}, best {OneStateBandit.best}"
 
 
 def test_dagger_imitates_the_expert(ray_local):

@@ -70,7 +70,8 @@ class TTE(Algorithm):
         box, skips = act_space[0], act_space[1]
         self.buffer = SkipReplayBuffer(
             config.buffer_capacity, obs_space.shape[0], box.shape[0], skips.n, config.gamma,
-            with_labels=config.imitation, seed=config.seed)
+            with_labels=config.imitation, terminal_subskips=config.terminal_subskips,
+            seed=config.seed)
         skip_env = config.skip_env_settings
         self._beta = skip_env.beta()
         self._eval_env = unit_action_env(make_base_env(skip_env.env, skip_env.env_kwargs))

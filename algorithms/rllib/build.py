@@ -58,8 +58,14 @@ def build_config(
         row, env, expert=expert, max_skip=max_skip if max_skip is not None else default_max_skip(env),
         beta_horizon=beta_horizon, learning_starts=hp.learning_starts,
         beta_schedule=beta_schedule, beta_kwargs=beta_kwargs, env_kwargs=env_kwargs)
+    # the actor learns through the skip critic only where there are skips to learn it from
+    actor_critic = (hp.actor_critic or row.actor_critic) if skip_env.max_skip > 1 else "separate"
+    skip_target = hp.skip_target or row.skip_target
+    if actor_critic == "skip" and skip_target != "eq4":
+        raise ValueError(f"method {method!r}: skip_target {skip_target!r} needs actor_critic "
+                         f"'separate' (the 1-step critic it bootstraps on)")
     learner = {k: getattr(hp, k) for k in LEARNER_SETTINGS if hasattr(hp, k)}
-    learner |= {"skip_target": hp.skip_target or row.skip_target, "imitation": row.imitation}
+    learner |= {"skip_target": skip_target, "actor_critic": actor_critic, "imitation": row.imitation}
     return (
         TTE.get_default_config()
         .environment(SKIP_ENV, env_config=skip_env.as_env_config())
@@ -69,7 +75,8 @@ def build_config(
         .learners(num_learners=0)
         .rl_module(model_config={"hidden": tuple(hp.hidden),
                                  "exploration_noise": hp.exploration_noise,
-                                 "skip_epsilon": hp.skip_epsilon})
+                                 "skip_epsilon": hp.skip_epsilon,
+                                 "actor_critic": actor_critic})
         .debugging(seed=seed)
         .training(gamma=hp.gamma, train_batch_size_per_learner=hp.batch_size, **learner)
     )

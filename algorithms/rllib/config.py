@@ -14,7 +14,7 @@ from ray.rllib.core.rl_module.rl_module import RLModuleSpec
 from ray.tune.registry import register_env
 
 from tte.algorithms.defaults import TABLE2
-from tte.algorithms.methods import SKIP_TARGETS
+from tte.algorithms.methods import ACTOR_CRITICS, SKIP_TARGETS
 from tte.algorithms.rllib.env_runner import TTEEnvRunner
 from tte.algorithms.rllib.learner import TTETorchLearner
 from tte.algorithms.rllib.rl_module import TTETorchRLModule
@@ -28,7 +28,8 @@ register_env(SKIP_ENV, make_skip_env)
 #: ``train_batch_size_per_learner``.
 LEARNER_SETTINGS = ("tau", "actor_lr", "critic_lr", "adam_betas", "policy_delay", "target_noise",
                     "noise_clip", "learning_starts", "buffer_capacity", "updates_per_step",
-                    "skip_target", "imitation", "steps_per_iteration", "eval_interval",
+                    "skip_target", "actor_critic", "terminal_subskips", "imitation",
+                    "steps_per_iteration", "eval_interval",
                     "eval_episodes", "torch_num_threads", "fused_adam", "bf16_autocast",
                     "compile_losses")
 
@@ -43,9 +44,10 @@ class TTEConfig(AlgorithmConfig):
         self.lr = None
         self.train_batch_size_per_learner = TABLE2.batch_size
         for key in LEARNER_SETTINGS:
-            if key not in ("skip_target", "imitation"):
+            if key not in ("skip_target", "actor_critic", "imitation"):
                 setattr(self, key, getattr(TABLE2, key))
         self.skip_target = "eq4"  # the method's: "eq4" (the paper) or "critic" (TempoRL's)
+        self.actor_critic = "separate"  # the method's: "skip" (the paper) or "separate"
         self.imitation = False  # DAgger: regress the actor on expert labels
         # RLlib plumbing: one CPU per trial, the skip env's own lean EnvRunner
         self.env_runner_cls = TTEEnvRunner
@@ -79,6 +81,15 @@ class TTEConfig(AlgorithmConfig):
         if self.skip_target not in SKIP_TARGETS:
             raise ValueError(f"skip_target must be one of {', '.join(SKIP_TARGETS)}, "
                              f"got {self.skip_target!r}")
+        if self.actor_critic not in ACTOR_CRITICS:
+            raise ValueError(f"actor_critic must be one of {', '.join(ACTOR_CRITICS)}, "
+                             f"got {self.actor_critic!r}")
+        if self.actor_critic == "skip" and self.skip_target != "eq4":
+            raise ValueError("actor_critic 'skip' learns no 1-step critic for skip_target "
+                             f"{self.skip_target!r} to bootstrap on")
+        if self.model_config.get("actor_critic", "separate") != self.actor_critic:
+            raise ValueError("model_config['actor_critic'] must match actor_critic "
+                             "(build_config sets both)")
         if self.env_runner_cls is TTEEnvRunner and self.num_envs_per_env_runner != 1:
             raise ValueError("TTEEnvRunner steps one env: use num_env_runners for more, not "
                              "num_envs_per_env_runner")

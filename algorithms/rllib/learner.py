@@ -1,12 +1,18 @@
 """The RLlib ``TorchLearner``: TD3 on 1-step transitions, eq. (4) on skip transitions.
 
 One call of ``compute_loss_for_module`` is one gradient step on one minibatch (the losses
-themselves are in :mod:`tte.algorithms.losses`):
+themselves are in :mod:`tte.algorithms.losses`).  With ``actor_critic="skip"`` (the paper's
+layout, Lemma 1):
+- twin skip critic ``Q̄_k``: ``R + γ^j (1 - term) max_j' min_k Q̄~_k(s', π~(s') + ε, j')``;
+- actor ``π``: ``-Q̄_1(s, π(s), 1)`` every ``policy_delay`` steps, then Polyak targets (τ).
+
+With ``actor_critic="separate"`` (TempoRL's layout):
 - twin critic ``Q``: TD3 target (clipped noise, min of the twins), MSE;
-- skip critic ``Q̄`` (J > 1): eq. (4) target ``R + γ^j max_j' Q̄~(s', π~(s'), j')`` (default)
+- skip critic ``Q̄`` (J > 1): eq. (4) target ``R + γ^j max_j' Q̄~(s', π~(s'), j')``
   or TempoRL's ``R + γ^j Q~(s', π~(s'))`` (``skip_target="critic"``);
-- actor ``π``: ``-Q1(s, π(s))`` every ``policy_delay`` steps, then Polyak targets (τ);
-  for DAgger imitation instead ``MSE(π(s), expert(s))`` every step.
+- actor ``π``: ``-Q1(s, π(s))`` every ``policy_delay`` steps, then Polyak targets (τ).
+
+For DAgger imitation the actor instead regresses ``MSE(π(s), expert(s))`` every step.
 """
 
 from __future__ import annotations
@@ -22,7 +28,9 @@ from tte.algorithms.losses import (
     critic_loss,
     imitation_loss,
     polyak_update,
+    skip_actor_loss,
     skip_loss,
+    twin_skip_loss,
 )
 from tte.algorithms.rllib import compat
 
@@ -37,7 +45,9 @@ class TTETorchLearner(TorchLearner):
         self.module.foreach_module(lambda mid, m: m.make_target_networks())
         self._num_updates: dict[str, int] = {}
         self._pending: dict[str, dict[str, torch.Tensor]] = {}
-        self._loss_fns = {"critic": critic_loss, "skip": skip_loss, "actor": actor_loss, "imitation": imitation_loss}
+        self._loss_fns = {"critic": critic_loss, "skip": skip_loss, "actor": actor_loss,
+                          "imitation": imitation_loss, "twin_skip": twin_skip_loss,
+                          "skip_actor": skip_actor_loss}
         if self.config.compile_losses:  # forward + backward graphs fused by inductor (C++ on CPU)
             self._loss_fns = {k: compile_loss(f) for k, f in self._loss_fns.items()}
 
@@ -45,7 +55,8 @@ class TTETorchLearner(TorchLearner):
         m = self._module[module_id]
         groups = {"actor": (list(m.pi.parameters()), config.actor_lr)}
         if not config.imitation:
-            groups["critic"] = (list(m.q.parameters()), config.critic_lr)
+            if m.q is not None:
+                groups["critic"] = (list(m.q.parameters()), config.critic_lr)
             if m.skip_q is not None:
                 groups["skip_critic"] = (list(m.skip_q.parameters()), config.critic_lr)
         for name, (params, lr) in groups.items():
@@ -72,6 +83,10 @@ class TTETorchLearner(TorchLearner):
     def _losses_into(losses: dict, fns: dict, m: Any, config: Any, batch: dict, step: int) -> None:
         if config.imitation:
             losses["actor"] = fns["imitation"](m, batch)
+        elif config.actor_critic == "skip":  # one twin skip critic for the actor and j (eq. 4)
+            losses["skip_critic"] = fns["twin_skip"](m, batch, config.target_noise, config.noise_clip)
+            if step % config.policy_delay == 0:
+                losses["actor"] = fns["skip_actor"](m, batch)
         else:
             losses["critic"] = fns["critic"](m, batch, config.gamma, config.target_noise, config.noise_clip)
             if m.skip_q is not None and "skip_obs" in batch:

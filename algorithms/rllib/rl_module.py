@@ -1,5 +1,9 @@
 """The RLlib ``TorchRLModule``: actor π, twin critic Q, skip critic Q̄ and their targets.
 
+``model_config["actor_critic"]``: ``"separate"`` (TempoRL's layout: the actor maximises a
+TD3 twin critic Q on 1-step data, Q̄ only picks j) or ``"skip"`` (the paper's: one twin skip
+critic Q̄ for both, no Q).
+
 Action space ``Tuple(Box(-1, 1, (d,)), Discrete(J))``; the module returns ``(a, j - 1)``.
 Exploration: Gaussian noise on ``a`` (σ = 0.1, Table 2) and ε-greedy over
 ``argmax_j Q̄(s, a, j)`` (ε = 0.1).  The uniform warm-up and the β gate live in the skip env,
@@ -15,7 +19,7 @@ from ray.rllib.core.rl_module.apis import InferenceOnlyAPI, TargetNetworkAPI
 from ray.rllib.core.rl_module.torch import TorchRLModule
 
 from tte.algorithms.defaults import TABLE2
-from tte.algorithms.networks import Actor, SkipCritic, TwinCritic
+from tte.algorithms.networks import Actor, SkipCritic, TwinCritic, TwinSkipCritic
 
 
 class TTETorchRLModule(TorchRLModule, TargetNetworkAPI, InferenceOnlyAPI):
@@ -29,20 +33,27 @@ class TTETorchRLModule(TorchRLModule, TargetNetworkAPI, InferenceOnlyAPI):
         self.act_dim, self.max_skip = act_dim, int(skips.n)
         self.exploration_noise = float(cfg.get("exploration_noise", TABLE2.exploration_noise))
         self.skip_epsilon = float(cfg.get("skip_epsilon", TABLE2.skip_epsilon))
+        self.actor_critic = str(cfg.get("actor_critic", "separate"))
         self.pi = Actor(obs_dim, act_dim, hidden)
-        self.skip_q = SkipCritic(obs_dim, act_dim, self.max_skip, hidden) if self.max_skip > 1 else None
-        if not self.inference_only:
-            self.q = TwinCritic(obs_dim, act_dim, hidden)
+        if self.actor_critic == "skip":
+            self.skip_q = TwinSkipCritic(obs_dim, act_dim, self.max_skip, hidden)
+            self.q = None
+        else:
+            self.skip_q = SkipCritic(obs_dim, act_dim, self.max_skip, hidden) if self.max_skip > 1 else None
+            self.q = None if self.inference_only else TwinCritic(obs_dim, act_dim, hidden)
 
     # -- TargetNetworkAPI --------------------------------------------------------
     def make_target_networks(self) -> None:
         self.target_pi = make_target_network(self.pi)
-        self.target_q = make_target_network(self.q)
+        if self.q is not None:
+            self.target_q = make_target_network(self.q)
         if self.skip_q is not None:
             self.target_skip_q = make_target_network(self.skip_q)
 
     def get_target_network_pairs(self) -> list[tuple[torch.nn.Module, torch.nn.Module]]:
-        pairs = [(self.pi, self.target_pi), (self.q, self.target_q)]
+        pairs = [(self.pi, self.target_pi)]
+        if self.q is not None:
+            pairs.append((self.q, self.target_q))
         if self.skip_q is not None:
             pairs.append((self.skip_q, self.target_skip_q))
         return pairs
@@ -58,6 +69,8 @@ class TTETorchRLModule(TorchRLModule, TargetNetworkAPI, InferenceOnlyAPI):
     def _skip_choice(self, obs: torch.Tensor, act: torch.Tensor) -> torch.Tensor:
         if self.skip_q is None:
             return torch.zeros(obs.shape[0], dtype=torch.long)
+        if isinstance(self.skip_q, TwinSkipCritic):
+            return self.skip_q.pessimistic(obs, act).argmax(dim=-1)
         return self.skip_q(obs, act).argmax(dim=-1)
 
     def _forward_inference(self, batch: dict, **kwargs) -> dict:

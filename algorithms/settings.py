@@ -52,11 +52,12 @@ class SkipEnvSettings:
         """The settings of ``method`` (a row of the method table) on ``env``."""
         if beta_horizon <= 0:
             raise ValueError(f"beta_horizon must be positive, got {beta_horizon}")
+        schedule = beta_schedule or method.beta_schedule
         return cls(
             env=env, mode=method.mode,
             max_skip=max_skip if method.uses_skips else 1,
-            beta_schedule=beta_schedule or method.beta_schedule,
-            beta_kwargs=dict(beta_kwargs if beta_kwargs is not None else method.beta_kwargs),
+            beta_schedule=schedule,
+            beta_kwargs=schedule_kwargs(method, schedule, beta_kwargs),
             beta_horizon=int(beta_horizon),
             expert=expert if method.uses_expert else None,
             env_kwargs=dict(env_kwargs or {}),
@@ -79,6 +80,38 @@ class SkipEnvSettings:
             raise TypeError(f"env_config has no SkipEnvSettings under {ENV_CONFIG_KEY!r}: "
                             f"build the config with tte.algorithms.build_config")
         return settings
+
+
+def actor_critic_of(method: Method, requested: str | None, max_skip: int) -> str:
+    """The critic the actor of ``method`` maximises: ``requested`` or the method's, and
+    ``separate`` wherever there are no skips (J = 1: no skip critic to learn from)."""
+    if not method.uses_skips or max_skip <= 1:
+        return "separate"
+    return requested or method.actor_critic
+
+
+def beta_floor_of(method: Method, beta_schedule: str | None, beta_kwargs: dict | None) -> float | None:
+    """The floor of the β schedule ``method`` runs (None: its schedule has none, or it uses no
+    expert)."""
+    import inspect
+
+    from tte.algorithms.schedules import SCHEDULES
+
+    if not method.uses_expert:
+        return None
+    schedule = beta_schedule or method.beta_schedule
+    floor = inspect.signature(SCHEDULES[schedule]).parameters.get("floor")
+    if floor is None:
+        return None
+    return float(schedule_kwargs(method, schedule, beta_kwargs).get("floor", floor.default))
+
+
+def schedule_kwargs(method: Method, schedule: str, beta_kwargs: dict | None) -> dict[str, Any]:
+    """The parameters of β schedule ``schedule``: ``beta_kwargs`` if given, else the
+    method's own where it is the method's schedule (DAgger's floor of 0), else none."""
+    if beta_kwargs is not None:
+        return dict(beta_kwargs)
+    return dict(method.beta_kwargs) if schedule == method.beta_schedule else {}
 
 
 def default_max_skip(env: Any) -> int:

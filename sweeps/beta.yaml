@@ -15,6 +15,7 @@ grid:
 beta_kwargs:
   constant: {value: 0.5}
 seeds: 10
+beta_horizon: 100000                   # T of the beta schedule: the paper's CartPole budget, whatever --steps
 threshold: 500
 scales:
   paper:
@@ -23,6 +24,7 @@ scales:
     checkpoint_every: 10
   smoke:                               # plumbing check: minutes on 2 cores
     steps: 1000
+    beta_horizon: 1000                 # smoke: the expert-only phase fits its 1000 steps
     seeds: 2
     eval_interval: 250
     eval_episodes: 2

@@ -18,10 +18,10 @@ from tte.sweeps.spec import SERVICE_EXPERTS, PlotSpec, SweepError, SweepSpec, is
 DEFINITIONS_DIR = Path(__file__).resolve().parent
 
 _TOP_KEYS = {"name", "description", "grid", "seeds", "threshold", "scales", "beta_kwargs",
-             "plot", "service", "max_failures", "max_skip"}
+             "plot", "service", "max_failures", "max_skip", "beta_horizon"}
 _GRID_KEYS = {"method", "expert", "env", "beta_schedule"}
 _SCALE_KEYS = {"steps", "seeds", "eval_interval", "eval_episodes", "steps_per_iteration",
-               "checkpoint_every", "max_skip", "overrides"}
+               "checkpoint_every", "max_skip", "overrides", "beta_horizon"}
 _SERVICE_KEYS = {"experts", "replicas", "num_cpus"}
 _PLOT_KEYS = {"panels", "lines", "labels"}
 
@@ -131,6 +131,7 @@ def load(name: str, scale: str = "smoke", seeds: int | None = None,
         steps_per_iteration=body.get("steps_per_iteration", TABLE2.steps_per_iteration),
         checkpoint_every=body.get("checkpoint_every", 10),
         max_skip=body.get("max_skip", raw.get("max_skip")),
+        beta_horizon=body.get("beta_horizon", raw.get("beta_horizon")),
         overrides=body.get("overrides", {}) or {},
         max_failures=raw.get("max_failures", 3),
         service_experts=list(service.get("experts", SERVICE_EXPERTS)),

@@ -19,6 +19,7 @@ from typing import Any
 from tte.algorithms import methods as method_table
 from tte.algorithms.defaults import TABLE2
 from tte.algorithms.schedules import SCHEDULES
+from tte.algorithms.settings import actor_critic_of, beta_floor_of, default_max_skip
 
 # Experts that are expensive to build/query: served once per cluster (platform services).
 SERVICE_EXPERTS: tuple[str, ...] = ("mpc", "mpc_mismatched")
@@ -52,12 +53,18 @@ class TrialPoint:
     beta_schedule: str | None
     beta_kwargs: dict[str, Any]
     seed: int
-    steps: int  # real env steps T
+    steps: int  # real env steps the trial trains
     eval_interval: int
     eval_episodes: int
     steps_per_iteration: int
     max_skip: int | None = None
     overrides: dict[str, Any] = field(default_factory=dict)
+    beta_horizon: int | None = None  # T of the β schedule (None: steps)
+
+    @property
+    def horizon(self) -> int:
+        """T of the β schedule in real env steps (the sweep's ``beta_horizon``, else steps)."""
+        return self.beta_horizon if self.beta_horizon is not None else self.steps
 
     @property
     def env_name(self) -> str:
@@ -95,7 +102,22 @@ class TrialPoint:
             out["max_skip"] = str(self.max_skip)
         for k, v in sorted(self.overrides.items()):
             out[f"override.{k}"] = str(v)
-        return out
+        return out | self.learner_options()
+
+    def learner_options(self) -> dict[str, str]:
+        """The learner options this trial runs with, resolved (not only those overridden):
+        a trial archived under other options never stands for this one."""
+        row = method_table.get(self.method)
+        max_skip = self.max_skip if self.max_skip is not None else default_max_skip(self.env)
+        floor = beta_floor_of(row, self.beta_schedule, self.beta_kwargs or None)
+        return {
+            "actor_critic": actor_critic_of(row, self.overrides.get("actor_critic"), max_skip),
+            "beta_horizon": str(self.horizon),
+            "beta_floor": "none" if floor is None else str(floor),
+            "terminal_subskips": str(self.overrides.get("terminal_subskips",
+                                                        TABLE2.terminal_subskips)),
+            "sample_chunk": str(self.overrides.get("sample_chunk", TABLE2.sample_chunk)),
+        }
 
 
 @dataclass
@@ -134,6 +156,7 @@ class SweepSpec:
     steps_per_iteration: int = TABLE2.steps_per_iteration
     max_skip: int | None = None
     overrides: dict[str, Any] = field(default_factory=dict)
+    beta_horizon: int | None = None  # T of the β schedule, real env steps (None: steps)
     checkpoint_every: int = 10  # iterations between checkpoints (and one at the end)
     max_failures: int = 3  # retries of a crashed trial from its last checkpoint
     service_experts: list[str] = field(default_factory=lambda: list(SERVICE_EXPERTS))
@@ -182,7 +205,8 @@ class SweepSpec:
                                 eval_interval=self.eval_interval,
                                 eval_episodes=self.eval_episodes,
                                 steps_per_iteration=self.steps_per_iteration,
-                                max_skip=self.max_skip, overrides=dict(self.overrides))
+                                max_skip=self.max_skip, overrides=dict(self.overrides),
+                                beta_horizon=self.beta_horizon)
                             if p.name not in seen:
                                 seen.add(p.name)
                                 out.append(p)
@@ -276,6 +300,10 @@ def validate(spec: SweepSpec) -> None:
         _check_positive_int(name, getattr(spec, name), where)
     if spec.max_skip is not None:
         _check_positive_int("max_skip", spec.max_skip, where)
+    if spec.beta_horizon is not None:
+        _check_positive_int("beta_horizon", spec.beta_horizon, where)
+    for b, kwargs in spec.beta_kwargs.items():
+        _check_schedule_kwargs(b, kwargs, where)
     if not is_int(spec.max_failures) or spec.max_failures < -1:
         raise SweepError(f"{where}: max_failures must be an integer >= -1, got "
                          f"{spec.max_failures!r}")
@@ -292,6 +320,18 @@ def validate(spec: SweepSpec) -> None:
         for k in axis:
             if k not in GROUP_KEYS:
                 raise SweepError(f"{where}: plot groups by {k!r}; known: {', '.join(GROUP_KEYS)}")
+
+
+def _check_schedule_kwargs(schedule: str, kwargs: dict[str, Any], where: str) -> None:
+    """The schedule takes these parameters and gives a β in [0, 1] (floor included)."""
+    try:
+        betas = [SCHEDULES[schedule](t, 100, **kwargs) for t in (0, 50, 100)]
+    except (TypeError, ValueError, ZeroDivisionError) as exc:
+        raise SweepError(f"{where}: beta_kwargs of {schedule!r}: {exc}") from None
+    if not all(isinstance(b, int | float) and 0.0 <= b <= 1.0 for b in betas) or \
+            not 0.0 <= kwargs.get("floor", 0.0) <= 1.0:
+        raise SweepError(f"{where}: beta_kwargs of {schedule!r} give a beta outside [0, 1]: "
+                         f"{kwargs!r}")
 
 
 def _check_env(env: Any, where: str) -> None:

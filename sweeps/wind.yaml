@@ -11,6 +11,7 @@ grid:
   expert: [ppo]
   env: [lunarlander-wind]
 seeds: 10
+beta_horizon: 1000000                   # T of the beta schedule: the paper's LunarLander budget, whatever --steps
 threshold: 200
 scales:
   paper:
@@ -19,6 +20,7 @@ scales:
     checkpoint_every: 10                # every 10k steps: a stopped run loses < 10k steps
   smoke:                               # plumbing check: minutes on 2 cores
     steps: 1000
+    beta_horizon: 1000                 # smoke: the expert-only phase fits its 1000 steps
     seeds: 2
     eval_interval: 250
     eval_episodes: 2

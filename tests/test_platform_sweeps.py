@@ -14,6 +14,7 @@ import subprocess
 import sys
 import textwrap
 import time
+from dataclasses import replace
 from itertools import pairwise
 from pathlib import Path
 
@@ -140,6 +141,10 @@ scales:
      "unknown beta schedule 'cosine'"),
     (("  expert: [heuristic]\n", ""), "need an expert"),
     (("grid:", "grid: [\n"), "not valid YAML"),
+    (("seeds: 2", "seeds: 2\nbeta_horizon: 0"), "beta_horizon must be a positive integer"),
+    (("seeds: 2", "seeds: 2\nbeta_kwargs: {paper: {floor: 2}}"), "outside [0, 1]"),
+    (("seeds: 2", "seeds: 2\nbeta_kwargs: {paper: {flor: 0.1}}"),
+     "unexpected keyword argument 'flor'"),
 ])
 def test_malformed_definitions_give_one_line(tmp_path, edit, message):
     path = tmp_path / "bad.yaml"
@@ -148,6 +153,22 @@ def test_malformed_definitions_give_one_line(tmp_path, edit, message):
         sweeps.load(str(path), "smoke")
     assert message in str(err.value)
     assert "\n" not in str(err.value)
+
+
+def test_beta_horizon_is_the_sweeps_not_the_runs_and_options_are_recorded():
+    """A LunarLander run cut to 3e5 steps keeps the paper's 1e6 horizon (50k expert-only
+    steps), and every trial records the learner options it resolves to."""
+    spec = sweeps.load("lunarlander", "paper", seeds=1, steps=300_000)
+    by_method = {p.method: p for p in spec.points()}
+    ours, td3, dagger = by_method["ours"], by_method["td3"], by_method["dagger"]
+    assert ours.steps == 300_000 and ours.horizon == 1_000_000
+    assert ours.params()["beta_horizon"] == "1000000" and ours.params()["steps"] == "300000"
+    assert (ours.params()["actor_critic"], td3.params()["actor_critic"]) == ("skip", "separate")
+    assert (ours.params()["beta_floor"], dagger.params()["beta_floor"]) == ("0.05", "0.0")
+    assert td3.params()["beta_floor"] == "none"
+    separate = replace(spec, overrides={"actor_critic": "separate"}).points()[0]
+    assert separate.params()["actor_critic"] == "separate"
+    assert sweeps.load("cartpole", "smoke").points()[0].horizon == 1000  # the smoke scale's
 
 
 def test_good_definition_file_and_unknown_names(tmp_path):

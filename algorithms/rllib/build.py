@@ -13,7 +13,7 @@ from tte.algorithms.defaults import TABLE2, Hyperparameters
 from tte.algorithms.rllib.algorithm import TTE
 from tte.algorithms.rllib.config import LEARNER_SETTINGS, SKIP_ENV, TTEConfig
 from tte.algorithms.schedules import SCHEDULES
-from tte.algorithms.settings import SkipEnvSettings, default_max_skip
+from tte.algorithms.settings import SkipEnvSettings, actor_critic_of, default_max_skip
 
 
 def build_config(
@@ -58,8 +58,7 @@ def build_config(
         row, env, expert=expert, max_skip=max_skip if max_skip is not None else default_max_skip(env),
         beta_horizon=beta_horizon, learning_starts=hp.learning_starts,
         beta_schedule=beta_schedule, beta_kwargs=beta_kwargs, env_kwargs=env_kwargs)
-    # the actor learns through the skip critic only where there are skips to learn it from
-    actor_critic = (hp.actor_critic or row.actor_critic) if skip_env.max_skip > 1 else "separate"
+    actor_critic = actor_critic_of(row, hp.actor_critic, skip_env.max_skip)
     skip_target = hp.skip_target or row.skip_target
     if actor_critic == "skip" and skip_target != "eq4":
         raise ValueError(f"method {method!r}: skip_target {skip_target!r} needs actor_critic "

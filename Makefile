@@ -18,7 +18,7 @@ SWEEP_ARGS = --scale $(SCALE) $(if $(SEEDS),--seeds $(SEEDS)) $(if $(STEPS),--st
              $(if $(RESUME),--resume) \
              $(foreach o,$(OVERRIDES),--override $(o))
 
-.PHONY: help install test lint sweep repro repro-cartpole repro-lunarlander repro-wind repro-beta plot skipmap mlflow-ui expert band-configs experts-table \
+.PHONY: help install test lint sweep repro repro-cartpole repro-ablation repro-lunarlander repro-wind repro-beta plot skipmap mlflow-ui expert band-configs experts-table \
         bench bench-expert bench-learner bench-services clean
 
 help:  ## list the targets
@@ -45,11 +45,15 @@ lint: $(STAMP)  ## ruff
 sweep: $(STAMP)  ## run a sweep: make sweep EXP=cartpole [SCALE=smoke|paper] [SEEDS=] [STEPS=] [METHODS=a,b] [EXPERTS=] [BETAS=] [ENVS=] [OVERRIDES="k=v k=v"] [RESUME=1]
 	$(PY) -m tte.platform.cli sweep $(EXP) $(SWEEP_ARGS)
 
-repro: repro-cartpole repro-lunarlander repro-wind repro-beta  ## the reproduction runs of docs/results.md (days on 2 cores); re-run to continue (a fresh clone too)
+repro: repro-cartpole repro-ablation repro-lunarlander repro-wind repro-beta  ## the reproduction runs of docs/results.md (days on 2 cores); re-run to continue (a fresh clone too)
 
-repro-cartpole: $(STAMP)  ## claims 1-2: CartPole, 3 seeds x 1e5 steps (continues where it stopped)
-	$(PY) -m tte.platform.cli sweep cartpole --scale paper --seeds 3 --resume-or-start
+repro-cartpole: $(STAMP)  ## claims 1-2: CartPole at the paper's protocol, 10 seeds x 1e5 steps (continues where it stopped)
+	$(PY) -m tte.platform.cli sweep cartpole --scale paper --resume-or-start
 	$(PY) -m tte.platform.cli plot cartpole
+
+repro-ablation: $(STAMP)  ## the actor's critic: Ours with a separate 1-step critic, 5 seeds x 1e5 (vs repro-cartpole's Ours)
+	$(PY) -m tte.platform.cli sweep ablation --scale paper --resume-or-start
+	$(PY) -m tte.platform.cli plot ablation --include cartpole
 
 repro-lunarlander: $(STAMP)  ## claim 3: LunarLander, 3 seeds x 3e5 steps (continues where it stopped)
 	$(PY) -m tte.platform.cli sweep lunarlander --scale paper --seeds 3 --steps 300000 \
@@ -60,8 +64,8 @@ repro-wind: $(STAMP)  ## claim 4: LunarLander with wind, 3 seeds x 3e5 steps (co
 	$(PY) -m tte.platform.cli sweep wind --scale paper --seeds 3 --steps 300000 --resume-or-start
 	$(PY) -m tte.platform.cli plot wind
 
-repro-beta: $(STAMP)  ## claim 5: beta schedules on CartPole, 3 seeds x 1e5 steps (the paper schedule is Ours in repro-cartpole)
-	$(PY) -m tte.platform.cli sweep beta --scale paper --seeds 3 --betas linear,exponential,sinusoidal \
+repro-beta: $(STAMP)  ## claim 5: beta schedules on CartPole, 10 seeds x 1e5 steps (the paper schedule is Ours in repro-cartpole)
+	$(PY) -m tte.platform.cli sweep beta --scale paper --betas linear,exponential,sinusoidal \
 	    --resume-or-start
 	$(PY) -m tte.platform.cli plot beta --include cartpole
 

@@ -2,7 +2,8 @@
 
 Side by side in one run, pinned to one core with one torch thread:
 - the RLlib algorithm (``tte.algorithms``) for ``td3`` and ``ours``: the default (fp32, the
-  project's ``TTEEnvRunner``, chunks of 8 decisions), the same with RLlib's stock
+  project's ``TTEEnvRunner``, chunks of 8 decisions), the same with one decision per chunk
+  (``sample_chunk=1``: no update lags its step by more than one skip), with RLlib's stock
   ``SingleAgentEnvRunner``, and with bf16 autocast (+ ``torch.compile`` of the losses),
 - the project's raw-PyTorch loop doing the same updates (``benchmarks/raw_loop.py``), in fp32
   and with bf16 + compile,
@@ -146,12 +147,14 @@ def main() -> None:
         "sb3_td3": lambda: SB3Entry(),
         "raw_td3": lambda: RawEntry("td3", None),
         "rllib_td3": lambda: RLlibEntry("td3", None, segment=seg),
+        "rllib_td3_chunk1": lambda: RLlibEntry("td3", None, chunk=1, segment=seg),
         "rllib_td3_stock_runner": lambda: RLlibEntry("td3", None, stock_runner=True, segment=seg),
         "rllib_td3_bf16": lambda: RLlibEntry("td3", None, bf16=True, segment=seg),
         "raw_td3_bf16_compile": lambda: RawEntry("td3", None, fast=True),
         "rllib_td3_bf16_compile": lambda: RLlibEntry("td3", None, bf16=True, compile_losses=True, segment=seg),
         "raw_ours": lambda: RawEntry("ours", expert),
         "rllib_ours": lambda: RLlibEntry("ours", expert, segment=seg),
+        "rllib_ours_chunk1": lambda: RLlibEntry("ours", expert, chunk=1, segment=seg),
         "rllib_ours_bf16": lambda: RLlibEntry("ours", expert, bf16=True, segment=seg),
         "raw_ours_bf16_compile": lambda: RawEntry("ours", expert, fast=True),
         "rllib_ours_bf16_compile": lambda: RLlibEntry("ours", expert, bf16=True, compile_losses=True, segment=seg),

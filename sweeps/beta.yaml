@@ -21,7 +21,9 @@ scales:
   paper:
     steps: 100000
     eval_interval: 5000
+    eval_episodes: 10                  # the paper's protocol: 10 episodes every 5k steps
     checkpoint_every: 10
+    overrides: {sample_chunk: 1}        # updates never lag acting by more than one skip
   smoke:                               # plumbing check: minutes on 2 cores
     steps: 1000
     beta_horizon: 1000                 # smoke: the expert-only phase fits its 1000 steps

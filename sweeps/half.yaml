@@ -15,6 +15,7 @@ scales:
     steps: 1000000
     eval_interval: 10000
     checkpoint_every: 10                # every 10k steps: a stopped run loses < 10k steps
+    overrides: {sample_chunk: 1}        # updates never lag acting by more than one skip
   smoke:                               # plumbing check: minutes on 2 cores
     steps: 1000
     beta_horizon: 1000                 # smoke: the expert-only phase fits its 1000 steps

@@ -1,0 +1,236 @@
+"""The Tune callback that logs a sweep to MLflow: one ``log_batch`` per result.
+
+
+One parent run per sweep (found again by ``tte.experiment_dir``), one nested child run per
+trial (``tte.trial_id``), params logged once when a run is created (MLflow params are
+immutable), so a resumed sweep reuses its runs.  A trial's metrics are those of
+:func:`tte.platform.track.results.result_metrics`, plus the expert services' stats
+(``service/<name>/...``) when the trial uses one and a ``service_metrics`` function is given.
+
+Compared with Ray's ``MLflowLoggerCallback`` (every config key as a param, every result
+key as its own ``log_metric`` call, steps on ``timesteps_total`` or iterations), see
+``benchmarks/bench_tracking.py``.
+"""
+
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable, Mapping
+from pathlib import Path
+from typing import Any
+
+from ray.tune import Callback
+
+from tte.platform.track.results import finite, flatten, result_metrics
+from tte.platform.track.store import (
+    EVAL_STEP_KEY,
+    PARENT_TAG,
+    STEP_KEY,
+    TAG_ACTIVE_SINCE,
+    TAG_EXPERIMENT_DIR,
+    TAG_ROLE,
+    TAG_TRIAL_ID,
+    client,
+    default_tracking_uri,
+    quote,
+)
+
+
+def default_trial_params(config: Mapping[str, Any]) -> dict[str, str]:
+    """Params of a trial made by :mod:`tte.platform.run.grid` (``config["tte"]["params"]``)."""
+    params = (config.get("tte") or {}).get("params") if isinstance(config, Mapping) else None
+    return dict(params or {})
+
+
+def default_trial_services(config: Mapping[str, Any]) -> list[str]:
+    """Names of the expert services a trial uses (``config["tte"]["services"]``)."""
+    return list((config.get("tte") or {}).get("services") or []) if isinstance(config, Mapping) else []
+
+
+class MLflowTrackingCallback(Callback):
+    """Tune callback: parent run per sweep, nested child per trial, one ``log_batch`` per result.
+
+    Args:
+        experiment_name: MLflow experiment (the sweep name).
+        experiment_dir: the Tune experiment directory; identifies the parent run on resume.
+        run_name: the parent run's name.
+        parent_params / parent_tags: logged on the parent when it is created.
+        tracking_uri: default :func:`default_tracking_uri` (resolved in ``setup``).
+        trial_params: ``config -> {param: str}`` for a child run.
+        trial_services: ``config -> [service names]`` whose stats go into the child's batch.
+        service_metrics: ``name -> {metric: float}`` of a service (the runner passes
+            ``tte.platform.run.services.service_metrics``; None: no service stats).
+        service_every_s: at most one stats query per trial and service in this many seconds.
+    """
+
+    def __init__(self, experiment_name: str, experiment_dir: str, run_name: str | None = None,
+                 parent_params: Mapping[str, Any] | None = None,
+                 parent_tags: Mapping[str, str] | None = None, tracking_uri: str | None = None,
+                 trial_params: Callable[[Mapping[str, Any]], dict[str, str]] = default_trial_params,
+                 trial_services: Callable[[Mapping[str, Any]], list[str]] = default_trial_services,
+                 service_metrics: Callable[[str], dict[str, float]] | None = None,
+                 service_every_s: float = 30.0) -> None:
+        self.experiment_name = experiment_name
+        self.experiment_dir = str(experiment_dir)
+        self.run_name = run_name or Path(experiment_dir).name
+        self.parent_params = {k: str(v) for k, v in (parent_params or {}).items()}
+        self.parent_tags = {k: str(v) for k, v in (parent_tags or {}).items()}
+        self.tracking_uri = tracking_uri
+        self.trial_params = trial_params
+        self.trial_services = trial_services
+        self.service_metrics = service_metrics
+        self.service_every_s = service_every_s
+        self._client = None
+        self.experiment_id: str | None = None
+        self.parent_run_id: str | None = None
+        self._runs: dict[str, str] = {}  # trial_id -> child run id
+        self._last_eval: dict[str, int | None] = {}
+        self._last_step: dict[str, float] = {}  # trial_id -> last real env steps logged
+        self._service_at: dict[str, float] = {}
+        self.batch_calls = 0
+
+    def __getstate__(self) -> dict[str, Any]:  # Tune pickles callbacks into tuner.pkl
+        state = self.__dict__.copy()
+        state["_client"] = None
+        return state
+
+    # ------------------------------------------------------------------ runs
+    @property
+    def mlflow(self):
+        if self._client is None:
+            self.tracking_uri = self.tracking_uri or default_tracking_uri()
+            self._client = client(self.tracking_uri)
+        return self._client
+
+    def setup(self, **info: Any) -> None:
+        c = self.mlflow
+        exp = c.get_experiment_by_name(self.experiment_name)
+        self.experiment_id = exp.experiment_id if exp else c.create_experiment(self.experiment_name)
+        self.parent_run_id = self._find_parent() or self._create_parent()
+        self.mlflow.set_tag(self.parent_run_id, TAG_ACTIVE_SINCE, str(int(time.time() * 1000)))
+
+    def _find_parent(self) -> str | None:
+        runs = self.mlflow.search_runs(
+            [self.experiment_id], max_results=1,
+            filter_string=f"tags.`{TAG_ROLE}` = 'parent' and "
+                          f"tags.`{TAG_EXPERIMENT_DIR}` = '{quote(self.experiment_dir)}'")
+        if not runs:
+            return None
+        run = runs[0]
+        if run.info.status != "RUNNING":
+            self.mlflow.update_run(run.info.run_id, status="RUNNING")
+        return run.info.run_id
+
+    def _create_parent(self) -> str:
+        from mlflow.entities import Param, RunTag
+
+        tags = {**self.parent_tags, TAG_ROLE: "parent", TAG_EXPERIMENT_DIR: self.experiment_dir}
+        run = self.mlflow.create_run(self.experiment_id, run_name=self.run_name, tags=tags)
+        self.mlflow.log_batch(run.info.run_id,
+                              params=[Param(k, v) for k, v in self.parent_params.items()],
+                              tags=[RunTag("mlflow.note.content", self.parent_tags.get(
+                                  "description", ""))])
+        return run.info.run_id
+
+    def child_run_id(self, trial: Any) -> str:
+        """The child run of ``trial`` (created with its params on first sight)."""
+        tid = str(trial.trial_id)
+        if tid in self._runs:
+            return self._runs[tid]
+        runs = self.mlflow.search_runs(
+            [self.experiment_id], max_results=1,
+            filter_string=f"tags.`{TAG_TRIAL_ID}` = '{quote(tid)}' and "
+                          f"tags.`{PARENT_TAG}` = '{self.parent_run_id}'")
+        if runs:  # resumed: reuse the run, params stay as first logged
+            run_id = runs[0].info.run_id
+            if runs[0].info.status != "RUNNING":
+                self.mlflow.update_run(run_id, status="RUNNING")
+            last = runs[0].data.metrics.get(EVAL_STEP_KEY)
+            self._last_eval[tid] = int(last) if last is not None else None
+            if (steps := runs[0].data.metrics.get(STEP_KEY)) is not None:
+                self._last_step[tid] = steps
+        else:
+            from mlflow.entities import Param
+
+            tags = {PARENT_TAG: self.parent_run_id, TAG_TRIAL_ID: tid, TAG_ROLE: "trial",
+                    "tte.trial_name": str(trial)}
+            run = self.mlflow.create_run(self.experiment_id, run_name=str(trial), tags=tags)
+            run_id = run.info.run_id
+            params = self.trial_params(trial.config)
+            if params:
+                self.mlflow.log_batch(run_id, params=[Param(k, str(v)) for k, v in params.items()])
+            self._last_eval[tid] = None
+        self._runs[tid] = run_id
+        return run_id
+
+    # ------------------------------------------------------------------ Tune hooks
+    def on_trial_start(self, iteration: int, trials: list, trial: Any, **info: Any) -> None:
+        self.child_run_id(trial)
+
+    def on_trial_result(self, iteration: int, trials: list, trial: Any, result: dict,
+                        **info: Any) -> None:
+        self.log_result(trial, result)
+
+    def log_result(self, trial: Any, result: Mapping[str, Any]) -> int:
+        """Log one result in one ``log_batch``; returns the number of metrics logged."""
+        from mlflow.entities import Metric
+
+        run_id = self.child_run_id(trial)
+        tid = str(trial.trial_id)
+        flat = flatten(result)
+        step_now = finite(flat.get(STEP_KEY))
+        if step_now is not None and step_now <= self._last_step.get(tid, -math.inf):
+            # restarted from a checkpoint (or from scratch): its evaluations are new again,
+            # even one at the step of the last evaluation logged before
+            self._last_eval[tid] = None
+        step, items, self._last_eval[tid] = result_metrics(flat, self._last_eval.get(tid))
+        if step is not None:
+            self._last_step[tid] = step
+        if step is None:
+            return 0
+        items += [(k, v, step) for k, v in self._services(trial).items()]
+        if not items:
+            return 0
+        ts = int(time.time() * 1000)
+        self.mlflow.log_batch(run_id, metrics=[Metric(k, v, ts, s) for k, v, s in items])
+        self.batch_calls += 1
+        return len(items)
+
+    def _services(self, trial: Any) -> dict[str, float]:
+        out: dict[str, float] = {}
+        now = time.monotonic()
+        if self.service_metrics is None:
+            return out
+        for name in self.trial_services(trial.config):
+            key = f"{trial.trial_id}/{name}"  # each child gets them, at most every N s
+            if now - self._service_at.get(key, -math.inf) < self.service_every_s:
+                continue
+            self._service_at[key] = now
+            try:
+                out.update({k: float(v) for k, v in self.service_metrics(name).items()
+                            if finite(v) is not None})
+            except Exception:  # stats are a bonus: never fail a sweep over them
+                pass
+        return out
+
+    def on_trial_complete(self, iteration: int, trials: list, trial: Any, **info: Any) -> None:
+        self._end(trial, "FINISHED")
+
+    def on_trial_error(self, iteration: int, trials: list, trial: Any, **info: Any) -> None:
+        self._end(trial, "FAILED")
+
+    def _end(self, trial: Any, status: str) -> None:
+        self.mlflow.set_terminated(self.child_run_id(trial), status=status)
+
+    def on_experiment_end(self, trials: list, **info: Any) -> None:
+        done = all(t.status in ("TERMINATED", "ERROR") for t in trials)
+        failed = any(t.status == "ERROR" for t in trials)
+        if done and self.parent_run_id:
+            self.mlflow.set_terminated(self.parent_run_id, "FAILED" if failed else "FINISHED")
+
+    def mark_interrupted(self) -> None:
+        """Mark the parent KILLED (a resume sets it RUNNING again)."""
+        if self.parent_run_id:
+            self.mlflow.set_terminated(self.parent_run_id, status="KILLED")

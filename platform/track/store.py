@@ -1,0 +1,57 @@
+"""The MLflow store and the tags that find a sweep's runs in it.
+
+
+Store: ``sqlite:///<runs>/mlflow.db`` unless ``MLFLOW_TRACKING_URI`` is set.  Experiment =
+sweep name.  A parent run is found by ``tte.experiment_dir`` (its Tune experiment), a trial
+run by ``tte.trial_id`` under its parent, so a resumed sweep reuses its runs.
+"""
+
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+from tte.platform.locations import runs_dir
+
+STEP_KEY = "tte/real_env_steps"
+EVAL_STEP_KEY = "tte/eval_at_steps"
+EVAL_PREFIX = "tte/eval_"
+EVALUATIONS_KEY = "tte/evaluations"  # list of every evaluation of one iteration
+TAG_ROLE, TAG_EXPERIMENT_DIR, TAG_TRIAL_ID = "tte.role", "tte.experiment_dir", "tte.trial_id"
+TAG_ACTIVE_SINCE = "tte.active_since"  # ms since the epoch of the parent's last (re)start
+PARENT_TAG = "mlflow.parentRunId"
+
+
+def default_tracking_uri() -> str:
+    """``MLFLOW_TRACKING_URI`` or ``sqlite:///<runs>/mlflow.db`` (directory created)."""
+    uri = os.environ.get("MLFLOW_TRACKING_URI")
+    if uri:
+        return uri
+    db = runs_dir() / "mlflow.db"
+    db.parent.mkdir(parents=True, exist_ok=True)
+    return f"sqlite:///{db}"
+
+
+def client(tracking_uri: str | None = None):
+    """An ``MlflowClient`` on ``tracking_uri`` (default :func:`default_tracking_uri`)."""
+    import logging
+
+    from mlflow.tracking import MlflowClient
+
+    for name in ("mlflow.store.db.utils", "alembic"):  # "Creating initial tables..." chatter
+        logging.getLogger(name).setLevel(logging.WARNING)
+    return MlflowClient(tracking_uri=tracking_uri or default_tracking_uri())
+
+
+def store_exists(tracking_uri: str | None = None) -> bool:
+    """False for a ``sqlite:///`` store whose file does not exist (nothing tracked yet)."""
+    uri = tracking_uri or default_tracking_uri()
+    if uri.startswith("sqlite:///"):
+        return Path(uri[len("sqlite:///"):]).is_file()
+    return True
+
+
+def quote(s: str) -> str:
+    """``s`` inside single quotes of an MLflow filter string."""
+    return s.replace("'", "\\'")

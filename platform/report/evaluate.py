@@ -3,6 +3,7 @@
     tte evaluate cartpole --episodes 20        # every trial of the newest cartpole run
     tte evaluate runs/ray_results/cartpole/paper-.../ours-mpc-cartpole-s0_...
 
+
 The low-level policy alone (deterministic, no expert, no skips), as the training-time
 evaluation runs it, on episodes seeded ``seed, seed + 1, ...``: mean, median, min and max
 return, how many episodes ran to the time limit (truncated, not terminated) and why the
@@ -12,10 +13,14 @@ comparison for "beats the expert"), and each agent gets a paired comparison with
 (``vs_expert``: episodes won, mean difference, bootstrap CI); a trial that used no expert
 (TD3, TempoRL) is compared with the one expert that ran on its env's episodes, in this
 evaluation or in a kept entry of an earlier one.  Writes
-``results/<sweep>/evaluation.json``, keeping the entries of trials not evaluated this time
-that ran on the same episodes (a trial of an earlier sitting, whose checkpoint is gone),
-and warning of a kept entry whose trial has since written a newer checkpoint.
+``results/<sweep>/evaluation.json``, keeping the entries of trials not evaluated in this call
+that ran on the same episodes (e.g. an entry whose checkpoint is gone), and warning of a
+kept entry whose trial has since written a newer checkpoint.
+
+The agents are read from their checkpoints without RLlib
+(:func:`tte.algorithms.checkpoint.load_policy`).
 """
+
 
 from __future__ import annotations
 
@@ -26,18 +31,22 @@ from typing import Any
 
 import numpy as np
 
-from tte.platform.checkpoints import find_checkpoints, load_module, trial_dirs, trial_params
-from tte.platform.plots import PlotError, paired_difference_ci, results_dir
+from tte.algorithms.policy import SkipPolicy
+from tte.platform.locations import results_dir
+from tte.platform.report.data import PlotError
+from tte.platform.report.metrics import paired_difference_ci
+from tte.platform.report.trials import find_checkpoints, newest_policy, trial_dirs, trial_params
 
 
-def evaluate_module(module: Any, env_name: str, episodes: int, seed: int) -> dict[str, Any]:
-    """Returns, time-limit count and termination causes of ``module.pi`` on seeded episodes."""
-    from tte.algorithms.config import make_base_env
+def evaluate_policy(policy: SkipPolicy, env_name: str, episodes: int, seed: int) -> dict[str, Any]:
+    """Returns, time-limit count and termination causes of the low-level policy ``policy.pi``
+    alone on seeded episodes."""
+    import tte.envs
     from tte.algorithms.evaluation import evaluate_episodes
     from tte.algorithms.skip_env import unit_action_env
 
-    env = unit_action_env(make_base_env(env_name))
-    res = evaluate_episodes(module.pi, env, episodes, seed)
+    env = unit_action_env(tte.envs.make(env_name))
+    res = evaluate_episodes(policy.act, env, episodes, seed)
     env.close()
     return {**_stats(res.returns, seed), "ran_to_time_limit": res.ran_to_time_limit,
             "terminations": res.terminations}
@@ -104,9 +113,9 @@ def evaluate(targets: Sequence[str], episodes: int = 20, seed: int = 10_000, sca
         env_name = env or params.get("env")
         if not env_name:
             raise PlotError(f"{d}: cannot tell the env; pass --env")
-        module, ckpt = load_module(checkpoints)
+        policy, ckpt = newest_policy(checkpoints)
         title = params.get("name", d.name)
-        res = evaluate_module(module, env_name, episodes, seed)
+        res = evaluate_policy(policy, env_name, episodes, seed)
         _print(title, res)
         out[title] = {"checkpoint": str(ckpt), "env": env_name, **res}
         expert = params.get("params", {}).get("expert", params.get("expert"))

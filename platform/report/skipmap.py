@@ -1,5 +1,6 @@
 """Fig. 4: where does the learned skip policy trust the expert?
 
+
 Rolls out trained agents *with* their expert (β = 1, deterministic: ``a = π(s)``,
 ``j = argmax_j Q̄(s, a, j)``) and draws every decision at its state, coloured by the skip
 length chosen, over the path the episode took.  With the "half" expert (random where
@@ -9,8 +10,10 @@ length chosen, over the path the episode took.  With the "half" expert (random w
     tte skipmap half                       # newest `half` sweep: one panel per trial
     tte skipmap runs/ray_results/half/paper-.../ours-ppo-...   # or trial / checkpoint dirs
 
+
 Writes ``results/<name>/skip_map.png`` and ``skip_map.json``.
 """
+
 
 from __future__ import annotations
 
@@ -21,10 +24,11 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import torch
 
-from tte.platform.checkpoints import find_checkpoints, load_module, trial_dirs, trial_params
-from tte.platform.plots import PlotError
+from tte.algorithms.policy import SkipPolicy
+from tte.platform.locations import results_dir
+from tte.platform.report.data import PlotError
+from tte.platform.report.trials import find_checkpoints, newest_policy, trial_dirs, trial_params
 
 #: env name prefix -> (obs indices drawn, axis names); LunarLander: position x, y.
 AXES: dict[str, tuple[tuple[int, int], tuple[str, str]]] = {
@@ -66,24 +70,24 @@ def skip_stats(trajectories: Sequence[Trajectory], index: int = 0, threshold: fl
 
 # ------------------------------------------------------------------ rollouts
 
-def rollout(module: Any, env_name: str, expert: Any, episodes: int = 5, seed: int = 0) -> list[Trajectory]:
+def rollout(policy: SkipPolicy, env_name: str, expert: Any, episodes: int = 5,
+            seed: int = 0) -> list[Trajectory]:
     """``episodes`` deterministic episodes of the skip MDP with the expert always available."""
-    from tte.algorithms.config import make_base_env
+    import tte.envs
     from tte.algorithms.skip_env import SkipMDPWrapper
 
-    env = SkipMDPWrapper(make_base_env(env_name), expert=expert, mode="expert",
-                         max_skip=int(module.max_skip), beta=lambda t: 1.0, random_steps=0, seed=seed)
+    env = SkipMDPWrapper(tte.envs.make(env_name), expert=expert, mode="expert",
+                         max_skip=policy.max_skip, beta=lambda t: 1.0, random_steps=0, seed=seed)
     out = []
     for k in range(episodes):
         obs, _ = env.reset(seed=seed + k)
         decisions, skips, path, ret = [], [], [np.asarray(obs)], 0.0
         done = False
         while not done:
-            with torch.no_grad():
-                a, j = module._forward_inference({"obs": torch.as_tensor(obs[None], dtype=torch.float32)})["actions"]
+            a, j = policy.predict(np.asarray(obs, dtype=np.float32)[None])
             decisions.append(np.asarray(obs))
-            obs, r, term, trunc, info = env.step((a[0].numpy(), int(j[0])))
-            skips.append(int(j[0]) + 1)  # the chosen j (a skip may end early on termination)
+            obs, r, term, trunc, info = env.step((a[0], int(j[0]) - 1))  # the env takes j - 1
+            skips.append(int(j[0]))  # the chosen j (a skip may end early on termination)
             path.extend(np.asarray(info["tte_inner"][3]))
             ret += float(r)  # the plain sum of the skip's rewards
             done = term or trunc
@@ -137,7 +141,6 @@ def skipmap(targets: Sequence[str], out_dir: str | None = None, episodes: int = 
     expert) or for trial/checkpoint dirs.  ``env`` / ``expert`` (names) override what the
     trial's ``params.json`` says.  Returns the PNG and JSON written."""
     import tte.experts
-    from tte.platform.plots import results_dir
 
     dirs, name = trial_dirs(targets, scale)
     panels: dict[str, list[Trajectory]] = {}
@@ -153,11 +156,11 @@ def skipmap(targets: Sequence[str], out_dir: str | None = None, episodes: int = 
                 raise PlotError(f"{d}: cannot tell the env and the expert; pass --env and --expert")
             print(f"[skipmap] {d.name}: no expert, skipped", flush=True)
             continue
-        module, ckpt = load_module(checkpoints)
-        J = max(J, int(module.max_skip))
+        policy, ckpt = newest_policy(checkpoints)
+        J = max(J, policy.max_skip)
         title = params.get("name", d.name)
         print(f"[skipmap] {title}: {episodes} episodes with expert {expert_name!r}", flush=True)
-        panels[title] = rollout(module, env_name, tte.experts.make(expert_name), episodes, seed)
+        panels[title] = rollout(policy, env_name, tte.experts.make(expert_name), episodes, seed)
         stats[title] = {"checkpoint": str(ckpt), "env": env_name, "expert": expert_name,
                         **skip_stats(panels[title], index=axes_for(env_name)[0][0])}
     if not panels:

@@ -1,8 +1,11 @@
-"""Trained agents on disk: Tune trial dirs and RLlib checkpoints of the TTE algorithm.
+"""Trained agents on disk: Tune trial dirs and their checkpoints, read without RLlib.
 
-A target is a sweep name (its newest experiment under ``runs/ray_results``), a trial dir
-(its newest readable ``checkpoint_*``) or a checkpoint dir.
+
+A target is a sweep name (its most recently active experiment, :mod:`tte.platform.locations`),
+a trial dir (its newest readable ``checkpoint_*``) or a checkpoint dir.  The agent of a
+checkpoint is read by :func:`tte.algorithms.checkpoint.load_policy`.
 """
+
 
 from __future__ import annotations
 
@@ -11,15 +14,14 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from tte.platform.plots import PlotError
-
-MODULE_PATH = Path("learner_group") / "learner" / "rl_module" / "default_policy"
+from tte.algorithms.checkpoint import CheckpointError, is_checkpoint, load_policy
+from tte.algorithms.policy import SkipPolicy
+from tte.platform.locations import latest_experiment
+from tte.platform.report.data import PlotError
 
 
 def trial_dirs(targets: Sequence[str], scale: str | None = None) -> tuple[list[tuple[Path, bool]], str | None]:
     """``[(dir, named explicitly)]`` for the targets, and the sweep name if one was given."""
-    from tte.platform.runner import latest_experiment
-
     dirs: list[tuple[Path, bool]] = []
     name = None
     for target in targets:
@@ -39,9 +41,9 @@ def trial_dirs(targets: Sequence[str], scale: str | None = None) -> tuple[list[t
 def find_checkpoints(path: Path) -> list[Path]:
     """Checkpoint dirs, newest first: the path itself, or a trial dir's ``checkpoint_*``."""
     path = Path(path)
-    if (path / MODULE_PATH).is_dir():
+    if is_checkpoint(path):
         return [path]
-    ckpts = sorted((p for p in path.glob("checkpoint_*") if (p / MODULE_PATH).is_dir()),
+    ckpts = sorted((p for p in path.glob("checkpoint_*") if is_checkpoint(p)),
                    key=lambda p: p.name, reverse=True)
     if not ckpts:
         raise PlotError(f"no RLlib checkpoint with a learner module under {path}")
@@ -56,18 +58,13 @@ def trial_params(checkpoint: Path) -> dict[str, Any]:
     return {}
 
 
-def load_module(checkpoints: Sequence[Path]) -> tuple[Any, Path]:
-    """The trained ``TTETorchRLModule`` of the newest readable checkpoint (a running sweep
-    may be writing or rotating the newest one) and that checkpoint."""
-    from ray.rllib.core.rl_module.rl_module import RLModule
-
+def newest_policy(checkpoints: Sequence[Path]) -> tuple[SkipPolicy, Path]:
+    """The trained policy of the newest readable checkpoint (a running sweep may be writing
+    or rotating the newest one) and that checkpoint."""
     errors = []
     for ckpt in checkpoints:
-        try:  # pyarrow wants an absolute path
-            module = RLModule.from_checkpoint(str((Path(ckpt) / MODULE_PATH).resolve()))
-        except Exception as exc:  # noqa: BLE001 - fall back to the previous checkpoint
+        try:
+            return load_policy(ckpt), ckpt
+        except CheckpointError as exc:  # fall back to the previous checkpoint
             errors.append(f"{ckpt.name}: {exc}")
-            continue
-        module.eval()
-        return module, ckpt
     raise PlotError(f"no readable checkpoint: {'; '.join(errors)}")

@@ -1,5 +1,6 @@
 """The trial archive: finished trials' curves, kept with the results in the repository.
 
+
 Run state (Tune experiments, checkpoints, the MLflow SQLite file) lives under ``runs/``,
 which is git-ignored and belongs to one checkout. What a fresh clone keeps of a finished
 trial is its archive record, one small JSON file::
@@ -7,6 +8,7 @@ trial is its archive record, one small JSON file::
     results/<sweep>/trials/<scale>/<trial name>-<steps>steps-<setting hash>.json
     {"name": ..., "params": {...}, "steps_done": ..., "wall_s": ..., "parent_run": ...,
      "eval": [[step, return], ...], "train": [[step, return], ...]}
+
 
 and ``sweep.json`` beside them, how the sweep's plots group its trials (panels, lines,
 labels, threshold), for a plot drawn from the archive alone.
@@ -17,27 +19,24 @@ trial ends) write records of the finished trials they track; ``tte plot`` draws 
 trials and the archived ones they do not replace, and ``tte sweep --resume-or-start`` does
 not run again a trial whose setting the archive holds as finished, under this sweep or
 another (the ``wind`` sweep's trials are the windy part of ``lunarlander``'s grid), and
-copies that record into this sweep's archive so that its plots show it. ``$TTE_ARCHIVE_DIR`` replaces ``results/``.
+copies that record into this sweep's archive so that its plots show it.
+``$TTE_ARCHIVE_DIR`` replaces ``results/`` (:mod:`tte.platform.locations`).
 """
+
 
 from __future__ import annotations
 
 import hashlib
 import json
 import math
-import os
 from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
 from typing import Any
 
-from tte.platform.plots import RESULTS_DIR, PlotError, RunData, SweepData, is_finished
+from tte.platform.locations import archive_root
+from tte.platform.report.data import PlotError, RunData, SweepData, is_finished
 
 PLOT_FILE = "sweep.json"  # the plot grouping; every other *.json in a trials dir is a record
-
-
-def archive_root() -> Path:
-    """``$TTE_ARCHIVE_DIR`` or ``<repo>/results``."""
-    return Path(os.environ.get("TTE_ARCHIVE_DIR") or RESULTS_DIR)
 
 
 def trials_dir(sweep: str, scale: str, root: Path | None = None) -> Path:
@@ -109,21 +108,6 @@ def save(data: SweepData, root: Path | None = None) -> list[Path]:
     return written
 
 
-def save_tracked(sweep: str, scale: str, experiment_dir: str | Path | None = None,
-                 tracking_uri: str | None = None) -> list[Path]:
-    """:func:`save` for the tracked run of Tune experiment ``experiment_dir`` (default: the
-    sweep's most recently active run) in MLflow store ``tracking_uri`` (default: the
-    project's); ``[]`` if the store tracks no run of ``sweep`` at ``scale``."""
-    from tte.platform.plots import load_sweep
-
-    try:
-        data = load_sweep(sweep, scale=scale, experiment_dir=experiment_dir,
-                          tracking_uri=tracking_uri)
-    except PlotError:  # nothing tracked: nothing to archive
-        return []
-    return save(data)
-
-
 def adopt(runs: Iterable[RunData], sweep: str, scale: str, root: Path | None = None) -> list[Path]:
     """Copy the records of ``runs`` (finished under another sweep) into ``sweep``'s archive,
     params unchanged (they still name the sweep that ran them); returns the new files."""
@@ -133,7 +117,7 @@ def adopt(runs: Iterable[RunData], sweep: str, scale: str, root: Path | None = N
 
 def load(sweep: str, scale: str, root: Path | None = None) -> list[RunData]:
     """The archived trials of ``sweep`` at ``scale`` (none: ``[]``); raises
-    :class:`~tte.platform.plots.PlotError` naming a file that is not a record."""
+    :class:`~tte.platform.report.data.PlotError` naming a file that is not a record."""
     runs = []
     for path in sorted(trials_dir(sweep, scale, root).glob("*.json")):
         if path.name == PLOT_FILE:

@@ -1,0 +1,118 @@
+"""Grouping a sweep's trials: figure panels, the lines in a panel and their labels, the
+β schedule a trial ran, the return threshold of an env, and the trials of another sweep
+that ran one of this sweep's settings (``tte plot --include``).
+"""
+
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import replace
+
+from tte.algorithms import methods
+from tte.platform.report.data import RunData, SweepData
+
+DEFAULT_THRESHOLDS = {"cartpole": 500.0, "lunarlander": 200.0}  # by env prefix
+
+
+def ran_beta_schedule(run: RunData) -> str:
+    """The β schedule a trial ran: its own, or for ``default`` its method's (``none`` if none)."""
+    schedule = run.get("beta_schedule")
+    if schedule not in ("default", "none"):
+        return schedule
+    row = methods.METHODS.get(run.get("method"))
+    return row.beta_schedule if row is not None and row.uses_expert else "none"
+
+
+#: trial params that may differ between trials that are otherwise the same experiment
+_NOT_THE_SETTING = ("sweep", "seed", "beta_schedule")
+
+
+def _setting(run: RunData) -> tuple:
+    return tuple(sorted((k, v) for k, v in run.params.items() if k not in _NOT_THE_SETTING))
+
+
+def include_trials(data: SweepData, other: SweepData) -> int:
+    """Add to ``data`` the trials of ``other`` that ran one of ``data``'s settings (every
+    param but the sweep, seed and β schedule: method, expert, env, budget, evaluation,
+    overrides); returns how many.
+
+    E.g. the paper schedule is Ours in the ``cartpole`` sweep, so ``tte plot beta --include
+    cartpole`` draws it beside the other schedules without running it twice. Where ``data``
+    names its schedules, every ``default`` one is written out (``paper`` for Ours), its own
+    and the added; a trial ``data`` already has (same β schedule and seed) is not added twice.
+    """
+    settings = {_setting(r) for r in data.runs}
+    have = {(_setting(r), r.get("seed"), ran_beta_schedule(r)) for r in data.runs}
+    named = any(r.get("beta_schedule") not in ("default", "none") for r in data.runs)
+    added = [replace(r, origin="included") for r in other.runs if _setting(r) in settings
+             and (_setting(r), r.get("seed"), ran_beta_schedule(r)) not in have]
+    data.runs.extend(added)
+    if named:
+        data.runs = [replace(r, params={**r.params, "beta_schedule": ran_beta_schedule(r)})
+                     if r.get("beta_schedule") == "default" else r for r in data.runs]
+    return len(added)
+
+
+def threshold_for(data: SweepData, env: str) -> float | None:
+    """The sweep's return threshold, else the default of ``env``'s family (None: none)."""
+    if data.threshold is not None:
+        return float(data.threshold)
+    for prefix, value in DEFAULT_THRESHOLDS.items():
+        if env.startswith(prefix):
+            return value
+    return None
+
+
+def _key(run: RunData, keys: Sequence[str]) -> tuple[str, ...]:
+    return tuple(run.get(k) for k in keys)
+
+
+def line_label(run: RunData, keys: Sequence[str], labels: Mapping[str, str],
+               method_labels: Mapping[str, str]) -> str:
+    """``labels["ours/mpc_mismatched"]`` if given, else ``Ours (mpc_mismatched)``.
+
+    ``labels`` name a trial by its method/expert(/β schedule), whichever ``keys`` the
+    figure draws lines by: a figure with one line per method names the mismatched-expert
+    panel's Ours line "Ours_M" too, as the summary table does."""
+    def joined(names: Sequence[str]) -> str:
+        return "/".join(p for p in (run.get(k) for k in names) if p not in ("none", "default"))
+
+    for name in (joined(keys), joined(["method", "expert", "beta_schedule"])):
+        if name in labels:
+            return labels[name]
+    method = run.get("method")
+    base = method_labels.get(method, method) if "method" in keys else ""
+    extras = [p for k, p in zip(keys, [run.get(k) for k in keys], strict=True)
+              if k != "method" and p not in ("none", "default")]
+    if not base:
+        return ", ".join(extras) or method_labels.get(method, method)
+    return f"{base} ({', '.join(extras)})" if extras else base
+
+
+def panels_of(data: SweepData, panel_keys: Sequence[str]) -> dict[tuple[str, ...], list[RunData]]:
+    """Runs per panel; a run without an expert joins every panel of its other keys."""
+    with_expert = [r for r in data.runs if r.get("expert") != "none"]
+    keys = sorted({_key(r, panel_keys) for r in with_expert} or
+                  {_key(r, panel_keys) for r in data.runs})
+    out: dict[tuple[str, ...], list[RunData]] = {k: [] for k in keys}
+    for r in data.runs:
+        for k in keys:
+            if all(r.get(pk) == kv or (pk == "expert" and r.get(pk) == "none")
+                   for pk, kv in zip(panel_keys, k, strict=True)):
+                out[k].append(r)
+    return out
+
+
+def sort_key(run: RunData) -> tuple:
+    """Methods in the method table's order, then expert and β schedule."""
+    return (methods.order(run.get("method")), run.get("expert"), run.get("beta_schedule"))
+
+
+def lines_of(runs: Sequence[RunData], keys: Sequence[str], labels: Mapping[str, str],
+             method_labels: Mapping[str, str]) -> dict[str, list[RunData]]:
+    """Runs per line label, methods in the paper's order."""
+    out: dict[str, list[RunData]] = {}
+    for r in sorted(runs, key=sort_key):
+        out.setdefault(line_label(r, keys, labels, method_labels), []).append(r)
+    return out

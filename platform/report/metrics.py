@@ -1,0 +1,142 @@
+"""The metric maths of the reports, small pure functions (exact tests in
+tests/test_platform_plots.py): curves on a common grid, median and min-max bands,
+steps to a return threshold, normalised area under the curve, and bootstrap confidence
+intervals of speed-ups and paired differences.
+"""
+
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable, Sequence
+
+import numpy as np
+
+from tte.platform.report.data import Curve
+
+
+def common_grid(curves: Iterable[Curve]) -> np.ndarray:
+    """Sorted union of the curves' steps (the points where some seed was evaluated)."""
+    steps = [np.asarray(s, dtype=np.float64) for s, _ in curves]
+    return np.unique(np.concatenate(steps)) if steps else np.zeros(0)
+
+
+def align(curves: Sequence[Curve], grid: Sequence[float]) -> np.ndarray:
+    """Curves on ``grid``: ``[n_curves, len(grid)]``, linearly interpolated between a
+    curve's own points, NaN outside its ``[first, last]`` step (no extrapolation)."""
+    grid = np.asarray(grid, dtype=np.float64)
+    out = np.full((len(curves), len(grid)), np.nan)
+    for i, (s, v) in enumerate(curves):
+        s, v = np.asarray(s, dtype=np.float64), np.asarray(v, dtype=np.float64)
+        if len(s) == 0:
+            continue
+        inside = (grid >= s[0]) & (grid <= s[-1])
+        out[i, inside] = np.interp(grid[inside], s, v)
+    return out
+
+
+def band(matrix: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Median, min and max over axis 0 (seeds), ignoring NaN; NaN where all are NaN."""
+    m = np.asarray(matrix, dtype=np.float64)
+    ok = ~np.all(np.isnan(m), axis=0)
+    med, lo, hi = (np.full(m.shape[1], np.nan) for _ in range(3))
+    if ok.any():
+        med[ok] = np.nanmedian(m[:, ok], axis=0)
+        lo[ok] = np.nanmin(m[:, ok], axis=0)
+        hi[ok] = np.nanmax(m[:, ok], axis=0)
+    return med, lo, hi
+
+
+def steps_to_threshold(steps: Sequence[float], values: Sequence[float],
+                       threshold: float) -> float | None:
+    """The first step whose value is >= ``threshold``; None if never reached."""
+    for s, v in zip(steps, values, strict=True):
+        if v >= threshold:
+            return float(s)
+    return None
+
+
+def censored_median(values: Sequence[float | None]) -> float | None:
+    """Median with None = "not reached" (+inf); None when at most half the seeds reached."""
+    if not values:
+        return None
+    med = float(np.median([math.inf if v is None else v for v in values]))
+    return med if math.isfinite(med) else None
+
+
+def auc_normalised(steps: Sequence[float], values: Sequence[float], reference: float) -> float:
+    """Time-averaged value (trapezoid area / step span) divided by ``reference``.
+
+    1.0 means "at the reference score on average over the evaluated steps"; a single
+    point gives its value / reference.
+    """
+    s, v = np.asarray(steps, dtype=np.float64), np.asarray(values, dtype=np.float64)
+    if len(s) == 0:
+        return math.nan
+    if len(s) == 1 or s[-1] == s[0]:
+        return float(v[-1] / reference)
+    area = float(np.sum((v[1:] + v[:-1]) * np.diff(s)) / 2.0)
+    return area / float(s[-1] - s[0]) / reference
+
+
+def median_min_max(values: Sequence[float]) -> tuple[float, float, float]:
+    """``(median, min, max)`` of finite values (NaN triple if none)."""
+    a = np.asarray([x for x in values if x is not None and math.isfinite(x)], dtype=np.float64)
+    if len(a) == 0:
+        return math.nan, math.nan, math.nan
+    return float(np.median(a)), float(a.min()), float(a.max())
+
+
+def ratio_of_medians(a: Sequence[float], b: Sequence[float]) -> float:
+    """``median(a) / median(b)`` (inf where the denominator is 0 and the numerator > 0)."""
+    na, nb = float(np.median(a)), float(np.median(b))
+    if nb == 0:
+        return math.inf if na > 0 else math.nan
+    return na / nb
+
+
+def bootstrap_ratio_ci(a: Sequence[float], b: Sequence[float], n_boot: int = 2000,
+                       ci: float = 0.95, seed: int = 0) -> tuple[float, float, float]:
+    """``(median(a)/median(b), lo, hi)``: percentile bootstrap CI, ``a`` and ``b``
+    resampled independently with replacement (``+inf`` entries are allowed)."""
+    a, b = np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)
+    point = ratio_of_medians(a, b)
+    rng = np.random.default_rng(seed)
+    ma = np.median(a[rng.integers(0, len(a), size=(n_boot, len(a)))], axis=1)
+    mb = np.median(b[rng.integers(0, len(b), size=(n_boot, len(b)))], axis=1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ratios = ma / mb
+    ratios = ratios[~np.isnan(ratios)]
+    if len(ratios) == 0:
+        return point, math.nan, math.nan
+    lo, hi = np.percentile(ratios, [50 * (1 - ci), 50 * (1 + ci)], method="lower")
+    return point, float(lo), float(hi)
+
+
+def paired_difference_ci(a: Sequence[float], b: Sequence[float], n_boot: int = 10_000,
+                         ci: float = 0.95, seed: int = 0) -> tuple[float, float, float]:
+    """``(mean(a - b), lo, hi)`` for paired samples (e.g. an agent's and its expert's return
+    on the same seeded episodes): percentile bootstrap CI, the pairs resampled together."""
+    a, b = np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)
+    if a.ndim != 1 or a.shape != b.shape or len(a) == 0:
+        raise ValueError("need two equally long, non-empty sequences")
+    d = a - b
+    means = d[np.random.default_rng(seed).integers(0, len(d), size=(n_boot, len(d)))].mean(axis=1)
+    lo, hi = np.percentile(means, [50 * (1 - ci), 50 * (1 + ci)], method="lower")
+    return float(d.mean()), float(lo), float(hi)
+
+
+def ratio_lower_bound(base_hits: Sequence[float | None], base_last_steps: Sequence[float],
+                      hits: Sequence[float | None]) -> float | None:
+    """A bound the speed-up median(base)/median(hits) exceeds when the base has not reached.
+
+    A base seed that has not reached the threshold by its last evaluation (step
+    ``base_last_steps[i]``) would reach it later, so its steps-to-threshold is more than
+    that step; the median is monotone, so replacing "not reached" with the last step gives
+    a strict lower bound.  None when ``hits`` has no median (at most half reached).
+    """
+    mine = censored_median(hits)
+    if mine is None or not base_hits:
+        return None
+    bounded = [last if h is None else h for h, last in zip(base_hits, base_last_steps, strict=True)]
+    return float(np.median(bounded)) / mine

@@ -1,0 +1,106 @@
+"""A sweep's grid as Tune sees it: one ``config["tte"]`` per trial (``param_space``), the
+experts the trials get, and the params and tags of the sweep's MLflow parent run.
+
+Expensive experts (``spec.service_experts``: the MPCs) reach trials as a
+``ServiceExpertFactory`` of the shared service (:mod:`tte.platform.run.services`); cheap
+ones are built inside each trial (``tte.experts.ExpertFactory``).
+"""
+
+
+from __future__ import annotations
+
+import json
+from typing import Any
+
+from ray import tune
+
+from tte.sweeps.spec import METHOD_LABELS, SweepError, SweepSpec, TrialPoint
+
+SERVICE_TIMEOUT_S = 2.0  # an expert call slower than this falls back to j = 1
+
+PROGRESS_COLUMNS = {
+    "tte/real_env_steps": "real steps",
+    "tte/eval_return_mean": "eval return",
+    "tte/train_return_mean": "train return",
+    "tte/expert_fraction": "expert frac",
+    "tte/mean_skip_length": "skip len",
+    "time_total_s": "time (s)",
+}
+
+
+def expert_for_trial(expert: Any, service_experts: set[str]) -> Any:
+    """What a trial gets as ``expert=``: a service client factory, an ExpertFactory or as is."""
+    if expert is None or not isinstance(expert, str):
+        return expert
+    if expert in service_experts:
+        from tte.platform.run.services import ServiceExpertFactory
+
+        return ServiceExpertFactory(expert, namespace="tte", timeout_s=SERVICE_TIMEOUT_S)
+    from tte.experts import ExpertFactory
+
+    return ExpertFactory(expert)
+
+
+def point_config(point: TrialPoint, service_experts: set[str]) -> dict[str, Any]:
+    """The ``config["tte"]`` of one trial (plain dict; env/expert may be objects)."""
+    uses_service = isinstance(point.expert, str) and point.expert in service_experts
+    return {
+        "name": point.name, "params": point.params(),
+        "services": [point.expert] if uses_service else [],
+        "method": point.method, "env": point.env,
+        "expert": expert_for_trial(point.expert, service_experts),
+        "beta_schedule": point.beta_schedule, "beta_kwargs": dict(point.beta_kwargs),
+        "seed": point.seed, "steps": point.steps, "eval_interval": point.eval_interval,
+        "eval_episodes": point.eval_episodes, "steps_per_iteration": point.steps_per_iteration,
+        "max_skip": point.max_skip, "overrides": dict(point.overrides),
+    }
+
+
+def param_space(spec: SweepSpec, order: list[str] | None = None) -> dict[str, Any]:
+    """Tune's grid: one ``point_config`` per trial, in ``order`` (trial names) if given.
+
+    A restore must pass the original order: Tune matches its placeholders for the objects
+    (expert factories) to grid entries by position.
+    """
+    services = set(spec.service_expert_names())
+    points = spec.points()
+    if order is not None:
+        by_name = {p.name: p for p in points}
+        if sorted(by_name) != sorted(order):
+            raise SweepError("the saved trial list does not match the saved sweep's grid")
+        points = [by_name[name] for name in order]
+    return {"tte": tune.grid_search([point_config(p, services) for p in points])}
+
+
+def trial_name(trial: Any) -> str:
+    """A trial's name in Tune and MLflow: its grid point's (``ours-mpc-cartpole-s0``)."""
+    return trial.config["tte"]["name"]
+
+
+def trial_dirname(trial: Any) -> str:
+    """A trial's directory: its name and Tune's trial id."""
+    return f"{trial.config['tte']['name']}_{trial.trial_id}"
+
+
+def progress_reporter(spec: SweepSpec) -> tune.CLIReporter:
+    """Tune's table with the useful ``tte/...`` columns."""
+    return tune.CLIReporter(
+        metric_columns=dict(PROGRESS_COLUMNS),
+        parameter_columns={"tte/params/method": "method", "tte/params/expert": "expert",
+                           "tte/params/seed": "seed"},
+        max_report_frequency=30, sort_by_metric=False)
+
+
+def parent_params(spec: SweepSpec) -> dict[str, str]:
+    """The MLflow params of the sweep's parent run."""
+    return {"sweep": spec.name, "scale": spec.scale, "steps": str(spec.steps),
+            "seeds": str(len(spec.seed_list)), "trials": str(len(spec.points())),
+            "methods": ",".join(spec.methods), "eval_interval": str(spec.eval_interval)}
+
+
+def parent_tags(spec: SweepSpec) -> dict[str, str]:
+    """The MLflow tags of the sweep's parent run; ``tte.plot``: how ``tte plot`` groups it."""
+    plot = {"panels": spec.plot.panels, "lines": spec.plot.lines, "labels": spec.plot.labels,
+            "threshold": spec.threshold, "method_labels": METHOD_LABELS}
+    return {"tte.sweep": spec.name, "tte.scale": spec.scale, "tte.plot": json.dumps(plot),
+            "description": spec.description or spec.describe()}

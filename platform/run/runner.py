@@ -1,0 +1,230 @@
+"""Run a sweep with Ray Tune: one trial per grid point, MLflow tracking, resumable.
+
+
+Ray: a local instance with the dashboard on http://127.0.0.1:8265 unless
+``RAY_ADDRESS`` is set (then this connects to that cluster).  Expensive experts
+(``spec.service_experts``: the MPCs) are started once as shared services
+(:mod:`tte.platform.run.services`) and reach trials as ``ServiceExpertFactory``; cheap
+ones are built inside each trial (``tte.experts.ExpertFactory``).
+
+Storage: ``runs/ray_results/<sweep>/<scale>-<YYYYmmdd-HHMMSS>/`` (``TTE_RUNS_DIR``
+replaces ``runs/``; ``TTE_STORAGE_PATH`` replaces ``runs/ray_results``, e.g. an NFS path
+mounted on every node of a cluster: resume lists it to find the newest experiment, so it
+must be a filesystem path, not ``s3://``).  Each trial uses 1 CPU, checkpoints
+every ``spec.checkpoint_every`` iterations and at the end, is retried up to
+``spec.max_failures`` times from its last checkpoint, and stops at
+``tte/real_env_steps >= spec.steps``.  ``resume=True`` continues an experiment of that
+sweep and scale (:func:`tte.platform.run.resume.experiment_to_resume`; Ctrl-C leaves
+one): finished trials stay finished, the others continue from their last checkpoint,
+errored ones are resumed too. Each trial's archive record
+(:mod:`tte.platform.report.archive`) is written as it finishes.
+"""
+
+
+from __future__ import annotations
+
+import math
+import os
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import ray
+from ray import tune
+
+from tte.platform.locations import sweep_root
+from tte.platform.run import tune_compat
+from tte.platform.run.grid import (
+    param_space,
+    parent_params,
+    parent_tags,
+    progress_reporter,
+    trial_dirname,
+    trial_name,
+)
+from tte.platform.run.ray_init import init_ray, start_services
+from tte.platform.run.resume import (
+    experiment_to_resume,
+    load_saved_spec,
+    save_spec,
+    saved_trial_order,
+)
+from tte.platform.run.services import service_metrics
+from tte.platform.run.trainables import TTETrainable
+from tte.platform.track.callback import MLflowTrackingCallback
+from tte.platform.track.store import default_tracking_uri
+from tte.sweeps.spec import SweepError, SweepSpec
+
+
+class ArchiveFinishedCallback(tune.Callback):
+    """Tune callback: write a trial's archive record (:mod:`tte.platform.report.archive`) as
+    soon as it finishes, not only when the sweep ends, so that a hard kill or a lost machine
+    later loses no finished trial. Reads the MLflow store, so it goes after
+    :class:`~tte.platform.track.callback.MLflowTrackingCallback` (which logs each result before Tune calls
+    ``on_trial_complete``). A failure is a warning: the sweep goes on."""
+
+    def __init__(self, sweep: str, scale: str, experiment_dir: str | Path,
+                 tracking_uri: str | None = None) -> None:
+        self.sweep, self.scale = sweep, scale
+        self.experiment_dir = str(experiment_dir)
+        self.tracking_uri = tracking_uri
+
+    def on_trial_complete(self, iteration: int, trials: list, trial: Any, **info: Any) -> None:
+        try:
+            from tte.platform.report.load import save_tracked
+
+            written = save_tracked(self.sweep, self.scale, self.experiment_dir,
+                                           self.tracking_uri)
+        except Exception as exc:  # noqa: BLE001 - archiving must never stop the sweep
+            print(f"[tte] warning: {trial} finished but was not archived: {exc}",
+                  file=sys.stderr, flush=True)
+            return
+        for path in written:
+            print(f"[tte] finished trial archived: {path}", flush=True)
+
+
+def run_sweep(spec: SweepSpec, resume: bool = False, trainable: type | None = None,
+              dashboard: bool = True, max_concurrent: int | None = None, verbose: int = 1,
+              tracking_uri: str | None = None, num_cpus: int | None = None,
+              services: bool | None = None, resume_dir: Path | None = None,
+              resume_hint: str | None = None) -> Path:
+    """Run ``spec`` with Tune (or continue ``resume_dir``, by default its most recently
+    active experiment).
+
+    ``trainable`` defaults to :class:`TTETrainable`; ``services`` (default: only with
+    it) starts the expert services.  A local Ray gets ``num_cpus`` logical CPUs (default:
+    the machine's plus what the services reserve: a trial waiting on its expert does not
+    compute, so services do not take trial slots).  Returns the experiment directory.
+    Raises :class:`SweepError` if ``resume`` finds nothing to resume, and
+    :class:`SweepInterrupted` (after printing ``resume_hint``, by default a generic ``make
+    sweep ... RESUME=1``) if not every trial finished.
+    """
+    trainable = trainable or TTETrainable
+    if services is None:
+        services = trainable is TTETrainable
+    if resume:
+        exp_dir = resume_dir or experiment_to_resume(spec, required=True)
+        saved = load_saved_spec(exp_dir)
+        if [p.name for p in saved.points(include_skipped=True)] \
+                != [p.name for p in spec.points(include_skipped=True)] or saved.steps != spec.steps:
+            print(f"[tte] resuming {exp_dir.name} with its own grid ({saved.describe()})",
+                  flush=True)
+        spec = saved
+    else:
+        stamp = time.strftime("%Y%m%d-%H%M%S")
+        exp_dir = sweep_root(spec.name) / f"{spec.scale}-{stamp}"
+        while exp_dir.exists():  # two starts in one second
+            time.sleep(1.0)
+            exp_dir = sweep_root(spec.name) / f"{spec.scale}-{time.strftime('%Y%m%d-%H%M%S')}"
+    print(f"[tte] {spec.describe()}", flush=True)
+    print(f"[tte] Tune experiment: {exp_dir}", flush=True)
+
+    os.environ["RAY_AIR_NEW_OUTPUT"] = "0"  # the new output engine ignores CLIReporter
+    restoring = resume and tune.Tuner.can_restore(str(exp_dir))
+    service_cpus = 0
+    if services:
+        n_services = len(spec.service_expert_names()) * spec.service_replicas
+        service_cpus = math.ceil(n_services * spec.service_num_cpus)
+    if restoring and max_concurrent:
+        if tune_compat.set_saved_max_concurrent(exp_dir, max_concurrent):
+            print(f"[tte] at most {max_concurrent} trial(s) at once", flush=True)
+        else:
+            print(f"[tte] warning: no saved trial-generator state in {exp_dir}: the resumed "
+                  "run keeps its first start's trials at once", flush=True)
+    if num_cpus is None and restoring and max_concurrent and not os.environ.get("RAY_ADDRESS"):
+        num_cpus = max_concurrent + service_cpus  # one CPU per trial on a local Ray
+    elif num_cpus is None and services:
+        num_cpus = (os.cpu_count() or 1) + service_cpus
+    started = init_ray(dashboard=dashboard, num_cpus=num_cpus)
+    if started and max_concurrent is None and not os.environ.get("RAY_ADDRESS"):
+        max_concurrent = os.cpu_count() or 1  # the extra logical CPUs are the services'
+    callback = None
+    tracking_uri = tracking_uri or default_tracking_uri()
+    try:
+        if services:
+            start_services(spec)
+        resources = tune.with_resources(trainable, {"cpu": 1})
+        if restoring:
+            tuner = _restore(exp_dir, resources, spec)
+            callback = next((cb for cb in tune_compat.restored_callbacks(tuner) or []
+                             if isinstance(cb, MLflowTrackingCallback)), None)
+        else:
+            if not resume:
+                save_spec(spec, exp_dir, parent_params(spec))
+            callback = MLflowTrackingCallback(
+                experiment_name=spec.name, experiment_dir=str(exp_dir), run_name=exp_dir.name,
+                parent_params=parent_params(spec), parent_tags=parent_tags(spec),
+                tracking_uri=tracking_uri, service_metrics=service_metrics)
+            archiver = ArchiveFinishedCallback(spec.name, spec.scale, exp_dir, tracking_uri)
+            tuner = tune.Tuner(
+                resources,
+                param_space=param_space(spec),
+                tune_config=tune.TuneConfig(
+                    num_samples=1, max_concurrent_trials=max_concurrent,
+                    trial_name_creator=trial_name, trial_dirname_creator=trial_dirname),
+                run_config=tune.RunConfig(
+                    name=exp_dir.name, storage_path=str(exp_dir.parent),
+                    stop={"tte/real_env_steps": spec.steps},
+                    checkpoint_config=tune.CheckpointConfig(
+                        checkpoint_frequency=spec.checkpoint_every, checkpoint_at_end=True,
+                        num_to_keep=2),
+                    failure_config=tune.FailureConfig(max_failures=spec.max_failures),
+                    callbacks=[callback, archiver], progress_reporter=progress_reporter(spec),
+                    verbose=verbose),
+            )
+        t0 = time.perf_counter()
+        grid = tuner.fit()
+        wall = time.perf_counter() - t0
+        _report(spec, exp_dir, grid, wall, callback, resume_hint)
+    finally:
+        if started:
+            ray.shutdown()
+    return exp_dir
+
+
+def _restore(exp_dir: Path, trainable: Any, spec: SweepSpec) -> Any:
+    """The Tuner of experiment ``exp_dir`` restored, with its saved callbacks (MLflow
+    tracking, archiving).  ``param_space`` again: trials created after the restore get
+    their objects (the expert factories) instead of Tune's placeholders."""
+    try:
+        return tune.Tuner.restore(str(exp_dir), trainable=trainable,
+                                  param_space=param_space(spec, saved_trial_order(exp_dir)),
+                                  resume_errored=True, restart_errored=False)
+    except (ModuleNotFoundError, AttributeError) as exc:  # tuner.pkl names what is not here
+        raise SweepError(f"cannot resume {exp_dir}: its saved Tune state needs {exc}; start "
+                         "a new run (without --resume, or move the experiment away)") from None
+
+
+def _report(spec: SweepSpec, exp_dir: Path, grid: Any, wall_s: float, callback: Any,
+            resume_hint: str | None = None) -> None:
+    """Print a one-paragraph outcome; how to resume if not everything finished."""
+    states: dict[str, int] = {}
+    for r in grid:
+        state = "ERROR" if r.error else ("TERMINATED" if _finished(r, spec) else "UNFINISHED")
+        states[state] = states.get(state, 0) + 1
+    line = ", ".join(f"{n} {s.lower()}" for s, n in sorted(states.items()))
+    print(f"[tte] sweep {spec.name} [{spec.scale}]: {line} in {wall_s:.0f}s ({exp_dir})",
+          flush=True)
+    if states.get("TERMINATED", 0) != len(grid):
+        if callback is not None:
+            callback.mark_interrupted()
+        hint = resume_hint or (f"make sweep EXP={spec.name} SCALE={spec.scale} RESUME=1 "
+                               f"(or tte sweep {spec.name} --scale {spec.scale} --resume)")
+        print(f"[tte] resume with: {hint}", file=sys.stderr, flush=True)
+        raise SweepInterrupted(f"sweep {spec.name} did not finish: {line}", exp_dir)
+
+
+def _finished(result: Any, spec: SweepSpec) -> bool:
+    metrics = result.metrics or {}
+    steps = (metrics.get("tte") or {}).get("real_env_steps", metrics.get("tte/real_env_steps"))
+    return steps is not None and steps >= spec.steps
+
+
+class SweepInterrupted(RuntimeError):
+    """The sweep stopped before every trial finished (Ctrl-C or errored trials);
+    ``exp_dir`` is its Tune experiment directory."""
+
+    def __init__(self, message: str, exp_dir: Path | None = None) -> None:
+        super().__init__(message)
+        self.exp_dir = exp_dir

@@ -1,0 +1,154 @@
+"""The Tune trainables of a sweep: the learner (:class:`TTETrainable`) and a synthetic
+stand-in (:class:`SyntheticTrainable`, ``tte sweep --dry-run``).
+
+Both read their grid point from ``config["tte"]`` (:func:`tte.platform.run.grid.point_config`),
+report the ``tte/...`` result keys of docs/interfaces.md plus which attempt this is
+(``tte/attempt``, ``tte/restored_at_steps``: see :func:`tte.platform.track.read.metric_curve`),
+and stop at ``tte/real_env_steps >= steps``.
+"""
+
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from pathlib import Path
+from typing import Any
+
+from ray import tune
+from ray.tune.result import AUTO_RESULT_KEYS
+
+from tte.platform.run.tune_compat import is_placeholder
+
+_TUNE_KEYS = frozenset(AUTO_RESULT_KEYS) | {
+    "done", "time_this_iter_s", "timesteps_this_iter", "episodes_this_iter", "trial_id",
+    "experiment_tag", "should_checkpoint", "perf"}
+
+
+class TTETrainable(tune.Trainable):
+    """One grid point: ``tte.algorithms.build_config(...)`` built and trained step by step.
+
+    ``config["tte"]`` is the point (see :func:`point_config`).  Each ``step()`` is one
+    ``algo.train()`` (``steps_per_iteration`` real env steps); checkpoints are the
+    Algorithm's own (replay buffer included).
+    """
+
+    def setup(self, config: dict[str, Any]) -> None:
+        import torch
+
+        torch.set_num_threads(1)
+        from tte.algorithms import build_config
+
+        p = check_resolved(config["tte"])
+        kwargs: dict[str, Any] = dict(
+            seed=p["seed"], total_steps=p["steps"], beta_schedule=p["beta_schedule"],
+            beta_kwargs=p["beta_kwargs"] or None, eval_interval=p["eval_interval"],
+            eval_episodes=p["eval_episodes"], steps_per_iteration=p["steps_per_iteration"],
+            **p["overrides"])
+        if p["max_skip"] is not None:
+            kwargs["max_skip"] = p["max_skip"]
+        algo_config = build_config(p["method"], p["env"], expert=p["expert"], **kwargs)
+        try:  # share the trial's storage: no stray ~/ray_results/<date> directories
+            self.algo = algo_config.algo_class(config=algo_config, storage=self._storage)
+        except TypeError:
+            self.algo = algo_config.build_algo()
+        self.total_steps = int(p["steps"])
+        self.attempt = {"attempt": time.time(), "restored_at_steps": 0}  # see read.metric_curve
+
+    def step(self) -> dict[str, Any]:
+        result = self.algo.train()
+        out = {k: v for k, v in result.items() if k not in _TUNE_KEYS}
+        # which attempt this is (read.final_trajectory drops what abandoned ones logged)
+        out["tte"] = {**result["tte"], **self.attempt}
+        out["done"] = result["tte"]["real_env_steps"] >= self.total_steps
+        return out
+
+    def save_checkpoint(self, checkpoint_dir: str) -> None:
+        self.algo.save_checkpoint(checkpoint_dir)
+
+    def load_checkpoint(self, checkpoint: str) -> None:
+        self.algo.load_checkpoint(checkpoint)
+        self.attempt["restored_at_steps"] = int(self.algo.real_steps)
+
+    def cleanup(self) -> None:
+        self.algo.stop()
+
+
+def check_resolved(trial_config: dict[str, Any]) -> dict[str, Any]:
+    """``trial_config`` itself; raises if Tune left a placeholder where an object belongs
+    (:func:`tte.platform.run.tune_compat.is_placeholder`: a restored run whose
+    ``param_space`` is not given again never swaps them back)."""
+    for key, value in trial_config.items():
+        if is_placeholder(value):
+            raise RuntimeError(f"trial config {key!r} is Tune's unresolved placeholder "
+                               f"{value!r}: restore the Tuner with its param_space")
+    return trial_config
+
+
+class SyntheticTrainable(tune.Trainable):
+    """A stand-in learner (``tte sweep --dry-run``): no RL, same ``tte/...`` result keys.
+
+    Checks the plumbing (Ray, Tune, checkpoints, MLflow, plots) in seconds.  Its eval
+    return follows a seeded logistic curve, faster for methods that use an expert.
+    Options in ``overrides``: ``synthetic_sleep_s`` (per iteration) and
+    ``synthetic_fail_at`` (an iteration) with ``synthetic_fail_marker`` (a file path: the
+    trial fails once at that iteration, then the marker exists and it does not again).
+    """
+
+    def setup(self, config: dict[str, Any]) -> None:
+        self.p = check_resolved(config["tte"])
+        self.steps = 0
+        self.episodes = 0
+        self.eval_at = math.nan
+        self.eval = (math.nan, math.nan, math.nan)
+        self.restores = 0
+        self.attempt = {"attempt": time.time(), "restored_at_steps": 0}
+
+    def _curve(self, t: float) -> float:
+        p = self.p
+        speed = {"ours": 0.35, "ours_o": 0.5, "dagger": 0.3, "temporl": 0.6, "td3": 0.7}
+        mid = speed.get(p["method"], 0.6) * p["steps"] * (1 + 0.1 * (p["seed"] % 3))
+        return 500.0 / (1.0 + math.exp(-(t - mid) / (0.08 * p["steps"])))
+
+    def step(self) -> dict[str, Any]:
+        p, o = self.p, self.p["overrides"]
+        if o.get("synthetic_sleep_s"):
+            time.sleep(float(o["synthetic_sleep_s"]))
+        fail_at, marker = o.get("synthetic_fail_at"), o.get("synthetic_fail_marker")
+        if fail_at is not None and self.iteration + 1 == int(fail_at) and marker \
+                and not Path(marker).exists():
+            Path(marker).write_text(str(self.steps))
+            raise RuntimeError(f"synthetic failure at iteration {fail_at}")
+        before = self.steps
+        self.steps = min(self.steps + p["steps_per_iteration"], p["steps"])
+        self.episodes += 1
+        interval = p["eval_interval"]
+        if self.steps // interval > before // interval or self.steps >= p["steps"]:
+            v = self._curve(self.steps)
+            self.eval_at, self.eval = self.steps, (v, 0.9 * v, min(500.0, 1.1 * v))
+        uses_expert = p["expert"] is not None
+        frac = 0.6 * math.exp(-3 * self.steps / p["steps"]) if uses_expert else 0.0
+        tte = {
+            "real_env_steps": self.steps, "eval_return_mean": self.eval[0],
+            "eval_return_min": self.eval[1], "eval_return_max": self.eval[2],
+            "eval_at_steps": self.eval_at,
+            "train_return_mean": min(500.0, self._curve(self.steps) + 300 * frac),
+            "expert_fraction": frac, "mean_skip_length": 1 + 3 * frac,
+            "beta": 1.0 if uses_expert else 0.0, "expert_fallbacks": 0,
+            "critic_loss": 1.0 / (1 + self.steps), "actor_loss": -self.steps / p["steps"],
+            "skip_loss": math.nan if not uses_expert else 0.5, "episodes": self.episodes,
+            "restores": self.restores, **self.attempt,
+        }
+        return {"tte": tte, "done": self.steps >= p["steps"]}
+
+    def save_checkpoint(self, checkpoint_dir: str) -> None:
+        state = {"steps": self.steps, "episodes": self.episodes, "eval_at": self.eval_at,
+                 "eval": list(self.eval), "restores": self.restores}
+        Path(checkpoint_dir, "state.json").write_text(json.dumps(state))
+
+    def load_checkpoint(self, checkpoint: str) -> None:
+        s = json.loads(Path(checkpoint, "state.json").read_text())
+        self.steps, self.episodes, self.eval_at = s["steps"], s["episodes"], s["eval_at"]
+        self.eval, self.restores = tuple(s["eval"]), s["restores"] + 1
+        self.attempt["restored_at_steps"] = self.steps

@@ -3,7 +3,7 @@
 Clients are Ray actors (one process each) calling ``act`` in a closed loop for
 ``--duration`` seconds, all starting together: 1, 4 and 8 of them against
 
-- ``service-batched``: one :class:`tte.platform.services.ExpertService` with batching,
+- ``service-batched``: one :class:`tte.platform.run.services.ExpertService` with batching,
 - ``service-unbatched``: the same with ``batching=False`` (one expert call per request),
 - ``in-process``: every client builds its own expert and calls it directly (the
   alternative to a service: one expert copy per env runner).
@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 import ray
 
-from tte.platform.services import (
+from tte.platform.run.services import (
     ServiceExpertFactory,
     percentiles,
     service_stats,

@@ -217,31 +217,26 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     if args.resume_or_start:
         spec = replace(spec, skip=_skip_archived(spec))
         if not spec.points():
-            from tte.platform.archive import archive_root
+            from tte.platform.locations import archive_root
 
             print(f"[tte] all {len(spec.skip)} trials of {spec.name} [{spec.scale}] finished "
                   f"earlier (archived in {archive_root()}/*/trials/{spec.scale}/): nothing to "
                   "run", flush=True)
             return 0
-    from tte.platform.runner import (  # imports Ray; starts nothing
+    from tte.platform.locations import latest_experiment
+    from tte.platform.run.resume import experiment_to_resume
+    from tte.platform.run.runner import (  # imports Ray; starts nothing
         SweepInterrupted,
-        SyntheticTrainable,
-        latest_experiment,
         run_sweep,
-        sweep_root,
     )
+    from tte.platform.run.trainables import SyntheticTrainable
 
     if args.resume and args.resume_or_start:
         raise sweeps.SweepError("--resume and --resume-or-start exclude each other: --resume "
                                 "continues a run or fails, --resume-or-start starts one if none")
     existing = None
-    if args.resume or args.resume_or_start:
-        existing = same_grid_experiment(spec)
-    if args.resume and existing is None:  # --resume: the most recently active run, its own grid
-        existing = latest_experiment(spec.name, spec.scale)
-        if existing is None:
-            raise sweeps.SweepError(f"nothing to resume for sweep {spec.name!r} at scale "
-                                    f"{spec.scale!r} under {sweep_root(spec.name)}")
+    if args.resume or args.resume_or_start:  # --resume: else the most recently active run
+        existing = experiment_to_resume(spec, any_grid=args.resume, required=args.resume)
     if args.resume_or_start and existing is None \
             and latest_experiment(spec.name, spec.scale) is not None:
         print(f"[tte] no run of {spec.name} [{spec.scale}] has this grid and budget: "
@@ -263,7 +258,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 
 
 def _archive_dir(spec: Any) -> Any:
-    from tte.platform import archive
+    from tte.platform.report import archive
 
     return archive.trials_dir(spec.name, spec.scale)
 
@@ -272,7 +267,7 @@ def _skip_archived(spec: Any) -> tuple[str, ...]:
     """Names of ``spec``'s trials that the archive holds as finished, in this sweep or
     another at the same scale (same setting); another sweep's records are copied into
     this one's archive, so that its plots show them."""
-    from tte.platform import archive
+    from tte.platform.report import archive
 
     dry = spec.name.endswith(DRY_RUN_SUFFIX)  # a dry run's synthetic trials never stand for real ones
     runs = archive.load_all(spec.scale, among=lambda sweep: sweep.endswith(DRY_RUN_SUFFIX) == dry)
@@ -289,10 +284,10 @@ def _archive_tracked(spec: Any, exp_dir: Any = None) -> None:
     """Archive the finished trials of the tracked run of Tune experiment ``exp_dir`` (by
     default the sweep's most recently active one) that the sweep did not archive as they
     finished; a warning if that fails."""
-    from tte.platform import archive
+    from tte.platform.report.load import save_tracked
 
     try:
-        written = archive.save_tracked(spec.name, spec.scale, exp_dir)
+        written = save_tracked(spec.name, spec.scale, exp_dir)
     except Exception as exc:  # noqa: BLE001 - runs in a finally: never hide the sweep's own error
         print(f"[tte] warning: finished trials not archived: {exc}", file=sys.stderr, flush=True)
         return
@@ -301,39 +296,8 @@ def _archive_tracked(spec: Any, exp_dir: Any = None) -> None:
               flush=True)
 
 
-def same_grid_experiment(spec: Any) -> Any:
-    """The most recently active run of ``spec``'s sweep and scale with its grid and budget
-    (what ``--resume-or-start`` continues), or None: runs of other grids beside it (e.g.
-    ``--methods ours`` and ``--methods td3`` of one sweep, run side by side) stay apart."""
-    from tte.platform.runner import experiments, load_saved_spec
-
-    for d in experiments(spec.name, spec.scale):
-        try:
-            saved = load_saved_spec(d)
-        except Exception:  # noqa: BLE001 - a run saved by older code: not this grid
-            continue
-        if _same_grid(saved, spec):
-            return d
-    return None
-
-
-TRIAL_SETTINGS = ("steps", "eval_interval", "eval_episodes", "steps_per_iteration", "max_skip",
-                  "overrides", "beta_kwargs")
-
-
-def _same_grid(a, b) -> bool:
-    """Same grid and the same trial settings (real-step budget, evaluation, overrides: what
-    ``--resume-or-start`` continues); the trials each left out as finished earlier may
-    differ."""
-    def names(spec: Any) -> set[str]:
-        return {p.name for p in spec.points(include_skipped=True)}
-
-    return names(a) == names(b) and all(getattr(a, k, None) == getattr(b, k, None)
-                                        for k in TRIAL_SETTINGS)
-
-
 def cmd_plot(args: argparse.Namespace) -> int:
-    from tte.platform.plots import plot_sweep
+    from tte.platform.report.plot import plot_sweep
 
     written = plot_sweep(args.name, scale=args.scale, run_id=args.run_id, out_dir=args.out,
                          threshold=args.threshold, finished_only=args.finished_only,
@@ -344,7 +308,8 @@ def cmd_plot(args: argparse.Namespace) -> int:
 
 
 def cmd_mlflow_ui(args: argparse.Namespace) -> int:
-    from tte.platform.tracking import default_tracking_uri, runs_artifacts_dir
+    from tte.platform.locations import runs_artifacts_dir
+    from tte.platform.track.store import default_tracking_uri
 
     uri = default_tracking_uri()
     print(f"[tte] MLflow UI on http://{args.host}:{args.port} (store {uri}); Ctrl-C stops it",
@@ -373,7 +338,7 @@ def cmd_list(args: argparse.Namespace) -> int:
 
 
 def cmd_evaluate(args: argparse.Namespace) -> int:
-    from tte.platform.evaluate import evaluate
+    from tte.platform.report.evaluate import evaluate
 
     print(evaluate(args.targets, episodes=args.episodes, seed=args.seed, scale=args.scale,
                    env=args.env, out_dir=args.out, with_experts=args.with_experts))
@@ -381,7 +346,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
 
 
 def cmd_skipmap(args: argparse.Namespace) -> int:
-    from tte.platform.skipmap import skipmap
+    from tte.platform.report.skipmap import skipmap
 
     for path in skipmap(args.targets, out_dir=args.out, episodes=args.episodes, env=args.env,
                         expert=args.expert, scale=args.scale):
@@ -395,7 +360,7 @@ COMMANDS = {"sweep": cmd_sweep, "plot": cmd_plot, "mlflow-ui": cmd_mlflow_ui, "l
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``tte`` and ``python -m tte.platform.cli``; returns the exit code."""
-    from tte.platform.plots import PlotError
+    from tte.platform.report.data import PlotError
     from tte.sweeps.spec import SweepError
 
     try:

@@ -47,13 +47,13 @@ def run(name: str | SweepSpec, scale: str = "smoke", seeds: int | None = None,
     """Run (or with ``resume=True`` continue) a named sweep or a :class:`SweepSpec`.
 
     ``seeds`` (a count) and ``steps`` (real env steps per trial) override the scale.
-    ``runner_kwargs`` go to :func:`tte.platform.runner.run_sweep` (``max_concurrent``,
+    ``runner_kwargs`` go to :func:`tte.platform.run.runner.run_sweep` (``max_concurrent``,
     ``dashboard``, ``trainable``, ...).  Returns the Tune experiment directory.
     """
     spec = name if isinstance(name, SweepSpec) else load(name, scale, seeds=seeds, steps=steps)
     if isinstance(name, SweepSpec):
         spec = spec.with_overrides(seeds=seeds, steps=steps)
-    from tte.platform.runner import run_sweep
+    from tte.platform.run.runner import run_sweep
 
     return run_sweep(spec, resume=resume, **runner_kwargs)
 
@@ -72,7 +72,7 @@ def run_custom(env: Any, expert: Any = None, methods: Sequence[str] = ("ours", "
     ``beta_schedules``, ``threshold``, ``overrides``...).  Returns the experiment directory.
     """
     spec = custom(name, env, expert, methods=methods, seeds=seeds, steps=steps, **spec_kwargs)
-    from tte.platform.runner import run_sweep
+    from tte.platform.run.runner import run_sweep
 
     return run_sweep(spec, resume=resume, **(runner_kwargs or {}))
 

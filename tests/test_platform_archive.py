@@ -8,13 +8,15 @@ from dataclasses import replace
 import pytest
 
 import tte.sweeps as sweeps
-from tte.platform import archive, plots
+from tte.platform.report import archive
+from tte.platform.report.data import PlotError, RunData, SweepData
+from tte.platform.report.plot import plot_sweep
 
 from test_platform_plots import _log_sweep
 
 
 def _trial(name: str, params: dict[str, str], steps_done: float, wall_s: float = 60.0):
-    return plots.RunData(dict(params), ([500, 1000], [10.0, 20.5]), ([500, 1000], [1.0, 2.0]),
+    return RunData(dict(params), ([500, 1000], [10.0, 20.5]), ([500, 1000], [1.0, 2.0]),
                          steps_done=steps_done, wall_s=wall_s, name=name, parent_run="smoke-1")
 
 
@@ -25,7 +27,7 @@ def _records(sweep: str, scale: str = "smoke", root=None) -> list[str]:
 
 def test_records_round_trip_and_only_finished_trials_are_kept(tmp_path):
     params = {"method": "td3", "seed": "0", "steps": "1000"}
-    data = plots.SweepData("s", "p", "smoke-1", "smoke", [
+    data = SweepData("s", "p", "smoke-1", "smoke", [
         _trial("td3-s0", params, 1000.0),
         _trial("td3-s1", {**params, "seed": "1"}, 750.0),  # stopped short: not kept
         _trial("td3-s2", {**params, "seed": "2"}, 1003.0, wall_s=math.nan),
@@ -42,12 +44,12 @@ def test_records_round_trip_and_only_finished_trials_are_kept(tmp_path):
     assert math.isnan(back[("td3-s2", "2", "none")].wall_s) and first.origin == "archive"
     assert archive.plot_spec("s", "smoke", tmp_path)["lines"] == ["method", "beta_schedule"]
     assert archive.scales("s", root=tmp_path) == ["smoke"] and archive.scales("x", tmp_path) == []
-    archive.save(plots.SweepData("t-dry-run", "p", "r", "smoke", data.runs[:1]), root=tmp_path)
+    archive.save(SweepData("t-dry-run", "p", "r", "smoke", data.runs[:1]), root=tmp_path)
     assert len(archive.load_all("smoke", tmp_path)) == 4
     assert [r.name for r in archive.load_all("smoke", tmp_path,
                                              among=lambda s: s.endswith("-dry-run"))] == ["td3-s0"]
     (archive.trials_dir("s", "smoke", tmp_path) / "bad.json").write_text("{}")
-    with pytest.raises(plots.PlotError, match="bad.json is not a trial record"):
+    with pytest.raises(PlotError, match="bad.json is not a trial record"):
         archive.load("s", "smoke", root=tmp_path)
 
 
@@ -76,8 +78,8 @@ def test_a_sweep_skips_and_adopts_what_another_sweep_finished_never_a_dry_runs(c
     ll = sweeps.load("lunarlander", "smoke")
     windy = next(p for p in ll.points() if p.env == "lunarlander-wind")
     done = _trial(windy.name, windy.params(), float(windy.steps))
-    archive.save(plots.SweepData("lunarlander", "p", "smoke-1", "smoke", [done]))
-    archive.save(plots.SweepData("wind-dry-run", "p", "smoke-1", "smoke", [
+    archive.save(SweepData("lunarlander", "p", "smoke-1", "smoke", [done]))
+    archive.save(SweepData("wind-dry-run", "p", "smoke-1", "smoke", [
         _trial(p.name, {**p.params(), "sweep": "wind-dry-run"}, float(p.steps))
         for p in wind.points()]))
     assert _skip_archived(wind) == (windy.name,)  # the dry run's records do not count
@@ -91,11 +93,11 @@ def test_a_sweep_skips_and_adopts_what_another_sweep_finished_never_a_dry_runs(c
 def test_plot_draws_the_archive_alone_and_with_new_tracked_trials(tmp_path):
     old = f"sqlite:///{tmp_path / 'old.db'}"
     _log_sweep(old)  # 9 trials; TD3 seed 2 stopped short of its budget
-    plots.plot_sweep("tiny", out_dir=tmp_path / "a", tracking_uri=old)  # archives 8
+    plot_sweep("tiny", out_dir=tmp_path / "a", tracking_uri=old)  # archives 8
     assert len(_records("tiny")) == 8
 
     # a fresh clone: no MLflow store at all
-    plots.plot_sweep("tiny", out_dir=tmp_path / "b", tracking_uri=f"sqlite:///{tmp_path / 'no.db'}")
+    plot_sweep("tiny", out_dir=tmp_path / "b", tracking_uri=f"sqlite:///{tmp_path / 'no.db'}")
     md = (tmp_path / "b" / "summary.md").read_text()
     assert "No tracked run; 8 finished trials from the archive (`results/tiny/trials/smoke/`)" in md
     # the same figures as from the store (its labels too), less the unfinished trial
@@ -104,7 +106,7 @@ def test_plot_draws_the_archive_alone_and_with_new_tracked_trials(tmp_path):
 
     new = f"sqlite:///{tmp_path / 'new.db'}"
     _log_sweep(new, first_seed=3)  # seeds 3-5 tracked in this checkout, all finished
-    plots.plot_sweep("tiny", out_dir=tmp_path / "c", tracking_uri=new)
+    plot_sweep("tiny", out_dir=tmp_path / "c", tracking_uri=new)
     md = (tmp_path / "c" / "summary.md").read_text()
     assert "9 trial runs; 8 finished trials from the archive" in md
     assert "| Ours (mpc) | 6 |" in md and "| TD3 | 5 |" in md
@@ -113,7 +115,7 @@ def test_plot_draws_the_archive_alone_and_with_new_tracked_trials(tmp_path):
     assert record.eval == ([1000, 2000, 3000], [100.0, 500.0, 500.0])
     assert record.steps_done == 3000.0 and record.wall_s == 3000.0
     # a tracked trial that has run as far as its record replaces it: not counted twice
-    plots.plot_sweep("tiny", out_dir=tmp_path / "d", tracking_uri=new)
+    plot_sweep("tiny", out_dir=tmp_path / "d", tracking_uri=new)
     assert "9 trial runs; 8 finished trials" in (tmp_path / "d" / "summary.md").read_text()
 
 
@@ -121,18 +123,18 @@ def test_a_rerun_in_progress_gives_way_to_the_finished_record():
     finished = _trial("td3-s0", {"seed": "0", "steps": "1000"}, 1000.0)
     archived = replace(finished, origin="archive")
     again = replace(finished, steps_done=400.0, eval=([500], [3.0]))  # the same trial, re-run
-    data = plots.SweepData("s", "p", "r", "smoke", [again])
+    data = SweepData("s", "p", "r", "smoke", [again])
     assert archive.merge(data, [archived]) == 1
     assert [(r.origin, r.steps_done) for r in data.runs] == [("archive", 1000.0)]
-    further = plots.SweepData("s", "p", "r", "smoke", [replace(finished, steps_done=1004.0)])
+    further = SweepData("s", "p", "r", "smoke", [replace(finished, steps_done=1004.0)])
     assert archive.merge(further, [archived]) == 0 and further.runs[0].origin == "tracked"
 
 
 def test_nothing_tracked_nor_archived_is_still_a_clear_error(tmp_path):
-    with pytest.raises(plots.PlotError, match="no MLflow store"):
-        plots.plot_sweep("nothing", tracking_uri=f"sqlite:///{tmp_path / 'no.db'}")
+    with pytest.raises(PlotError, match="no MLflow store"):
+        plot_sweep("nothing", tracking_uri=f"sqlite:///{tmp_path / 'no.db'}")
     bad = archive.trials_dir("broken", "smoke")
     bad.mkdir(parents=True)
     (bad / archive.PLOT_FILE).write_text("{")
-    with pytest.raises(plots.PlotError, match="is not JSON"):
+    with pytest.raises(PlotError, match="is not JSON"):
         archive.plot_spec("broken", "smoke")

@@ -107,12 +107,12 @@ def test_makefile_targets_call_this_cli(target):
 
 def test_resume_or_start_continues_only_the_same_grid():
     import tte.sweeps as sweeps
-    from tte.platform.cli import _same_grid
+    from tte.platform.run.resume import same_grid
 
     three = sweeps.load("cartpole", "paper", seeds=3)
-    assert _same_grid(three, sweeps.load("cartpole", "paper", seeds=3))
-    assert not _same_grid(three, sweeps.load("cartpole", "paper", seeds=2))  # other trials
-    assert not _same_grid(three, sweeps.load("cartpole", "paper", seeds=3, steps=5000))  # budget
+    assert same_grid(three, sweeps.load("cartpole", "paper", seeds=3))
+    assert not same_grid(three, sweeps.load("cartpole", "paper", seeds=2))  # other trials
+    assert not same_grid(three, sweeps.load("cartpole", "paper", seeds=3, steps=5000))  # budget
 
 
 LUNAR_NOWIND = ["sweep", "lunarlander", "--scale", "paper", "--seeds", "2", "--steps", "300000",
@@ -125,7 +125,7 @@ def two_runs_side_by_side(tmp_path, monkeypatch):
     import pickle
 
     from tte.platform.cli import build_parser, sweep_spec
-    from tte.platform.runner import SPEC_FILE
+    from tte.platform.locations import SPEC_FILE
 
     monkeypatch.setenv("TTE_STORAGE_PATH", str(tmp_path / "ray_results"))
     monkeypatch.setenv("TTE_ARCHIVE_DIR", str(tmp_path / "archive"))
@@ -145,7 +145,8 @@ def two_runs_side_by_side(tmp_path, monkeypatch):
 def test_resume_or_start_finds_its_grid_beside_a_newer_run_of_another(two_runs_side_by_side):
     """``--methods ours`` and ``--methods td3`` of one sweep, run side by side: each
     ``--resume-or-start`` continues its own run, not the most recently active one."""
-    from tte.platform.cli import build_parser, same_grid_experiment, sweep_spec
+    from tte.platform.cli import build_parser, sweep_spec
+    from tte.platform.run.resume import same_grid_experiment
 
     def spec(methods: str):
         return sweep_spec(build_parser().parse_args([*LUNAR_NOWIND, "--methods", methods]))
@@ -161,7 +162,7 @@ def test_resume_or_start_finds_its_grid_beside_a_newer_run_of_another(two_runs_s
 def test_sweep_command_resumes_what_its_flags_say(two_runs_side_by_side, monkeypatch, capsys):
     """Which run `tte sweep` continues (if any), and which run's trials it archives."""
     import tte.platform.cli as cli
-    import tte.platform.runner as runner
+    import tte.platform.run.runner as runner
 
     calls: list[tuple[bool, Path | None]] = []
     archived: list[Path | None] = []
@@ -194,7 +195,8 @@ def test_the_resume_hint_continues_the_run_it_was_printed_for(two_runs_side_by_s
     import shlex
 
     import tte.platform.cli as cli
-    import tte.platform.runner as runner
+    import tte.platform.run.runner as runner
+    from tte.platform.run.resume import same_grid
 
     calls: list[tuple[Path | None, str | None]] = []
 
@@ -219,7 +221,7 @@ def test_the_resume_hint_continues_the_run_it_was_printed_for(two_runs_side_by_s
     (command,) = [line for line in make.splitlines() if "-m tte.platform.cli sweep" in line]
     make_args = shlex.split(command.split("-m tte.platform.cli ", 1)[1])
     assert "--resume" in make_args
-    assert cli._same_grid(cli.sweep_spec(cli.build_parser().parse_args(make_args)),
+    assert same_grid(cli.sweep_spec(cli.build_parser().parse_args(make_args)),
                           cli.sweep_spec(cli.build_parser().parse_args(tuned)))
     assert cli.main([*LUNAR_NOWIND, "--dry-run", "--resume-or-start"]) == 0
     assert not calls[-1][1].startswith("make")  # make has no flag for a dry run

@@ -24,7 +24,7 @@ def _scenario() -> dict:
 
     from tte.algorithms import build_config
     from tte.experts import ExpertFactory
-    from tte.platform.services import (
+    from tte.platform.run.services import (
         ServiceExpertFactory,
         resolve_service,
         service_stats,

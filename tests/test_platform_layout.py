@@ -16,8 +16,8 @@ def test_no_init_in_platform():
 
 def test_stdlib_platform_and_torch_import_from_repo_root():
     code = ("import platform, torch; assert callable(platform.system), platform.__file__; "
-            "import tte.platform.cli, tte.platform.runner, tte.platform.tracking, "
-            "tte.platform.plots; print(platform.__file__)")
+            "import tte.platform.cli, tte.platform.run.runner, tte.platform.track.callback, "
+            "tte.platform.report.plot; print(platform.__file__)")
     res = subprocess.run([sys.executable, "-c", code], cwd=REPO, capture_output=True,
                          text=True, timeout=120)
     assert res.returncode == 0, res.stderr[-2000:]

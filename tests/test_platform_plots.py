@@ -9,8 +9,12 @@ import math
 import numpy as np
 import pytest
 
-from tte.platform import plots
-from tte.platform.plots import (
+from tte.platform.locations import REPO_ROOT, RESULTS_DIR, results_dir
+from tte.platform.report.data import PlotError, RunData, SweepData
+from tte.platform.report.figures import plot_beta_schedules, steps_label
+from tte.platform.report.group import include_trials, line_label, ran_beta_schedule
+from tte.platform.report.load import load_sweep
+from tte.platform.report.metrics import (
     align,
     auc_normalised,
     band,
@@ -18,11 +22,13 @@ from tte.platform.plots import (
     censored_median,
     common_grid,
     median_min_max,
+    paired_difference_ci,
     ratio_lower_bound,
     ratio_of_medians,
-    steps_label,
     steps_to_threshold,
 )
+from tte.platform.report.plot import plot_sweep
+from tte.platform.report.tables import _speedup_cell
 
 # ------------------------------------------------------------------ maths
 
@@ -98,12 +104,12 @@ def test_bootstrap_ratio_ci():
 
 def test_paired_difference_ci_exact_cases():
     # every pair differs by 3: the CI collapses onto 3
-    assert plots.paired_difference_ci([5, 7, 9], [2, 4, 6]) == (3.0, 3.0, 3.0)
+    assert paired_difference_ci([5, 7, 9], [2, 4, 6]) == (3.0, 3.0, 3.0)
     # differences (0, 2): resampled means are 0, 1, 2 with probability 1/4, 1/2, 1/4, so the
     # 2.5 % and 97.5 % percentiles are 0 and 2
-    assert plots.paired_difference_ci([1, 3], [1, 1], n_boot=4000) == (1.0, 0.0, 2.0)
+    assert paired_difference_ci([1, 3], [1, 1], n_boot=4000) == (1.0, 0.0, 2.0)
     with pytest.raises(ValueError, match="equally long"):
-        plots.paired_difference_ci([1, 2], [1])
+        paired_difference_ci([1, 2], [1])
 
 
 def test_ratio_lower_bound_when_the_base_has_not_reached():
@@ -113,8 +119,8 @@ def test_ratio_lower_bound_when_the_base_has_not_reached():
     assert ratio_lower_bound([90_000.0, None, None], [300_000, 300_000, 250_000],
                              [50_000.0]) == 5.0
     assert ratio_lower_bound([None], [1.0], [None]) is None  # the method has no median
-    assert plots._speedup_cell((math.inf, math.inf, math.inf), 5.75) == "> 5.75× (base not reached)"
-    assert plots._speedup_cell((1.5, 1.2, 1.9), None) == "1.50× [1.20, 1.90]"
+    assert _speedup_cell((math.inf, math.inf, math.inf), 5.75) == "> 5.75× (base not reached)"
+    assert _speedup_cell((1.5, 1.2, 1.9), None) == "1.50× [1.20, 1.90]"
 
 
 # ------------------------------------------------------------------ figures from a store
@@ -123,9 +129,9 @@ def test_ratio_lower_bound_when_the_base_has_not_reached():
 def _log_sweep(uri: str, name: str = "tiny", first_seed: int = 0) -> None:
     from mlflow.entities import Metric, Param
 
-    from tte.platform import tracking
+    from tte.platform.track import store
 
-    c = tracking.client(uri)
+    c = store.client(uri)
     exp = c.create_experiment(name)
     parent = c.create_run(exp, run_name="smoke-1", tags={
         "tte.role": "parent", "tte.experiment_dir": "/x",
@@ -165,7 +171,7 @@ def test_plot_and_summary_from_a_tiny_store(tmp_path):
     experts.write_text(json.dumps({"results": {"mpc": {"cartpole": {"mean": 498.5}},
                                                "mpc_mismatched": {"cartpole": {"mean": 120.0}}}}))
     out = tmp_path / "out"
-    paths = plots.plot_sweep("tiny", out_dir=out, tracking_uri=uri, experts_json=experts)
+    paths = plot_sweep("tiny", out_dir=out, tracking_uri=uri, experts_json=experts)
     names = sorted(p.name for p in paths)
     assert names == ["curves.csv", "eval_return.png", "summary.md", "train_eval.png"]
     for p in paths:
@@ -196,15 +202,15 @@ def test_load_sweep_of_one_tune_experiment(tmp_path):
     """What `tte sweep` archives at its end: the run it ran, not a newer one beside it."""
     uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
     _log_sweep(uri)
-    assert len(plots.load_sweep("tiny", tracking_uri=uri, experiment_dir="/x").runs) == 9
-    with pytest.raises(plots.PlotError, match="no tracked runs"):
-        plots.load_sweep("tiny", tracking_uri=uri, experiment_dir="/elsewhere")
+    assert len(load_sweep("tiny", tracking_uri=uri, experiment_dir="/x").runs) == 9
+    with pytest.raises(PlotError, match="no tracked runs"):
+        load_sweep("tiny", tracking_uri=uri, experiment_dir="/elsewhere")
 
 
 def test_plot_at_another_threshold(tmp_path):
     uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
     _log_sweep(uri)
-    plots.plot_sweep("tiny", out_dir=tmp_path / "t", tracking_uri=uri, threshold=300)
+    plot_sweep("tiny", out_dir=tmp_path / "t", tracking_uri=uri, threshold=300)
     md = (tmp_path / "t" / "summary.md").read_text()
     # TD3 reaches 300 at 3000 (seeds 0 and 2), never on seed 1 -> median 3000 over (3000, ∞, 3000)
     assert "| TD3 | 3 | 300.0 [200.0, 500.0] | 3,000 [3,000–3,000] (2/3); 1 unfinished |" in md
@@ -214,7 +220,7 @@ def test_plot_at_another_threshold(tmp_path):
 def test_plot_finished_only_leaves_out_unfinished_trials(tmp_path):
     uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
     _log_sweep(uri)
-    plots.plot_sweep("tiny", out_dir=tmp_path / "f", tracking_uri=uri, finished_only=True)
+    plot_sweep("tiny", out_dir=tmp_path / "f", tracking_uri=uri, finished_only=True)
     md = (tmp_path / "f" / "summary.md").read_text()
     # TD3 seed 2 (stopped 500 steps short) is left out: seeds 0, 1 with finals 500, 200
     assert "| TD3 | 2 | 350.0 [200.0, 500.0] |" in md and "unfinished |" not in md
@@ -223,17 +229,17 @@ def test_plot_finished_only_leaves_out_unfinished_trials(tmp_path):
 def test_plot_without_experts_json_notes_it(tmp_path):
     uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
     _log_sweep(uri)
-    plots.plot_sweep("tiny", out_dir=tmp_path / "o", tracking_uri=uri,
+    plot_sweep("tiny", out_dir=tmp_path / "o", tracking_uri=uri,
                      experts_json=tmp_path / "missing.json")
     assert "experts.json not found" in (tmp_path / "o" / "summary.md").read_text()
-    with pytest.raises(plots.PlotError, match="no tracked runs of sweep 'other'"):
-        plots.plot_sweep("other", tracking_uri=uri)
+    with pytest.raises(PlotError, match="no tracked runs of sweep 'other'"):
+        plot_sweep("other", tracking_uri=uri)
 
 
 def _run(method: str, beta: str, seed: int, steps: str = "3000", expert: str = "mpc"):
     params = {"method": method, "expert": expert, "env": "cartpole", "seed": str(seed),
               "beta_schedule": beta, "steps": steps}
-    return plots.RunData(params, ([1000.0], [float(seed)]), ([1000.0], [0.0]))
+    return RunData(params, ([1000.0], [float(seed)]), ([1000.0], [0.0]))
 
 
 def test_line_labels_name_the_trial_whatever_the_lines_are_drawn_by():
@@ -241,17 +247,17 @@ def test_line_labels_name_the_trial_whatever_the_lines_are_drawn_by():
     ours_m, ours = _run("ours", "default", 0, expert="mpc_mismatched"), _run("ours", "default", 0)
     td3 = _run("td3", "default", 0, expert="none")
     for keys in (["method"], ["method", "expert"], ["method", "expert", "beta_schedule"]):
-        assert plots.line_label(ours_m, keys, labels, method_labels) == "Ours_M"
-        assert plots.line_label(td3, keys, labels, method_labels) == "TD3"
-    assert plots.line_label(ours, ["method"], labels, method_labels) == "Ours"
-    assert plots.line_label(ours, ["method", "expert"], labels, method_labels) == "Ours (mpc)"
-    assert plots.line_label(ours_m, ["beta_schedule"], {}, method_labels) == "Ours"
+        assert line_label(ours_m, keys, labels, method_labels) == "Ours_M"
+        assert line_label(td3, keys, labels, method_labels) == "TD3"
+    assert line_label(ours, ["method"], labels, method_labels) == "Ours"
+    assert line_label(ours, ["method", "expert"], labels, method_labels) == "Ours (mpc)"
+    assert line_label(ours_m, ["beta_schedule"], {}, method_labels) == "Ours"
 
 
 def test_include_trials_adds_the_matching_cell_with_its_schedule_written_out():
-    beta = plots.SweepData("beta", "p", "run-b", "paper", [
+    beta = SweepData("beta", "p", "run-b", "paper", [
         _run("ours", "linear", 0), _run("ours", "paper", 1), _run("ours", "default", 4)])
-    other = plots.SweepData("cartpole", "q", "run-c", "paper", [
+    other = SweepData("cartpole", "q", "run-c", "paper", [
         _run("ours", "default", 0),            # Ours runs the paper schedule: added
         _run("ours", "default", 1),            # paper seed 1 is already there: not twice
         _run("ours", "default", 2, steps="500"),  # another budget: not comparable
@@ -259,16 +265,16 @@ def test_include_trials_adds_the_matching_cell_with_its_schedule_written_out():
         _run("td3", "default", 0, expert="none"),  # another method
         _run("ours_o", "default", 0),          # another method (constant β)
     ])
-    assert plots.include_trials(beta, other) == 1
+    assert include_trials(beta, other) == 1
     assert [(r.get("beta_schedule"), r.get("seed")) for r in beta.runs] == [
         ("linear", "0"), ("paper", "1"), ("paper", "4"), ("paper", "0")]  # defaults written out
     for r in other.runs:
         r.params["eval_episodes"] = "20"  # another evaluation: not the same setting
-    assert plots.include_trials(plots.SweepData("b", "p", "r", "paper", [_run("ours", "linear", 0)]),
+    assert include_trials(SweepData("b", "p", "r", "paper", [_run("ours", "linear", 0)]),
                                 other) == 0
     assert other.runs[0].get("beta_schedule") == "default"  # the other sweep is not changed
-    assert plots.ran_beta_schedule(_run("ours_o", "default", 0)) == "constant"
-    assert plots.ran_beta_schedule(_run("td3", "default", 0)) == "none"
+    assert ran_beta_schedule(_run("ours_o", "default", 0)) == "constant"
+    assert ran_beta_schedule(_run("td3", "default", 0)) == "none"
 
 
 def test_plot_includes_another_sweeps_trials(tmp_path):
@@ -276,13 +282,13 @@ def test_plot_includes_another_sweeps_trials(tmp_path):
     _log_sweep(uri, "tiny")
     _log_sweep(uri, "other", first_seed=3)  # the same cells, seeds 3-5
     _log_sweep(uri, "again")  # the same cells and seeds: nothing new
-    plots.plot_sweep("tiny", out_dir=tmp_path / "i", tracking_uri=uri, include=["other", "again"])
+    plot_sweep("tiny", out_dir=tmp_path / "i", tracking_uri=uri, include=["other", "again"])
     md = (tmp_path / "i" / "summary.md").read_text()
     assert "9 trial(s) from sweep 'other' (run smoke-1) included" in md
     assert "0 trial(s) from sweep 'again' (run smoke-1) included" in md
     assert "| Ours (mpc) | 6 |" in md
     # a sweep with nothing tracked at this scale: a note, and the plots are still drawn
-    plots.plot_sweep("tiny", out_dir=tmp_path / "m", tracking_uri=uri, include=["missing"])
+    plot_sweep("tiny", out_dir=tmp_path / "m", tracking_uri=uri, include=["missing"])
     assert "--include missing: no tracked or archived trial of it at scale 'smoke'" in \
         (tmp_path / "m" / "summary.md").read_text()
 
@@ -292,24 +298,24 @@ def test_beta_schedules_figure_only_for_a_sweep_that_compares_them(tmp_path):
 
     matplotlib.use("Agg")
     runs = [_run("ours", "linear", 0), _run("ours", "default", 0), _run("td3", "default", 0)]
-    data = plots.SweepData("beta", "p", "run-b", "smoke", runs, lines=["beta_schedule"])
+    data = SweepData("beta", "p", "run-b", "smoke", runs, lines=["beta_schedule"])
     notes: list[str] = []
-    path = plots.plot_beta_schedules(data, tmp_path, notes)
+    path = plot_beta_schedules(data, tmp_path, notes)
     assert path == tmp_path / "beta_schedules.png" and path.read_bytes()[:4] == b"\x89PNG"
     assert notes == []  # the beta sweep's own parameters were found
     data.name = "not-a-sweep"
-    assert plots.plot_beta_schedules(data, tmp_path, notes) is not None
+    assert plot_beta_schedules(data, tmp_path, notes) is not None
     assert "no built-in sweep 'not-a-sweep'" in notes[0]
-    one = plots.SweepData("x", "p", "r", "smoke", runs[:1], lines=["beta_schedule"])
-    assert plots.plot_beta_schedules(one, tmp_path, notes) is None  # one schedule: nothing
-    by_method = plots.SweepData("x", "p", "r", "smoke", runs, lines=["method"])
-    assert plots.plot_beta_schedules(by_method, tmp_path, notes) is None
+    one = SweepData("x", "p", "r", "smoke", runs[:1], lines=["beta_schedule"])
+    assert plot_beta_schedules(one, tmp_path, notes) is None  # one schedule: nothing
+    by_method = SweepData("x", "p", "r", "smoke", runs, lines=["method"])
+    assert plot_beta_schedules(by_method, tmp_path, notes) is None
 
 
 def test_only_the_paper_scale_writes_the_reported_results():
     """A smoke run's plots go beside the committed ones, never over them."""
-    assert plots.results_dir("cartpole", "paper") == plots.RESULTS_DIR / "cartpole"
-    assert plots.results_dir("cartpole", None) == plots.RESULTS_DIR / "cartpole"
-    assert plots.results_dir("cartpole", "smoke") == plots.RESULTS_DIR / "cartpole" / "smoke"
-    ignored = (plots.REPO_ROOT / ".gitignore").read_text().split()
+    assert results_dir("cartpole", "paper") == RESULTS_DIR / "cartpole"
+    assert results_dir("cartpole", None) == RESULTS_DIR / "cartpole"
+    assert results_dir("cartpole", "smoke") == RESULTS_DIR / "cartpole" / "smoke"
+    ignored = (REPO_ROOT / ".gitignore").read_text().split()
     assert "/results/*/smoke/" in ignored and "/results/*/trials/smoke/" in ignored

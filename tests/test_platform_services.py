@@ -1,4 +1,4 @@
-"""Expert services (tte.platform.services): batching, pools, a 2-node cluster, restarts."""
+"""Expert services (tte.platform.run.services): batching, pools, a 2-node cluster, restarts."""
 
 from __future__ import annotations
 
@@ -16,7 +16,7 @@ from ray import cloudpickle
 from ray.cluster_utils import Cluster
 
 from tte.experts import ExpertUnavailable
-from tte.platform.services import (
+from tte.platform.run.services import (
     ExpertClient,
     ServiceExpertFactory,
     percentiles,

@@ -8,8 +8,8 @@ import shutil
 import numpy as np
 import pytest
 
-from tte.platform.plots import PlotError
-from tte.platform.skipmap import Trajectory, skip_stats, skipmap
+from tte.platform.report.data import PlotError
+from tte.platform.report.skipmap import Trajectory, skip_stats, skipmap
 
 from conftest import small_config
 
@@ -82,7 +82,8 @@ def test_evaluate_a_checkpoint(ray_local, tmp_path):
     first = json.loads((tmp_path / "o" / "evaluation.json").read_text())["td3-s0"]
     assert first["episodes"] == 3 and len(first["returns"]) == 3
     assert first["min"] <= first["median"] <= first["max"] and 0 <= first["ran_to_time_limit"] <= 3
-    # an earlier sitting's entries stay if they ran on the same episodes, else they go
+    # entries of trials not evaluated in this call stay if they ran on the same episodes, else
+    # they go
     earlier = json.loads((tmp_path / "o" / "evaluation.json").read_text())
     earlier["old-s9"] = {**first, "mean": -1.0}
     earlier["old-s8"] = {**first, "first_seed": 7}
@@ -124,7 +125,8 @@ def test_evaluate_with_the_expert_on_the_same_episodes(ray_local, tmp_path):
 
 def test_a_trial_without_an_expert_is_compared_with_the_expert_on_its_env(ray_local, tmp_path):
     """TD3 has no expert of its own: it gets ``vs_expert`` against the one expert entry on
-    its env (here kept from an earlier sitting), and none when two experts ran there."""
+    its env (here an entry kept in evaluation.json, whose expert is not evaluated in this call),
+    and none when two experts ran there."""
     from tte.platform.cli import main
 
     trained_trial(tmp_path, "td3", "td3-s0", "none")
@@ -148,8 +150,8 @@ def test_a_trial_without_an_expert_is_compared_with_the_expert_on_its_env(ray_lo
 def test_a_kept_entry_is_outdated_when_its_trial_has_a_newer_checkpoint(tmp_path):
     """A kept entry whose trial dir has since written a newer checkpoint is flagged; one whose
     dir is gone, one of the newest checkpoint and an expert's entry are not."""
-    from tte.platform.checkpoints import MODULE_PATH
-    from tte.platform.evaluate import outdated_entries
+    from tte.algorithms.checkpoint import MODULE_PATH
+    from tte.platform.report.evaluate import outdated_entries
 
     for trial, names in {"a": ["checkpoint_000000", "checkpoint_000001"], "b": ["checkpoint_000003"]}.items():
         for name in names:

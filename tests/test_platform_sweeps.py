@@ -281,28 +281,28 @@ def test_interrupted_sweep_resumes_with_nothing_lost(tmp_path):
 
     from ray.tune import ExperimentAnalysis
 
-    from tte.platform import tracking
+    from tte.platform.track import read
 
     exp_dirs = [d for d in exp_root.iterdir() if d.is_dir()]
     assert len(exp_dirs) == 1  # resumed in place, no second experiment
     analysis = ExperimentAnalysis(str(exp_dirs[0]))
     assert sorted(t.status for t in analysis.trials) == ["TERMINATED", "TERMINATED"]
     uri = env["MLFLOW_TRACKING_URI"]
-    assert not tracking.parent_runs("resume", uri)
-    parents = tracking.parent_runs("resume-dry-run", uri)
+    assert not read.parent_runs("resume", uri)
+    parents = read.parent_runs("resume-dry-run", uri)
     assert len(parents) == 1 and parents[0].info.status == "FINISHED"
-    children = tracking.child_runs(parents[0].info.run_id, parents[0].info.experiment_id, uri)
+    children = read.child_runs(parents[0].info.run_id, parents[0].info.experiment_id, uri)
     assert len(children) == 2
     assert len({c.data.tags["tte.trial_id"] for c in children}) == 2
     for c in children:
         assert c.info.status == "FINISHED"
-        steps, _ = tracking.metric_curve(c.info.run_id, "tte/real_env_steps", uri)
+        steps, _ = read.metric_curve(c.info.run_id, "tte/real_env_steps", uri)
         assert steps == list(range(250, 3001, 250))  # every iteration, none missing
-        eval_steps, _ = tracking.metric_curve(c.info.run_id, "tte/eval_return_mean", uri)
+        eval_steps, _ = read.metric_curve(c.info.run_id, "tte/eval_return_mean", uri)
         assert eval_steps == list(range(500, 3001, 500))
-        _, restores = tracking.metric_curve(c.info.run_id, "tte/restores", uri)
+        _, restores = read.metric_curve(c.info.run_id, "tte/restores", uri)
         assert restores[-1] == 1  # continued from its checkpoint, not from scratch
-        (_, first_from), (_, second_from) = tracking.attempts(c.info.run_id, uri)
+        (_, first_from), (_, second_from) = read.attempts(c.info.run_id, uri)
         assert first_from == 0 and second_from in range(500, 3000, 250)  # at a checkpoint
 
 
@@ -410,30 +410,15 @@ def test_trials_that_start_after_a_resume_get_their_expert(tmp_path):
     exp_root = tmp_path / "runs" / "ray_results" / "later-dry-run"
     rc, out = _interrupt_at_checkpoints(cmd, env, exp_root)
     assert rc == 1 and "resume with" in out, out[-3000:]
-    _as_saved_without_the_archiver(exp_root)
     res = subprocess.run(cmd, cwd=REPO, env=env, capture_output=True, text=True, timeout=240)
     out = res.stdout + res.stderr
     assert "unresolved placeholder" not in out, out[-3000:]
     assert res.returncode == 0 and "2 terminated" in out, out[-3000:]
-    # the restored run got the archive callback back: each trial archived as it finished
+    # the restored run keeps its archive callback: each trial archived as it finished
     assert out.count("finished trial archived:") == 2, out[-3000:]
     records = [p for p in Path(env["TTE_ARCHIVE_DIR"]).glob("later-dry-run/trials/*/*.json")
                if p.name != "sweep.json"]
     assert len(records) == 2
-
-
-def _as_saved_without_the_archiver(exp_root: Path) -> None:
-    """Drop the archive callback from the interrupted run's ``tuner.pkl``, as in a run
-    saved by code from before that callback."""
-    import ray.cloudpickle as cloudpickle
-
-    (pkl,) = exp_root.glob("*/tuner.pkl")
-    state = cloudpickle.loads(pkl.read_bytes())
-    config = state["_run_config"]
-    kept = [cb for cb in config.callbacks if type(cb).__name__ != "ArchiveFinishedCallback"]
-    assert len(kept) == len(config.callbacks) - 1
-    config.callbacks = kept
-    pkl.write_bytes(cloudpickle.dumps(state))
 
 
 @pytest.mark.slow
@@ -444,8 +429,8 @@ def test_crashed_trial_is_retried_from_its_checkpoint(tmp_path, ray_local, monke
                        overrides=f"synthetic_fail_at: 5, synthetic_fail_marker: '{marker}'")
     for k, v in _env(tmp_path).items():
         monkeypatch.setenv(k, v)
-    from tte.platform import tracking
-    from tte.platform.runner import SyntheticTrainable
+    from tte.platform.run.trainables import SyntheticTrainable
+    from tte.platform.track import read
 
     spec = sweeps.load(str(path), "smoke")
     spec.methods = ["td3"]
@@ -453,21 +438,21 @@ def test_crashed_trial_is_retried_from_its_checkpoint(tmp_path, ray_local, monke
     assert marker.exists()  # it did fail
     assert marker.read_text() == "1000"  # at 4 iterations x 250 steps
     uri = os.environ["MLFLOW_TRACKING_URI"]
-    parent = tracking.parent_runs("retry", uri)[0]
-    (child,) = tracking.child_runs(parent.info.run_id, parent.info.experiment_id, uri)
+    parent = read.parent_runs("retry", uri)[0]
+    (child,) = read.child_runs(parent.info.run_id, parent.info.experiment_id, uri)
     assert child.info.status == "FINISHED"
     assert child.data.params["method"] == "td3"
-    steps, _ = tracking.metric_curve(child.info.run_id, "tte/real_env_steps", uri)
+    steps, _ = read.metric_curve(child.info.run_id, "tte/real_env_steps", uri)
     assert steps == list(range(250, 1501, 250))
-    _, restores = tracking.metric_curve(child.info.run_id, "tte/restores", uri)
+    _, restores = read.metric_curve(child.info.run_id, "tte/restores", uri)
     assert restores[-1] == 1  # restored once, from the checkpoint at 1000 steps
     assert exp_dir.parent.name == "retry"
 
 
 def test_param_space_keeps_the_saved_trial_order():
     """A restore rebuilds the grid in the order the run started with (Tune matches its
-    object placeholders by position), whatever order today's code would give."""
-    from tte.platform.runner import param_space
+    object placeholders by position), whatever order ``spec.points()`` gives."""
+    from tte.platform.run.grid import param_space
 
     spec = sweeps.load("cartpole", "paper", seeds=2)
     names = [p.name for p in spec.points()]
@@ -480,7 +465,7 @@ def test_param_space_keeps_the_saved_trial_order():
 
 def test_latest_experiment_is_the_most_recently_active(tmp_path, monkeypatch):
     """A resumed paper run comes before a smoke run started while it was stopped."""
-    from tte.platform.runner import SPEC_FILE, latest_experiment
+    from tte.platform.locations import SPEC_FILE, latest_experiment
 
     monkeypatch.setenv("TTE_STORAGE_PATH", str(tmp_path))
     assert latest_experiment("demo") is None

@@ -4,14 +4,20 @@ MLflowLoggerCallback."""
 
 from __future__ import annotations
 
+import importlib.util
 import math
 import os
 import time
+from pathlib import Path
 
 import pytest
 
-from tte.platform import tracking
-from tte.platform.tracking import MLflowTrackingCallback, flatten, result_metrics
+from tte.platform.track import read
+from tte.platform.track.callback import MLflowTrackingCallback
+from tte.platform.track.results import flatten, result_metrics
+from tte.platform.track.store import client
+
+REPO = Path(__file__).resolve().parents[1]
 
 
 @pytest.fixture(scope="module")
@@ -100,7 +106,7 @@ def test_one_log_batch_per_result_and_services(store, monkeypatch):
     for i, (steps, eval_at) in enumerate([(100, math.nan), (200, 200), (300, 200)]):
         cb.on_trial_result(i, [trial], trial, _result(steps, eval_at))
     assert calls == {"log_batch": 3, "log_metric": 0}
-    c = tracking.client(store)
+    c = client(store)
     run_id = cb.child_run_id(trial)
     assert [(m.step, m.value) for m in c.get_metric_history(run_id, "tte/eval_return_mean")] \
         == [(200, 20.0)]
@@ -127,23 +133,23 @@ def test_resume_reuses_runs_and_never_relogs_params(store):
     second.on_experiment_end([trial])
     assert second.parent_run_id == first.parent_run_id
     assert second.child_run_id(trial) == first.child_run_id(trial)
-    parents = tracking.parent_runs("reuse", store)
+    parents = read.parent_runs("reuse", store)
     assert len(parents) == 1 and parents[0].info.status == "FINISHED"
-    (child,) = tracking.child_runs(parents[0].info.run_id, parents[0].info.experiment_id, store)
+    (child,) = read.child_runs(parents[0].info.run_id, parents[0].info.experiment_id, store)
     assert child.data.params["seed"] == "1" and child.info.status == "FINISHED"
-    c = tracking.client(store)
+    c = client(store)
     assert [m.step for m in c.get_metric_history(child.info.run_id,
                                                  "tte/eval_return_mean")] == [100]
     # another experiment directory is another parent run
     other = MLflowTrackingCallback("reuse", "/exp/reuse-2", tracking_uri=store)
     other.setup()
     assert other.parent_run_id != first.parent_run_id
-    assert [p.info.run_id for p in tracking.parent_runs("reuse", store)] \
+    assert [p.info.run_id for p in read.parent_runs("reuse", store)] \
         == [other.parent_run_id, first.parent_run_id]
     # resuming the older run makes it the newest: `tte plot` then draws the run in progress
     time.sleep(0.01)
     MLflowTrackingCallback("reuse", "/exp/reuse-1", tracking_uri=store).setup()
-    assert [p.info.run_id for p in tracking.parent_runs("reuse", store)] \
+    assert [p.info.run_id for p in read.parent_runs("reuse", store)] \
         == [first.parent_run_id, other.parent_run_id]
 
 
@@ -160,29 +166,11 @@ def test_a_trial_restarted_from_scratch_logs_its_evaluations_again(store):
     second.setup()
     for steps, eval_at in ((250, None), (500, 500)):
         second.on_trial_result(0, [trial], trial, _result(steps, eval_at))
-    history = tracking.client(store).get_metric_history(second.child_run_id(trial),
+    history = client(store).get_metric_history(second.child_run_id(trial),
                                                         "tte/eval_return_mean")
     assert [m.step for m in history] == [500, 500]  # once per attempt
-    assert tracking.metric_curve(second.child_run_id(trial), "tte/eval_return_mean", store) \
+    assert read.metric_curve(second.child_run_id(trial), "tte/eval_return_mean", store) \
         == ([500], [50.0])
-
-
-def test_a_callback_pickled_by_older_code_still_logs(store):
-    """A run started before a callback attribute existed resumes from its tuner.pkl."""
-    import pickle
-
-    trial = _Trial("t4", {"method": "ours", "seed": "0"})
-    cb = MLflowTrackingCallback("old", "/exp/old", tracking_uri=store)
-    state = cb.__getstate__()
-    del state["_last_step"]  # what session 10's code pickled
-    old = MLflowTrackingCallback.__new__(MLflowTrackingCallback)
-    old.__setstate__(state)
-    restored = pickle.loads(pickle.dumps(old))
-    restored.setup()
-    restored.on_trial_result(0, [trial], trial, _result(500, 500))
-    history = tracking.client(store).get_metric_history(restored.child_run_id(trial),
-                                                        "tte/eval_return_mean")
-    assert [m.step for m in history] == [500]
 
 
 def test_a_run_in_progress_is_the_newest_parent(store, tmp_path):
@@ -192,20 +180,20 @@ def test_a_run_in_progress_is_the_newest_parent(store, tmp_path):
         d.mkdir()
         MLflowTrackingCallback("active", str(d), tracking_uri=store).setup()
         time.sleep(0.01)  # distinct start times (ms)
-    assert tracking.parent_runs("active", store)[0].data.tags["tte.experiment_dir"] == str(later)
+    assert read.parent_runs("active", store)[0].data.tags["tte.experiment_dir"] == str(later)
     state = running / "experiment_state-x.json"
     state.write_text("{}")
     soon = time.time() + 60
     os.utime(state, (soon, soon))
-    assert tracking.parent_runs("active", store)[0].data.tags["tte.experiment_dir"] == str(running)
+    assert read.parent_runs("active", store)[0].data.tags["tte.experiment_dir"] == str(running)
 
 
 @pytest.mark.slow
 def test_tune_sweep_makes_parent_and_nested_children(tmp_path, ray_local, monkeypatch):
     """A 3-trial synthetic sweep through the real runner: 1 parent + 3 children, params, steps."""
     import tte.sweeps as sweeps
-    from tte.platform import archive
-    from tte.platform.runner import SyntheticTrainable
+    from tte.platform.report import archive
+    from tte.platform.run.trainables import SyntheticTrainable
 
     uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
     monkeypatch.setenv("TTE_RUNS_DIR", str(tmp_path / "runs"))
@@ -213,11 +201,11 @@ def test_tune_sweep_makes_parent_and_nested_children(tmp_path, ray_local, monkey
                          methods=["ours", "td3"], seeds=1, steps=1000, eval_interval=500,
                          steps_per_iteration=250, checkpoint_every=2)
     sweeps.run(spec, trainable=SyntheticTrainable, dashboard=False, tracking_uri=uri)
-    parents = tracking.parent_runs("tracked", uri)
+    parents = read.parent_runs("tracked", uri)
     assert len(parents) == 1
     parent = parents[0]
     assert parent.info.status == "FINISHED" and parent.data.params["trials"] == "3"
-    children = tracking.child_runs(parent.info.run_id, parent.info.experiment_id, uri)
+    children = read.child_runs(parent.info.run_id, parent.info.experiment_id, uri)
     assert len(children) == 3
     got = sorted((c.data.params["method"], c.data.params["expert"]) for c in children)
     assert got == [("ours", "heuristic"), ("ours", "ppo"), ("td3", "none")]
@@ -227,9 +215,9 @@ def test_tune_sweep_makes_parent_and_nested_children(tmp_path, ray_local, monkey
                                                                  "1000", "custom")
         assert p["beta_schedule"] == "default"
         assert c.data.tags["mlflow.parentRunId"] == parent.info.run_id
-        steps, values = tracking.metric_curve(c.info.run_id, "tte/real_env_steps", uri)
+        steps, values = read.metric_curve(c.info.run_id, "tte/real_env_steps", uri)
         assert steps == [250, 500, 750, 1000] and values == [250.0, 500.0, 750.0, 1000.0]
-        eval_steps, _ = tracking.metric_curve(c.info.run_id, "tte/eval_return_mean", uri)
+        eval_steps, _ = read.metric_curve(c.info.run_id, "tte/eval_return_mean", uri)
         assert eval_steps == [500, 1000]
     assert os.environ.get("RAY_AIR_NEW_OUTPUT") == "0"  # CLIReporter in use
     # each trial archived as it finished (run_sweep itself archives nothing at its end)
@@ -241,7 +229,11 @@ def test_tune_sweep_makes_parent_and_nested_children(tmp_path, ray_local, monkey
 
 @pytest.mark.slow
 def test_benchmark_against_stock_callback(tmp_path):
-    out = tracking.benchmark(n_results=3, n_trials=1, workdir=tmp_path, n_metrics=40,
+    path = REPO / "benchmarks" / "bench_tracking.py"
+    spec = importlib.util.spec_from_file_location("bench_tracking", path)
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+    out = bench.benchmark(n_results=3, n_trials=1, workdir=tmp_path, n_metrics=40,
                              n_params=30)
     assert out["tte"]["store_calls_per_result"] == 1.0
     assert out["stock"]["store_calls_per_result"] >= 40  # one call per metric
@@ -257,13 +249,13 @@ def test_final_trajectory_drops_what_an_abandoned_attempt_logged():
     first = [(1, 10, 1.0), (2, 20, 2.0), (3, 30, 3.0), (4, 41, 4.0)]
     second = [(5, 31, 30.0), (6, 40, 40.0), (7, 50, 50.0)]
     both = [(1, 0), (5, 20)]
-    assert tracking.final_trajectory(second + first, both) == ([10, 20, 31, 40, 50],
+    assert read.final_trajectory(second + first, both) == ([10, 20, 31, 40, 50],
                                                                [1.0, 2.0, 30.0, 40.0, 50.0])
     # without attempt info only exact re-reports are caught (attempt 1's 30 survives)
-    assert tracking.final_trajectory(second + first)[0] == [10, 20, 30, 31, 40, 50]
+    assert read.final_trajectory(second + first)[0] == [10, 20, 30, 31, 40, 50]
     # a restart from scratch (restored at 0) replaces everything
-    assert tracking.final_trajectory(first + second, [(1, 0), (5, 0)]) == ([31, 40, 50],
+    assert read.final_trajectory(first + second, [(1, 0), (5, 0)]) == ([31, 40, 50],
                                                                            [30.0, 40.0, 50.0])
     # a step reported twice keeps the later value; one attempt is returned as is
-    assert tracking.final_trajectory([(1, 5, 1.0), (2, 5, 2.0)]) == ([5], [2.0])
-    assert tracking.final_trajectory(first, [(1, 0)]) == ([10, 20, 30, 41], [1.0, 2.0, 3.0, 4.0])
+    assert read.final_trajectory([(1, 5, 1.0), (2, 5, 2.0)]) == ([5], [2.0])
+    assert read.final_trajectory(first, [(1, 0)]) == ([10, 20, 30, 41], [1.0, 2.0, 3.0, 4.0])

@@ -71,6 +71,8 @@ def read_module_state(checkpoint: str | Path) -> dict[str, np.ndarray]:
         state_file = module_dir / f"{meta['state_file']}.pkl"
         with state_file.open("rb") as f:
             state = _StateUnpickler(f).load()
+    except CheckpointError:
+        raise
     except (OSError, ValueError, KeyError, pickle.UnpicklingError, EOFError) as exc:
         raise CheckpointError(f"{module_dir}: no readable module state ({exc})") from None
     if not isinstance(state, dict) or not all(isinstance(v, np.ndarray) for v in state.values()):

@@ -268,3 +268,35 @@ def test_override_sets_a_learner_setting_for_every_trial(capsys):
         assert main(["sweep", "cartpole", *bad]) == 2
         err = capsys.readouterr().err
         assert message in err and "Traceback" not in err and err.count("\n") == 1
+
+
+def test_one_resume_search_for_the_cli_and_run_sweep(two_runs_side_by_side, monkeypatch):
+    """``tte sweep --resume`` / ``--resume-or-start`` and ``run_sweep(resume=True)`` find the
+    run to continue with the same function: its own grid's run, else (``any_grid``) the
+    most recently active one, else nothing (an error where a resume is required)."""
+    import tte.platform.run.runner as runner
+    from tte.platform.cli import build_parser, sweep_spec
+    from tte.platform.run.resume import experiment_to_resume
+
+    def spec(methods: str):
+        return sweep_spec(build_parser().parse_args([*LUNAR_NOWIND, "--methods", methods]))
+
+    assert experiment_to_resume(spec("ours"), any_grid=False) == two_runs_side_by_side["ours"]
+    assert experiment_to_resume(spec("ours")) == two_runs_side_by_side["ours"]  # though older
+    assert experiment_to_resume(spec("ours,td3"), any_grid=False) is None
+    assert experiment_to_resume(spec("ours,td3")) == two_runs_side_by_side["td3"]
+    nothing = sweep_spec(build_parser().parse_args(["sweep", "cartpole"]))
+    assert experiment_to_resume(nothing) is None
+    with pytest.raises(SweepError, match="nothing to resume for sweep 'cartpole'"):
+        experiment_to_resume(nothing, required=True)
+
+    asked = []
+
+    def found(spec, any_grid=True, required=False):
+        asked.append((spec.name, any_grid, required))
+        raise SweepError("stop here")  # before Ray starts
+
+    monkeypatch.setattr(runner, "experiment_to_resume", found)
+    with pytest.raises(SweepError, match="stop here"):
+        runner.run_sweep(spec("ours"), resume=True)
+    assert asked == [("lunarlander", True, True)]

@@ -41,7 +41,8 @@ from tte.experts.base import BaseExpert
 from tte.experts.mpc_problem import MPCOptions, MPCProblem, lqr_gain
 from tte.experts.mpc_solvers import IpoptSolver, RTISolver
 
-__all__ = ["MPCExpert", "MPCOptions", "make_mpc", "make_mpc_mismatched", "make_mpc_mismatched_strong"]
+__all__ = ["MPCExpert", "MPCOptions", "make_mpc", "make_mpc_mismatched",
+           "make_mpc_mismatched_strong"]
 
 _BUILT: dict[MPCOptions, tuple[MPCProblem, Any, np.ndarray]] = {}
 

@@ -1,6 +1,5 @@
 """The trial archive: finished trials' curves, kept with the results in the repository.
 
-
 Run state (Tune experiments, checkpoints, the MLflow SQLite file) lives under ``runs/``,
 which is git-ignored and belongs to one checkout. What a fresh clone keeps of a finished
 trial is its archive record, one small JSON file::
@@ -8,7 +7,6 @@ trial is its archive record, one small JSON file::
     results/<sweep>/trials/<scale>/<trial name>-<steps>steps-<setting hash>.json
     {"name": ..., "params": {...}, "steps_done": ..., "wall_s": ..., "parent_run": ...,
      "eval": [[step, return], ...], "train": [[step, return], ...]}
-
 
 and ``sweep.json`` beside them, how the sweep's plots group its trials (panels, lines,
 labels, threshold), for a plot drawn from the archive alone.
@@ -22,7 +20,6 @@ another (the ``wind`` sweep's trials are the windy part of ``lunarlander``'s gri
 copies that record into this sweep's archive so that its plots show it.
 ``$TTE_ARCHIVE_DIR`` replaces ``results/`` (:mod:`tte.platform.locations`).
 """
-
 
 from __future__ import annotations
 

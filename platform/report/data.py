@@ -4,7 +4,6 @@
 A curve is ``(steps, values)``: real env steps (increasing) and undiscounted episode returns.
 """
 
-
 from __future__ import annotations
 
 import math

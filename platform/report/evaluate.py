@@ -3,7 +3,6 @@
     tte evaluate cartpole --episodes 20        # every trial of the newest cartpole run
     tte evaluate runs/ray_results/cartpole/paper-.../ours-mpc-cartpole-s0_...
 
-
 The low-level policy alone (deterministic, no expert, no skips), as the training-time
 evaluation runs it, on episodes seeded ``seed, seed + 1, ...``: mean, median, min and max
 return, how many episodes ran to the time limit (truncated, not terminated) and why the
@@ -20,7 +19,6 @@ kept entry whose trial has since written a newer checkpoint.
 The agents are read from their checkpoints without RLlib
 (:func:`tte.algorithms.checkpoint.load_policy`).
 """
-
 
 from __future__ import annotations
 

@@ -1,6 +1,5 @@
 """The figures of ``tte plot``, drawn with matplotlib (Agg).
 
-
 - ``eval_return.png`` (paper Fig. 2/3): evaluation return of the low-level policy alone vs
   real env steps; median over seeds with min–max shading; one line per method (or per
   the sweep's ``plot.lines``), one panel per expert/env variant (``plot.panels``);
@@ -10,7 +9,6 @@
   panel with every method × expert variant.
 - ``beta_schedules.png``: β_t of each line of a sweep that compares β schedules.
 """
-
 
 from __future__ import annotations
 

@@ -3,7 +3,6 @@
 that ran one of this sweep's settings (``tte plot --include``).
 """
 
-
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence

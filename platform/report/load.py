@@ -3,7 +3,6 @@ active parent run) merged with the trial archive, or the archive alone (a fresh 
 and the experts' scores of ``results/experts.json``.
 """
 
-
 from __future__ import annotations
 
 import json

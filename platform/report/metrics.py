@@ -4,7 +4,6 @@ steps to a return threshold, normalised area under the curve, and bootstrap conf
 intervals of speed-ups and paired differences.
 """
 
-
 from __future__ import annotations
 
 import math

@@ -1,11 +1,9 @@
 """``tte plot <sweep>`` -> ``results/<sweep>/``: load -> group -> figures and tables.
 
-
 The pipeline: :mod:`~tte.platform.report.load` (MLflow + the trial archive),
 :mod:`~tte.platform.report.group` (``--include``, panels and lines),
 :mod:`~tte.platform.report.figures` and :mod:`~tte.platform.report.tables`.
 """
-
 
 from __future__ import annotations
 

@@ -1,6 +1,5 @@
 """Fig. 4: where does the learned skip policy trust the expert?
 
-
 Rolls out trained agents *with* their expert (β = 1, deterministic: ``a = π(s)``,
 ``j = argmax_j Q̄(s, a, j)``) and draws every decision at its state, coloured by the skip
 length chosen, over the path the episode took.  With the "half" expert (random where
@@ -10,10 +9,8 @@ length chosen, over the path the episode took.  With the "half" expert (random w
     tte skipmap half                       # newest `half` sweep: one panel per trial
     tte skipmap runs/ray_results/half/paper-.../ours-ppo-...   # or trial / checkpoint dirs
 
-
 Writes ``results/<name>/skip_map.png`` and ``skip_map.json``.
 """
-
 
 from __future__ import annotations
 

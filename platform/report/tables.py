@@ -1,13 +1,11 @@
 """The tables of ``tte plot``: ``summary.md`` and ``curves.csv``.
 
-
 ``summary.md``: per line, final eval return (median [min, max]), real env steps to reach the
 threshold (median, range over the seeds that reached it, "not reached"), normalised area
 under the eval curve, speed-ups over TD3 and TempoRL with bootstrap CIs, the expert's score,
 the real steps each trial has run (partial sweeps) and its wall time.  ``curves.csv``: every
 trial's curves in long format, for one's own analysis.
 """
-
 
 from __future__ import annotations
 

@@ -1,11 +1,9 @@
 """Trained agents on disk: Tune trial dirs and their checkpoints, read without RLlib.
 
-
 A target is a sweep name (its most recently active experiment, :mod:`tte.platform.locations`),
 a trial dir (its newest readable ``checkpoint_*``) or a checkpoint dir.  The agent of a
 checkpoint is read by :func:`tte.algorithms.checkpoint.load_policy`.
 """
-
 
 from __future__ import annotations
 

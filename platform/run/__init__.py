@@ -1,6 +1,5 @@
 """Running sweeps on Ray: Tune runner, trainables, expert services, Ray start-up.
 
-
 - :mod:`~tte.platform.run.runner`: ``run_sweep`` (Tune + MLflow tracking, resumable).
 - :mod:`~tte.platform.run.grid`: a sweep's grid as Tune's ``param_space``; MLflow params.
 - :mod:`~tte.platform.run.trainables`: the learner as a Tune trainable, and a synthetic one.

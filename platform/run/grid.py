@@ -6,7 +6,6 @@ Expensive experts (``spec.service_experts``: the MPCs) reach trials as a
 ones are built inside each trial (``tte.experts.ExpertFactory``).
 """
 
-
 from __future__ import annotations
 
 import json

@@ -2,7 +2,6 @@
 http://127.0.0.1:8265), and start the sweep's expensive experts as shared services.
 """
 
-
 from __future__ import annotations
 
 import os

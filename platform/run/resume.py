@@ -1,13 +1,11 @@
 """Resuming a sweep: the spec an experiment saved, and which experiment a resume continues.
 
-
 An experiment directory keeps the :class:`~tte.sweeps.SweepSpec` it was started with
 (``tte_sweep.pkl``, and ``tte_sweep.json`` with the trials' start order).  A resume of a
 spec continues the most recently active experiment of its sweep and scale that has the
 same grid and trial settings; ``tte sweep --resume`` (and ``run_sweep(resume=True)``)
 otherwise the most recently active one, with its own grid.
 """
-
 
 from __future__ import annotations
 

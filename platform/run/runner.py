@@ -1,6 +1,5 @@
 """Run a sweep with Ray Tune: one trial per grid point, MLflow tracking, resumable.
 
-
 Ray: a local instance with the dashboard on http://127.0.0.1:8265 unless
 ``RAY_ADDRESS`` is set (then this connects to that cluster).  Expensive experts
 (``spec.service_experts``: the MPCs) are started once as shared services
@@ -19,7 +18,6 @@ one): finished trials stay finished, the others continue from their last checkpo
 errored ones are resumed too. Each trial's archive record
 (:mod:`tte.platform.report.archive`) is written as it finishes.
 """
-
 
 from __future__ import annotations
 

@@ -7,7 +7,6 @@ report the ``tte/...`` result keys of docs/interfaces.md plus which attempt this
 and stop at ``tte/real_env_steps >= steps``.
 """
 
-
 from __future__ import annotations
 
 import json

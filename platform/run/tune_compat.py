@@ -1,6 +1,5 @@
 """Every use of Ray Tune's private state, in one place (checked against Ray 2.61).
 
-
 Tune has no public API for these three needs of a resumable sweep:
 
 - :func:`set_saved_max_concurrent`: a restored Tuner keeps the trials-at-once limit of its
@@ -9,11 +8,9 @@ Tune has no public API for these three needs of a resumable sweep:
 - :func:`is_placeholder`: the token Tune puts in a trial config where an object of the
   ``param_space`` belongs, until it resolves it.
 
-
 ``tests/test_platform_tune_compat.py`` runs a tiny real Tuner and fails when one of them
 no longer finds what it edits or reads.
 """
-
 
 from __future__ import annotations
 

@@ -1,6 +1,5 @@
 """MLflow tracking of sweeps: one parent run per sweep, one nested child run per trial.
 
-
 - :mod:`~tte.platform.track.store`: the store (``runs/mlflow.db`` unless
   ``MLFLOW_TRACKING_URI`` is set), the tags that find runs again.
 - :mod:`~tte.platform.track.results`: one Tune result -> the metrics logged, stepped on

@@ -1,6 +1,5 @@
 """The Tune callback that logs a sweep to MLflow: one ``log_batch`` per result.
 
-
 One parent run per sweep (found again by ``tte.experiment_dir``), one nested child run per
 trial (``tte.trial_id``), params logged once when a run is created (MLflow params are
 immutable), so a resumed sweep reuses its runs.  A trial's metrics are those of
@@ -11,7 +10,6 @@ Compared with Ray's ``MLflowLoggerCallback`` (every config key as a param, every
 key as its own ``log_metric`` call, steps on ``timesteps_total`` or iterations), see
 ``benchmarks/bench_tracking.py``.
 """
-
 
 from __future__ import annotations
 

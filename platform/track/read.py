@@ -1,10 +1,8 @@
 """Reading a sweep back from MLflow: its parent runs, their trial runs, and curves.
 
-
 A trial continued from a checkpoint re-reports the steps after it; :func:`metric_curve`
 keeps the trajectory of the attempt that produced the final agent.
 """
-
 
 from __future__ import annotations
 

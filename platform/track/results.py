@@ -1,11 +1,9 @@
 """One Tune result -> the metrics MLflow logs, stepped on **real env steps**.
 
-
 The ``tte/...`` keys of the learner (docs/interfaces.md) go at ``tte/real_env_steps``,
 evaluation returns at the step where the evaluation ran (``tte/eval_at_steps``), and every
 evaluation of an iteration (``tte/evaluations``) at its own step.
 """
-
 
 from __future__ import annotations
 

@@ -1,11 +1,9 @@
 """The MLflow store and the tags that find a sweep's runs in it.
 
-
 Store: ``sqlite:///<runs>/mlflow.db`` unless ``MLFLOW_TRACKING_URI`` is set.  Experiment =
 sweep name.  A parent run is found by ``tte.experiment_dir`` (its Tune experiment), a trial
 run by ``tte.trial_id`` under its parent, so a resumed sweep reuses its runs.
 """
-
 
 from __future__ import annotations
 

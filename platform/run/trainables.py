@@ -28,9 +28,9 @@ _TUNE_KEYS = frozenset(AUTO_RESULT_KEYS) | {
 class TTETrainable(tune.Trainable):
     """One grid point: ``tte.algorithms.build_config(...)`` built and trained step by step.
 
-    ``config["tte"]`` is the point (see :func:`point_config`).  Each ``step()`` is one
-    ``algo.train()`` (``steps_per_iteration`` real env steps); checkpoints are the
-    Algorithm's own (replay buffer included).
+    ``config["tte"]`` is the point (see :func:`tte.platform.run.grid.point_config`).  Each
+    ``step()`` is one ``algo.train()`` (``steps_per_iteration`` real env steps); checkpoints
+    are the Algorithm's own (replay buffer included).
     """
 
     def setup(self, config: dict[str, Any]) -> None:

@@ -108,6 +108,9 @@ def load_policy(checkpoint: str | Path) -> SkipPolicy:
         pi = Actor(obs_dim, act_dim, hidden)
         pi.load_state_dict(_sub_state(state, "pi."))
         skip_q = None
+        if any(k.startswith("skip_q.") for k in state) and not _layers(state, "skip_q"):
+            raise CheckpointError(f"{checkpoint}: a skip critic of another layout than "
+                                  "SkipCritic (skip_q.net.*)")
         if q_layers := _layers(state, "skip_q"):
             q_hidden = tuple(int(w.shape[0]) for w in q_layers[:-1])
             skip_q = SkipCritic(obs_dim, act_dim, int(q_layers[-1].shape[0]), q_hidden)

@@ -91,3 +91,11 @@ def test_what_is_not_a_readable_checkpoint(saved, tmp_path):
     (evil / MODULE_PATH / "module_state.pkl").write_bytes(pickle.dumps({"x": print}))
     with pytest.raises(CheckpointError, match="not a plain state dict"):
         load_policy(evil)
+    other = tmp_path / "other"
+    (other / MODULE_PATH).mkdir(parents=True)
+    (other / MODULE_PATH / "metadata.json").write_text(json.dumps({"state_file": "module_state"}))
+    layout = {k: v for k, v in state.items() if k.startswith("pi.")}
+    layout["skip_q.weights.0"] = np.zeros((2, 3, 4), np.float32)  # not a SkipCritic's
+    (other / MODULE_PATH / "module_state.pkl").write_bytes(pickle.dumps(layout))
+    with pytest.raises(CheckpointError, match="another layout"):
+        load_policy(other)  # never a policy that silently chooses j = 1

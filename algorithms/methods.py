@@ -119,6 +119,9 @@ def labels() -> dict[str, str]:
     return {n: m.label for n, m in METHODS.items()}
 
 
+#: The baselines of the summary table's speed-up columns, in column order.
+SPEEDUP_BASELINES = ("td3", "temporl")
+
 #: The methods a custom sweep (``tte.sweeps.run_custom``) compares unless told otherwise.
 CUSTOM_DEFAULT = ("ours", "td3")
 

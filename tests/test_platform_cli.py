@@ -113,12 +113,12 @@ def test_makefile_targets_call_this_cli(target):
 
 def test_resume_or_start_continues_only_the_same_grid():
     import tte.sweeps as sweeps
-    from tte.platform.cli import _same_grid
+    from tte.platform.run.resume import same_grid
 
     three = sweeps.load("cartpole", "paper", seeds=3)
-    assert _same_grid(three, sweeps.load("cartpole", "paper", seeds=3))
-    assert not _same_grid(three, sweeps.load("cartpole", "paper", seeds=2))  # other trials
-    assert not _same_grid(three, sweeps.load("cartpole", "paper", seeds=3, steps=5000))  # budget
+    assert same_grid(three, sweeps.load("cartpole", "paper", seeds=3))
+    assert not same_grid(three, sweeps.load("cartpole", "paper", seeds=2))  # other trials
+    assert not same_grid(three, sweeps.load("cartpole", "paper", seeds=3, steps=5000))  # budget
 
 
 LUNAR_NOWIND = ["sweep", "lunarlander", "--scale", "paper", "--seeds", "2", "--steps", "300000",
@@ -131,7 +131,7 @@ def two_runs_side_by_side(tmp_path, monkeypatch):
     import pickle
 
     from tte.platform.cli import build_parser, sweep_spec
-    from tte.platform.runner import SPEC_FILE
+    from tte.platform.locations import SPEC_FILE
 
     monkeypatch.setenv("TTE_STORAGE_PATH", str(tmp_path / "ray_results"))
     monkeypatch.setenv("TTE_ARCHIVE_DIR", str(tmp_path / "archive"))
@@ -151,7 +151,8 @@ def two_runs_side_by_side(tmp_path, monkeypatch):
 def test_resume_or_start_finds_its_grid_beside_a_newer_run_of_another(two_runs_side_by_side):
     """``--methods ours`` and ``--methods td3`` of one sweep, run side by side: each
     ``--resume-or-start`` continues its own run, not the most recently active one."""
-    from tte.platform.cli import build_parser, same_grid_experiment, sweep_spec
+    from tte.platform.cli import build_parser, sweep_spec
+    from tte.platform.run.resume import same_grid_experiment
 
     def spec(methods: str):
         return sweep_spec(build_parser().parse_args([*LUNAR_NOWIND, "--methods", methods]))
@@ -167,7 +168,7 @@ def test_resume_or_start_finds_its_grid_beside_a_newer_run_of_another(two_runs_s
 def test_sweep_command_resumes_what_its_flags_say(two_runs_side_by_side, monkeypatch, capsys):
     """Which run `tte sweep` continues (if any), and which run's trials it archives."""
     import tte.platform.cli as cli
-    import tte.platform.runner as runner
+    import tte.platform.run.runner as runner
 
     calls: list[tuple[bool, Path | None]] = []
     archived: list[Path | None] = []
@@ -200,7 +201,8 @@ def test_the_resume_hint_continues_the_run_it_was_printed_for(two_runs_side_by_s
     import shlex
 
     import tte.platform.cli as cli
-    import tte.platform.runner as runner
+    import tte.platform.run.runner as runner
+    from tte.platform.run.resume import same_grid
 
     calls: list[tuple[Path | None, str | None]] = []
 
@@ -225,7 +227,7 @@ def test_the_resume_hint_continues_the_run_it_was_printed_for(two_runs_side_by_s
     (command,) = [line for line in make.splitlines() if "-m tte.platform.cli sweep" in line]
     make_args = shlex.split(command.split("-m tte.platform.cli ", 1)[1])
     assert "--resume" in make_args
-    assert cli._same_grid(cli.sweep_spec(cli.build_parser().parse_args(make_args)),
+    assert same_grid(cli.sweep_spec(cli.build_parser().parse_args(make_args)),
                           cli.sweep_spec(cli.build_parser().parse_args(tuned)))
     assert cli.main([*LUNAR_NOWIND, "--dry-run", "--resume-or-start"]) == 0
     assert not calls[-1][1].startswith("make")  # make has no flag for a dry run
@@ -276,3 +278,35 @@ def test_override_sets_a_learner_setting_for_every_trial(capsys):
         assert main(["sweep", "cartpole", *bad]) == 2
         err = capsys.readouterr().err
         assert message in err and "Traceback" not in err and err.count("\n") == 1
+
+
+def test_one_resume_search_for_the_cli_and_run_sweep(two_runs_side_by_side, monkeypatch):
+    """``tte sweep --resume`` / ``--resume-or-start`` and ``run_sweep(resume=True)`` find the
+    run to continue with the same function: its own grid's run, else (``any_grid``) the
+    most recently active one, else nothing (an error where a resume is required)."""
+    import tte.platform.run.runner as runner
+    from tte.platform.cli import build_parser, sweep_spec
+    from tte.platform.run.resume import experiment_to_resume
+
+    def spec(methods: str):
+        return sweep_spec(build_parser().parse_args([*LUNAR_NOWIND, "--methods", methods]))
+
+    assert experiment_to_resume(spec("ours"), any_grid=False) == two_runs_side_by_side["ours"]
+    assert experiment_to_resume(spec("ours")) == two_runs_side_by_side["ours"]  # though older
+    assert experiment_to_resume(spec("ours,td3"), any_grid=False) is None
+    assert experiment_to_resume(spec("ours,td3")) == two_runs_side_by_side["td3"]
+    nothing = sweep_spec(build_parser().parse_args(["sweep", "cartpole"]))
+    assert experiment_to_resume(nothing) is None
+    with pytest.raises(SweepError, match="nothing to resume for sweep 'cartpole'"):
+        experiment_to_resume(nothing, required=True)
+
+    asked = []
+
+    def found(spec, any_grid=True, required=False):
+        asked.append((spec.name, any_grid, required))
+        raise SweepError("stop here")  # before Ray starts
+
+    monkeypatch.setattr(runner, "experiment_to_resume", found)
+    with pytest.raises(SweepError, match="stop here"):
+        runner.run_sweep(spec("ours"), resume=True)
+    assert asked == [("lunarlander", True, True)]

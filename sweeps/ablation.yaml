@@ -34,4 +34,4 @@ service:
   replicas: 1
 plot:
   panels: [env, expert]
-  lines: [method]
+  lines: [method, actor_critic]

@@ -104,7 +104,7 @@ class TrialPoint:
             out[f"override.{k}"] = str(v)
         return out | self.learner_options()
 
-    def learner_options(self) -> dict[str, str]:
+    def learner_options(self) -> dict[str, str]:  # keys: LEARNER_OPTIONS
         """The learner options this trial runs with, resolved (not only those overridden):
         a trial archived under other options never stands for this one."""
         row = method_table.get(self.method)
@@ -129,7 +129,10 @@ class PlotSpec:
     labels: dict[str, str] = field(default_factory=dict)  # line key ("ours/mpc_mismatched") -> label
 
 
-GROUP_KEYS = ("method", "env", "expert", "beta_schedule")
+#: The learner options every trial records, resolved (:meth:`TrialPoint.learner_options`).
+LEARNER_OPTIONS = ("actor_critic", "beta_horizon", "beta_floor", "terminal_subskips",
+                   "sample_chunk")
+GROUP_KEYS = ("method", "env", "expert", "beta_schedule", "actor_critic")
 
 
 @dataclass

@@ -24,7 +24,7 @@ def test_private_rllib_apis_the_learner_uses():
         learner = compat.local_learner(algo.learner_group)
         assert isinstance(learner, Learner)
         opts = compat.optimizers(learner)
-        assert len(opts) == 3 and all(isinstance(o, torch.optim.Adam) for o in opts)  # π, Q, Q̄
+        assert len(opts) == 2 and all(isinstance(o, torch.optim.Adam) for o in opts)  # π, Q̄
         module = learner.module["default_policy"]
         obs = torch.zeros(5, algo.env_runner.env.observation_space.shape[0])
         a, j = compat.explore(module, obs)

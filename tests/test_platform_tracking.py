@@ -223,8 +223,14 @@ def test_tune_sweep_makes_parent_and_nested_children(tmp_path, ray_local, monkey
     # each trial archived as it finished (run_sweep itself archives nothing at its end)
     records = sorted(p.name for p in archive.trials_dir("tracked", "custom").glob("*.json"))
     assert len(records) == 4 and "sweep.json" in records
-    assert sorted(r.name for r in archive.load("tracked", "custom")) == sorted(
-        c.info.run_name for c in children)
+    archived = archive.load("tracked", "custom")
+    assert sorted(r.name for r in archived) == sorted(c.info.run_name for c in children)
+    # each record says which code ran it, on which CPU, and when
+    from tte.platform import provenance
+
+    for r in archived:
+        assert r.provenance["commit"] == provenance.commit() != "unknown"
+        assert r.provenance["cpu"] == provenance.cpu() and r.provenance["started"].startswith("20")
 
 
 @pytest.mark.slow

@@ -6,6 +6,7 @@ trial is its archive record, one small JSON file::
 
     results/<sweep>/trials/<scale>/<trial name>-<steps>steps-<setting hash>.json
     {"name": ..., "params": {...}, "steps_done": ..., "wall_s": ..., "parent_run": ...,
+     "provenance": {"commit": ..., "cpu": ..., "started": ..., "finished": ...},
      "eval": [[step, return], ...], "train": [[step, return], ...]}
 
 and ``sweep.json`` beside them, how the sweep's plots group its trials (panels, lines,
@@ -57,6 +58,7 @@ def to_record(run: RunData) -> dict[str, Any]:
             "steps_done": run.steps_done,
             "wall_s": None if math.isnan(run.wall_s) else round(run.wall_s, 1),
             "parent_run": run.parent_run,
+            "provenance": dict(run.provenance),
             "eval": [[int(s), float(v)] for s, v in zip(*run.eval, strict=True)],
             "train": [[int(s), float(v)] for s, v in zip(*run.train, strict=True)]}
 
@@ -71,7 +73,7 @@ def from_record(record: dict[str, Any]) -> RunData:
                    steps_done=float(record["steps_done"]),
                    wall_s=math.nan if wall is None else float(wall),
                    name=record["name"], parent_run=record.get("parent_run", ""),
-                   origin="archive")
+                   origin="archive", provenance=dict(record.get("provenance", {})))
 
 
 def record_path(run: RunData, sweep: str, scale: str, root: Path | None = None) -> Path:

@@ -33,6 +33,7 @@ class RunData:
     name: str = ""  # the trial's name (MLflow run name), e.g. ours-mpc-cartpole-s0
     parent_run: str = ""  # the name of the sweep run it belongs to
     origin: str = "tracked"  # tracked (this sweep's MLflow run), archive, included (--include)
+    provenance: dict[str, str] = field(default_factory=dict)  # commit, cpu, started, finished
 
     def get(self, key: str) -> str:
         return self.params.get(key, "none")

@@ -145,7 +145,8 @@ def plot_beta_schedules(data: SweepData, out: Path, notes: list[str]) -> Path | 
     import matplotlib.pyplot as plt
 
     from tte.algorithms.schedules import SCHEDULES, make_beta_schedule
-    from tte.sweeps import spec as sweeps
+    from tte.sweeps.definitions import load as load_definition
+    from tte.sweeps.spec import SweepError
 
     groups = lines_of(data.runs, data.lines, data.labels, data.method_labels)
     lines = {label: rs[0] for label, rs in groups.items() if ran_beta_schedule(rs[0]) in SCHEDULES}
@@ -153,8 +154,8 @@ def plot_beta_schedules(data: SweepData, out: Path, notes: list[str]) -> Path | 
     if len({ran_beta_schedule(r) for r in lines.values()}) < 2 or not budgets:
         return None
     try:
-        sweep_kwargs = sweeps.load(data.name, data.scale).beta_kwargs
-    except sweeps.SweepError:  # a sweep defined elsewhere: the schedules' defaults
+        sweep_kwargs = load_definition(data.name, data.scale).beta_kwargs
+    except SweepError:  # a sweep defined elsewhere: the schedules' defaults
         sweep_kwargs = {}
         notes.append(f"no built-in sweep {data.name!r}: beta_schedules.png draws each named "
                      "schedule with its default parameters")

@@ -10,6 +10,7 @@ from dataclasses import replace
 
 from tte.algorithms import methods
 from tte.platform.report.data import RunData, SweepData
+from tte.sweeps.spec import LEARNER_OPTIONS
 
 DEFAULT_THRESHOLDS = {"cartpole": 500.0, "lunarlander": 200.0}  # by env prefix
 
@@ -27,24 +28,30 @@ def ran_beta_schedule(run: RunData) -> str:
 _NOT_THE_SETTING = ("sweep", "seed", "beta_schedule")
 
 
-def _setting(run: RunData) -> tuple:
-    return tuple(sorted((k, v) for k, v in run.params.items() if k not in _NOT_THE_SETTING))
+def _setting(run: RunData, lines: Sequence[str] = ()) -> tuple:
+    """Every param but the sweep, seed, β schedule and the keys ``lines`` draws apart (with
+    the overrides that set them)."""
+    ignored = {*_NOT_THE_SETTING, *lines, *(f"override.{k}" for k in lines)}
+    return tuple(sorted((k, v) for k, v in run.params.items() if k not in ignored))
 
 
 def include_trials(data: SweepData, other: SweepData) -> int:
     """Add to ``data`` the trials of ``other`` that ran one of ``data``'s settings (every
     param but the sweep, seed and β schedule: method, expert, env, budget, evaluation,
-    overrides); returns how many.
+    overrides) but for the keys ``data`` draws its lines by; returns how many.
 
     E.g. the paper schedule is Ours in the ``cartpole`` sweep, so ``tte plot beta --include
-    cartpole`` draws it beside the other schedules without running it twice. Where ``data``
-    names its schedules, every ``default`` one is written out (``paper`` for Ours), its own
-    and the added; a trial ``data`` already has (same β schedule and seed) is not added twice.
+    cartpole`` draws it beside the other schedules without running it twice, and ``tte plot
+    ablation --include cartpole`` draws Ours with the skip critic (cartpole's) beside Ours
+    with a separate critic (lines by ``actor_critic``). Where ``data`` names its schedules,
+    every ``default`` one is written out (``paper`` for Ours), its own and the added; a trial
+    ``data`` already has (same β schedule and seed) is not added twice.
     """
-    settings = {_setting(r) for r in data.runs}
+    lines = [k for k in data.lines if k != "method"]
+    settings = {_setting(r, lines) for r in data.runs}
     have = {(_setting(r), r.get("seed"), ran_beta_schedule(r)) for r in data.runs}
     named = any(r.get("beta_schedule") not in ("default", "none") for r in data.runs)
-    added = [replace(r, origin="included") for r in other.runs if _setting(r) in settings
+    added = [replace(r, origin="included") for r in other.runs if _setting(r, lines) in settings
              and (_setting(r), r.get("seed"), ran_beta_schedule(r)) not in have]
     data.runs.extend(added)
     if named:
@@ -110,8 +117,31 @@ def sort_key(run: RunData) -> tuple:
 
 def lines_of(runs: Sequence[RunData], keys: Sequence[str], labels: Mapping[str, str],
              method_labels: Mapping[str, str]) -> dict[str, list[RunData]]:
-    """Runs per line label, methods in the paper's order."""
+    """Runs per line label, methods in the paper's order.  Trials of one label that ran other
+    learner options (``LEARNER_OPTIONS``: the critic layout, β horizon and floor, ...) are
+    never pooled: each set gets its own line, labelled by the options that differ."""
     out: dict[str, list[RunData]] = {}
     for r in sorted(runs, key=sort_key):
         out.setdefault(line_label(r, keys, labels, method_labels), []).append(r)
-    return out
+    split: dict[str, list[RunData]] = {}
+    for label, rs in out.items():
+        options = {_options(r) for r in rs}
+        if len(options) == 1:
+            split[label] = rs
+            continue
+        recorded = {o for o in options if o != _UNRECORDED}
+        differ = [k for i, k in enumerate(LEARNER_OPTIONS) if len({o[i] for o in recorded}) > 1]
+        for r in rs:
+            if _options(r) == _UNRECORDED:
+                name = f"{label} [options not recorded]"
+            else:
+                name = f"{label} [{', '.join(f'{k}={r.get(k)}' for k in differ)}]" if differ else label
+            split.setdefault(name, []).append(r)
+    return split
+
+
+_UNRECORDED = ("none",) * len(LEARNER_OPTIONS)  # a trial archived before options were recorded
+
+
+def _options(run: RunData) -> tuple[str, ...]:
+    return tuple(run.get(k) for k in LEARNER_OPTIONS)

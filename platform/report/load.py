@@ -7,9 +7,12 @@ from __future__ import annotations
 
 import json
 import math
+import time
 from collections.abc import Mapping
 from pathlib import Path
+from typing import Any
 
+from tte.platform import provenance
 from tte.platform.locations import RESULTS_DIR
 from tte.platform.report import archive
 from tte.platform.report.data import (
@@ -57,7 +60,8 @@ def load_sweep(name: str, scale: str | None = None, run_id: str | None = None,
         runs.append(RunData(dict(r.data.params), *curves,
                             steps_done=float(r.data.metrics.get("tte/real_env_steps", math.nan)),
                             wall_s=float(r.data.metrics.get("time_total_s", math.nan)),
-                            name=r.info.run_name, parent_run=parent.info.run_name))
+                            name=r.info.run_name, parent_run=parent.info.run_name,
+                            provenance=_provenance(r)))
     plot = json.loads(parent.data.tags.get("tte.plot", "{}"))
     return SweepData(
         name=name, parent_id=parent.info.run_id, parent_name=parent.info.run_name,
@@ -65,6 +69,17 @@ def load_sweep(name: str, scale: str | None = None, run_id: str | None = None,
         panels=plot.get("panels", ["env", "expert"]),
         lines=plot.get("lines", ["method", "beta_schedule"]), labels=plot.get("labels", {}),
         method_labels=plot.get("method_labels", {}), threshold=plot.get("threshold"))
+
+
+def _provenance(run: Any) -> dict[str, str]:
+    """Commit and CPU the trial ran with (its tags), and when it started and last ended."""
+    def iso(ms: int | None) -> str | None:
+        return time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime(ms / 1000)) if ms else None
+
+    out = {"commit": run.data.tags.get(provenance.TAG_COMMIT),
+           "cpu": run.data.tags.get(provenance.TAG_CPU),
+           "started": iso(run.info.start_time), "finished": iso(run.info.end_time)}
+    return {k: v for k, v in out.items() if v}
 
 
 def load_with_archive(name: str, scale: str | None = None, run_id: str | None = None,

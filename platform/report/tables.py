@@ -99,6 +99,17 @@ def _speedup_cell(speedup: tuple[float, float, float] | None, bound: float | Non
     return f"{speedup[0]:.2f}× [{_fmt(speedup[1], 2)}, {_fmt(speedup[2], 2)}]"
 
 
+def horizon_notes(runs: list) -> list[str]:
+    """A line for every budget whose trials ran their β schedule over another horizon (the
+    paper's budget, ``beta_horizon``) than the steps they trained."""
+    pairs = sorted({(r.get("steps"), r.get("beta_horizon")) for r in runs
+                    if r.get("beta_horizon") not in ("none", r.get("steps"))})
+    return [f"Trials of {_fmt(float(steps), 0)} steps ran their β schedule over "
+            f"beta_horizon = {_fmt(float(horizon), 0)} real env steps, not their own budget "
+            f"(the paper's schedule: β = 1 for the first {_fmt(float(horizon) / 20, 0)} steps).\n"
+            for steps, horizon in pairs if steps != "none"]
+
+
 def summary_markdown(data: SweepData, rows: list[dict[str, Any]], notes: list[str]) -> str:
     tracked = sum(1 for r in data.runs if r.origin == "tracked")
     archived = sum(1 for r in data.runs if r.origin == "archive")
@@ -110,6 +121,7 @@ def summary_markdown(data: SweepData, rows: list[dict[str, Any]], notes: list[st
     lines = [f"# Sweep `{data.name}` [{data.scale}]", "",
              f"{source}. Returns are undiscounted episode returns of the low-level policy "
              "alone (no expert); steps are real env steps.", ""]
+    lines += horizon_notes(data.runs)
     labels = methods.labels()
     speedup_headers = " | ".join(
         f"{'speed-up vs' if i == 0 else 'vs'} {labels[b]} [95% CI]"

@@ -21,6 +21,7 @@ from typing import Any
 
 from ray.tune import Callback
 
+from tte.platform import provenance
 from tte.platform.track.results import finite, flatten, result_metrics
 from tte.platform.track.store import (
     EVAL_STEP_KEY,
@@ -153,7 +154,7 @@ class MLflowTrackingCallback(Callback):
             from mlflow.entities import Param
 
             tags = {PARENT_TAG: self.parent_run_id, TAG_TRIAL_ID: tid, TAG_ROLE: "trial",
-                    "tte.trial_name": str(trial)}
+                    "tte.trial_name": str(trial), **provenance.tags()}
             run = self.mlflow.create_run(self.experiment_id, run_name=str(trial), tags=tags)
             run_id = run.info.run_id
             params = self.trial_params(trial.config)

@@ -20,7 +20,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import sys
 import time
 from pathlib import Path
@@ -28,10 +27,12 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from tte.platform import provenance
+
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(Path(__file__).parent))
 ENV = "lunarlander-nowind"
-LEARNING_STARTS = 1000
+LEARNING_STARTS = 1000  # Table 2's
 WARMUP = LEARNING_STARTS + 200  # the last 200 with updates: torch.compile compiles here
 
 
@@ -52,13 +53,17 @@ class SB3Entry:
         from stable_baselines3.common.noise import NormalActionNoise
 
         import tte.envs
+        from tte.algorithms.defaults import TABLE2
 
-        self.model = TD3("MlpPolicy", tte.envs.make(ENV), learning_rate=3e-4, buffer_size=1_000_000,
-                         learning_starts=LEARNING_STARTS, batch_size=256, tau=0.005, gamma=0.99,
-                         train_freq=1, gradient_steps=1,
-                         action_noise=NormalActionNoise(np.zeros(2), 0.1 * np.ones(2)), policy_delay=2,
-                         target_policy_noise=0.2, target_noise_clip=0.5,
-                         policy_kwargs={"net_arch": [400, 300]}, seed=0, device="cpu")
+        hp = TABLE2
+        self.model = TD3("MlpPolicy", tte.envs.make(ENV), learning_rate=hp.actor_lr,
+                         buffer_size=hp.buffer_capacity, learning_starts=LEARNING_STARTS,
+                         batch_size=hp.batch_size, tau=hp.tau, gamma=hp.gamma, train_freq=1,
+                         gradient_steps=1,
+                         action_noise=NormalActionNoise(np.zeros(2), hp.exploration_noise * np.ones(2)),
+                         policy_delay=hp.policy_delay, target_policy_noise=hp.target_noise,
+                         target_noise_clip=hp.noise_clip,
+                         policy_kwargs={"net_arch": list(hp.hidden)}, seed=0, device="cpu")
 
     @property
     def real_steps(self) -> int:
@@ -191,8 +196,7 @@ def main() -> None:
         print(f"{name:<26} {r['steps_per_s']:9.1f} {fmt(r['vs_sb3'])} {fmt(r['vs_raw'])}")
     out = {"env": ENV, "expert": expert_name, "timed_steps": args.steps, "segment": args.segment,
            "method": "round-robin segments after warm-up", "learning_starts": LEARNING_STARTS, "warmup_steps": WARMUP,
-           "cpu": platform.processor() or platform.machine(), "torch": torch.__version__,
-           "date": time.strftime("%Y-%m-%d %H:%M"), "load_avg_at_end": os.getloadavg(), "results": results}
+           **provenance.stamp(), "torch": torch.__version__, "load_avg_at_end": os.getloadavg(), "results": results}
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     Path(args.out).write_text(json.dumps(out, indent=2))
     print(f"wrote {args.out}")

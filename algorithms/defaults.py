@@ -71,6 +71,12 @@ class Hyperparameters:
     """bf16 hidden layers in the losses (CPUs with AMX); off: fp32, as the paper."""
     compile_losses: bool = False
     """``torch.compile`` the losses (30-60 s at start)."""
+    expert_timeout_s: float | None = None
+    """Time budget of one expert call, s (past it: j = 1); None: the expert's own, else 1."""
+    expert_failure_fraction: float = 0.05
+    """Share of the last 1000 expert calls that may fail before the trial stops; 1: never."""
+    drop_nonfinite_episodes: bool = False
+    """A non-finite observation or reward ends its episode (counted), not the trial."""
 
     def validate(self) -> None:
         """Raise ``ValueError`` (one line naming the setting) unless every value is usable."""
@@ -91,6 +97,12 @@ class Hyperparameters:
         for name in ("exploration_noise", "target_noise", "noise_clip"):
             if not (math.isfinite(getattr(self, name)) and getattr(self, name) >= 0):
                 raise ValueError(f"{name} must be >= 0, got {getattr(self, name)!r}")
+        if self.expert_timeout_s is not None and not (self.expert_timeout_s > 0):
+            raise ValueError(f"expert_timeout_s must be positive (s) or null, got "
+                             f"{self.expert_timeout_s!r}")
+        if not 0.0 <= self.expert_failure_fraction <= 1.0:
+            raise ValueError(f"expert_failure_fraction must be in [0, 1], got "
+                             f"{self.expert_failure_fraction!r}")
         if not 0.0 <= self.skip_epsilon <= 1.0:
             raise ValueError(f"skip_epsilon must be in [0, 1], got {self.skip_epsilon!r}")
         if not all(0.0 <= b < 1.0 for b in self.adam_betas):
@@ -120,6 +132,8 @@ def override_keys() -> list[str]:
 def coerce(key: str, value: Any) -> Any:
     """``value`` as the type of setting ``key``'s default (``1e-3`` read as a string by YAML
     is 0.001 for a float); ``TypeError`` / ``ValueError`` if it is not one."""
+    if key in _NULLABLE_FLOATS:
+        return None if value is None else _like(0.0, value, key)
     return _like(getattr(TABLE2, key), value, key)
 
 
@@ -135,7 +149,8 @@ def check_overrides(overrides: dict[str, Any]) -> dict[str, Any]:
             out[key] = coerce(key, value)
         except (TypeError, ValueError):
             default = getattr(TABLE2, key)
-            kind = "a string or null" if default is None else type(default).__name__
+            kind = ("a number or null" if key in _NULLABLE_FLOATS else "a string or null"
+                    if default is None else type(default).__name__)
             raise ValueError(f"{key}={value!r}: {kind} expected, like the default "
                              f"{default!r}") from None
     replace(TABLE2, **out).validate()
@@ -154,6 +169,9 @@ def docs() -> dict[str, str]:
                 and isinstance(nxt.value, ast.Constant) and isinstance(nxt.value.value, str):
             out[node.target.id] = nxt.value.value  # type: ignore[union-attr]
     return out
+
+
+_NULLABLE_FLOATS = frozenset({"expert_timeout_s"})  # default None, else a float
 
 
 def _like(default: Any, value: Any, key: str) -> Any:

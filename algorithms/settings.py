@@ -32,6 +32,9 @@ class SkipEnvSettings:
     ``expert``: an object with ``act(obs)`` or a zero-arg factory (None for expert-free modes).
     ``beta_horizon``: T of the β schedule, in real env steps (``β_t = 1(t < T/20)`` for the
     paper's schedule).  ``random_steps``: real steps of uniform random ``(a, j)`` at the start.
+    ``expert_timeout_s``, ``expert_failure_fraction``, ``drop_nonfinite_episodes``: how the
+    env meets a slow or failing expert and non-finite values
+    (:class:`~tte.algorithms.skip_env.SkipMDPWrapper`).
     """
 
     env: str | Callable[..., gym.Env]
@@ -43,13 +46,17 @@ class SkipEnvSettings:
     expert: Any = None
     env_kwargs: dict[str, Any] = field(default_factory=dict)
     random_steps: int = 0
+    expert_timeout_s: float | None = None
+    expert_failure_fraction: float = 0.05
+    drop_nonfinite_episodes: bool = False
 
     @classmethod
     def for_method(cls, method: Method, env: Any, *, expert: Any, max_skip: int,
                    beta_horizon: int, learning_starts: int, beta_schedule: str | None = None,
-                   beta_kwargs: dict | None = None, env_kwargs: dict | None = None
-                   ) -> SkipEnvSettings:
-        """The settings of ``method`` (a row of the method table) on ``env``."""
+                   beta_kwargs: dict | None = None, env_kwargs: dict | None = None,
+                   **faults: Any) -> SkipEnvSettings:
+        """The settings of ``method`` (a row of the method table) on ``env``; ``faults``:
+        ``expert_timeout_s``, ``expert_failure_fraction``, ``drop_nonfinite_episodes``."""
         if beta_horizon <= 0:
             raise ValueError(f"beta_horizon must be positive, got {beta_horizon}")
         schedule = beta_schedule or method.beta_schedule
@@ -62,6 +69,7 @@ class SkipEnvSettings:
             expert=expert if method.uses_expert else None,
             env_kwargs=dict(env_kwargs or {}),
             random_steps=0 if method.imitation else int(learning_starts),
+            **faults,
         )
 
     def beta(self) -> Callable[[int], float]:
@@ -141,4 +149,7 @@ def make_skip_env(settings: SkipEnvSettings | Any) -> SkipMDPWrapper:
         max_skip=settings.max_skip,
         beta=settings.beta(),
         random_steps=settings.random_steps,
+        expert_timeout_s=settings.expert_timeout_s,
+        expert_failure_fraction=settings.expert_failure_fraction,
+        drop_nonfinite_episodes=settings.drop_nonfinite_episodes,
     )

@@ -14,10 +14,18 @@ A skip stops early on termination or truncation.  The returned reward is the pla
 (undiscounted) sum, so RLlib's episode return stays the true return; everything the learner
 needs (the inner 1-step transitions) travels in ``info[SKIP_INFO_KEY]`` as
 :class:`SkipTransitions`.
+
+Faults at the boundary: the expert is asked through a
+:class:`~tte.algorithms.expert_calls.GuardedExpert` (a time budget; an exception, a timeout
+or an answer that is not a finite action of the right shape is a counted fallback that ends
+the skip).  A non-finite observation or reward from the env raises
+:class:`~tte.algorithms.faults.NonFiniteEnvError` naming the env and the step, or, with
+``drop_nonfinite_episodes``, ends that episode there (its bad step is not recorded; counted).
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -25,11 +33,13 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from tte.algorithms.expert_calls import GuardedExpert
+from tte.algorithms.faults import NonFiniteEnvError, env_label, is_finite, show
 from tte.algorithms.methods import MODES
-from tte.experts.base import ExpertUnavailable
 
 #: The ``info`` key of every step's :class:`SkipTransitions`.
 SKIP_INFO_KEY = "tte_skip"
+MAX_DROPS_IN_A_ROW = 100  # dropped episodes without one valid step between: an error
 
 
 @dataclass(frozen=True)
@@ -86,6 +96,10 @@ class SkipMDPWrapper(gym.Wrapper):
         beta: ``t -> β_t`` over real env steps; default constant 1.
         random_steps: real steps of uniform random ``(a, j)`` at the start (TD3's warm-up).
         seed: seeds the wrapper's own RNG (α draws, warm-up actions).
+        expert_timeout_s, expert_failure_fraction: the expert's time budget per call and
+            the share of failed calls that stops the trial (:class:`GuardedExpert`).
+        drop_nonfinite_episodes: end an episode at a non-finite observation or reward
+            (counted) instead of raising :class:`NonFiniteEnvError`.
     """
 
     def __init__(
@@ -98,6 +112,9 @@ class SkipMDPWrapper(gym.Wrapper):
         beta: Callable[[int], float] | None = None,
         random_steps: int = 0,
         seed: int | None = None,
+        expert_timeout_s: float | None = None,
+        expert_failure_fraction: float = 0.05,
+        drop_nonfinite_episodes: bool = False,
     ) -> None:
         if mode not in MODES:
             raise ValueError(f"unknown skip mode {mode!r}; known: {', '.join(MODES)}")
@@ -118,12 +135,19 @@ class SkipMDPWrapper(gym.Wrapper):
         self.random_steps = int(random_steps)
         self._expert_or_factory = expert
         self._expert: Any = None
+        self._guard: GuardedExpert | None = None
+        self._guard_settings = {"timeout_s": expert_timeout_s,
+                                "failure_fraction": expert_failure_fraction}
+        self._reported = dict.fromkeys(("unavailable", "timeout", "error", "invalid"), 0)
+        self.drop_nonfinite_episodes = bool(drop_nonfinite_episodes)
+        self.dropped_episodes = 0  # episodes ended at a non-finite value (drop mode)
+        self._drops_in_a_row = 0
+        self._episode_steps = 0
         self._rng = np.random.default_rng(seed)
         self.action_space = gym.spaces.Tuple(
             (gym.spaces.Box(-1.0, 1.0, box.shape, np.float32), gym.spaces.Discrete(self.max_skip))
         )
         self.real_steps = 0  # real env steps, global when the algorithm syncs it in
-        self.expert_fallbacks = 0  # expert calls that raised ExpertUnavailable
         self._obs: np.ndarray | None = None
         self._episode_return = 0.0
 
@@ -136,12 +160,36 @@ class SkipMDPWrapper(gym.Wrapper):
             self._expert = e if hasattr(e, "act") else e()
         return self._expert
 
+    @property
+    def guarded_expert(self) -> GuardedExpert:
+        """The expert behind its time budget and answer check (built on first use)."""
+        if self._guard is None:
+            self._guard = GuardedExpert(self.expert, self._low.shape, **self._guard_settings)
+        return self._guard
+
+    @property
+    def expert_fallbacks(self) -> int:
+        """Expert calls that fell back (any reason), since this env was built."""
+        return self._guard.total if self._guard is not None else 0
+
+    def expert_stats(self) -> dict[str, float]:
+        """The expert's median latency (ms) and fallback rate over its recent calls (NaN
+        before the first)."""
+        if self._guard is None:
+            return {"latency_ms": math.nan, "fallback_rate": math.nan}
+        return self._guard.stats()
+
+    def _new_fallbacks(self) -> dict[str, int]:
+        """Fallbacks by reason since the last call."""
+        counts = self._guard.counts if self._guard is not None else self._reported
+        new = {k: n - self._reported[k] for k, n in counts.items() if n != self._reported[k]}
+        self._reported = dict(counts)
+        return new
+
     def _expert_action(self, obs: np.ndarray) -> np.ndarray | None:
-        """The expert's action, or None (counted) when the expert is unavailable."""
-        try:
-            a = np.asarray(self.expert.act(obs), dtype=np.float32).reshape(self.action_space[0].shape)
-        except ExpertUnavailable:
-            self.expert_fallbacks += 1
+        """The expert's action in [-1, 1], or None: a fallback (counted by the guard)."""
+        a = self.guarded_expert.act(obs)
+        if a is None:
             return None
         if self._rescaled:  # env units -> [-1, 1]
             a = 2.0 * (a - self._low) / (self._high - self._low) - 1.0
@@ -152,11 +200,34 @@ class SkipMDPWrapper(gym.Wrapper):
         if seed is not None:
             self._rng = np.random.default_rng(seed)
         obs, info = self.env.reset(seed=seed, options=options)
-        if self._expert is not None and hasattr(self._expert, "reset"):
-            self._expert.reset()
+        while not is_finite(obs):  # drop mode: count it and try another episode
+            self._nonfinite(obs, 0.0, "on reset")
+            obs, info = self.env.reset(options=options)
+        if self._guard is not None:
+            self._guard.reset()
         self._obs = obs
         self._episode_return = 0.0
+        self._episode_steps = 0
         return obs, info
+
+    def _nonfinite(self, obs: Any, reward: float, where: str) -> None:
+        """Raise :class:`NonFiniteEnvError`, or in drop mode count a dropped episode."""
+        what = f"observation {show(obs)}" if not is_finite(obs) else f"reward {show(reward)}"
+        if not self.drop_nonfinite_episodes:
+            raise NonFiniteEnvError(f"env {env_label(self.env)} returned a non-finite {what} "
+                                    f"{where}; set drop_nonfinite_episodes=true to drop such "
+                                    "episodes instead")
+        self.dropped_episodes += 1
+        self._drops_in_a_row += 1
+        if self._drops_in_a_row > MAX_DROPS_IN_A_ROW:
+            raise NonFiniteEnvError(f"env {env_label(self.env)} returned non-finite values in "
+                                    f"{self._drops_in_a_row} episodes in a row without one "
+                                    f"valid step; the last: {what} {where}")
+
+    def close(self) -> None:
+        if self._guard is not None:
+            self._guard.close()
+        super().close()
 
     def step(self, action):
         a0 = np.asarray(action[0], dtype=np.float32).reshape(self.action_space[0].shape)
@@ -172,7 +243,7 @@ class SkipMDPWrapper(gym.Wrapper):
 
         obs_l, act_l, rew_l, next_l, term_l, from_expert, labels = [], [], [], [], [], [], []
         s = self._obs
-        terminated = truncated = False
+        terminated = truncated = dropped = False
         info: dict = {}
         for k in range(j):
             a, by_expert = a0, False
@@ -187,10 +258,18 @@ class SkipMDPWrapper(gym.Wrapper):
                     break
                 by_expert = True
             s2, r, terminated, truncated, info = self.env.step(a)
+            r = float(r)
+            if not (math.isfinite(r) and is_finite(s2)):  # raises, unless drop mode
+                self._nonfinite(s2, r, f"at real env step {self.real_steps + 1} (step "
+                                       f"{self._episode_steps + 1} of its episode)")
+                dropped = truncated = True
+                break
             self.real_steps += 1
+            self._episode_steps += 1
+            self._drops_in_a_row = 0
             obs_l.append(s)
             act_l.append(a)
-            rew_l.append(float(r))
+            rew_l.append(r)
             next_l.append(s2)
             term_l.append(bool(terminated))
             from_expert.append(by_expert)
@@ -211,7 +290,11 @@ class SkipMDPWrapper(gym.Wrapper):
             labels=np.asarray(labels, np.float32) if labels else None,
         )
         out_info = {SKIP_INFO_KEY: inner, "tte_fallbacks": self.expert_fallbacks - fallbacks_before}
-        if terminated or truncated:
+        if out_info["tte_fallbacks"]:
+            out_info["tte_fallback_reasons"] = self._new_fallbacks()
+        if dropped:
+            out_info["tte_dropped_episodes"] = 1  # not a training episode: no return
+        elif terminated or truncated:
             out_info["tte_episode_return"] = self._episode_return
         for key in ("band", "lower", "upper"):  # pass through what plots may need
             if key in info:

@@ -3,6 +3,13 @@
 Every expert acts in its environment's own action space (for both envs of this
 project that is ``Box(-1, 1)``).  Shapes: ``act(obs[obs_dim]) -> action[act_dim]`` and
 ``act_batch(obs[N, obs_dim]) -> actions[N, act_dim]``.
+
+The learner calls ``act`` under a time budget and checks each answer
+(:mod:`tte.algorithms.expert_calls`): an exception, a late answer, or one that is not a
+finite action of the right shape makes that skip fall back to j = 1 (counted); too many
+failures stop the trial.  Optional attributes: ``timeout_s`` (s), the expert's own budget
+per call (default 1 s), and ``enforces_timeout = True`` for an expert that bounds its own
+calls (raising :class:`ExpertUnavailable` past ``timeout_s``, like the service client).
 """
 
 from __future__ import annotations

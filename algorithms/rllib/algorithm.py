@@ -26,6 +26,8 @@ from ray.rllib.utils.metrics import ENV_RUNNER_RESULTS, LEARNER_RESULTS
 
 from tte.algorithms.buffer import SkipReplayBuffer
 from tte.algorithms.evaluation import evaluate_policy
+from tte.algorithms.expert_calls import REASONS
+from tte.algorithms.faults import NonFiniteLossError
 from tte.algorithms.networks import Actor
 from tte.algorithms.rllib import compat
 from tte.algorithms.rllib.config import TTEConfig
@@ -56,6 +58,15 @@ def _set_real_steps(steps: int, env_runner: Any) -> None:
         w.real_steps = steps
 
 
+def _expert_stats(env_runner: Any) -> list[dict[str, float]]:
+    return [w.expert_stats() for w in _skip_wrappers(env_runner)]
+
+
+#: result["tte"] key of each fallback reason's lifetime count (expert_calls.REASONS)
+FALLBACK_KEYS = {"unavailable": "expert_unavailable", "timeout": "expert_timeouts",
+                 "error": "expert_errors", "invalid": "expert_invalid_actions"}
+
+
 class TTE(Algorithm):
     """Skip-MDP TD3 (Ours, Ours_O), TempoRL, TD3 and DAgger in one algorithm."""
 
@@ -76,9 +87,12 @@ class TTE(Algorithm):
         self._beta = skip_env.beta()
         self._eval_env = unit_action_env(make_base_env(skip_env.env, skip_env.env_kwargs))
         self._eval_seed = 10_000 + 1000 * int(config.seed or 0)
+        self._drop_nonfinite = skip_env.drop_nonfinite_episodes
         self.real_steps = 0
         self.episodes = 0
         self.expert_fallbacks = 0
+        self.fallbacks = dict.fromkeys(REASONS, 0)  # lifetime, by reason
+        self.dropped_episodes = 0
         self._update_debt = 0.0
         self._next_eval = 0
         self._last_eval = {"eval_return_mean": math.nan, "eval_return_min": math.nan,
@@ -115,7 +129,17 @@ class TTE(Algorithm):
             "train_return_mean": float(np.mean(it["returns"])) if it["returns"] else math.nan,
             "expert_fraction": it["expert_steps"] / max(it["steps"], 1),
             "mean_skip_length": it["steps"] / max(it["decisions"], 1),
+            **self._expert_call_stats(),
         }
+
+    def _expert_call_stats(self) -> dict[str, float]:
+        """The expert's median latency (ms) and recent fallback rate (the worst runner's)."""
+        stats = [s for per_runner in self.env_runner_group.foreach_env_runner(_expert_stats)
+                 for s in per_runner if not math.isnan(s["fallback_rate"])]
+        if not stats:
+            return {"expert_latency_ms": math.nan, "expert_fallback_rate": math.nan}
+        return {"expert_latency_ms": max(s["latency_ms"] for s in stats),
+                "expert_fallback_rate": max(s["fallback_rate"] for s in stats)}
 
     def _sample(self, max_steps: int) -> list[dict]:
         """One chunk of decisions from every env runner: the skip env's ``info`` of each.
@@ -156,7 +180,11 @@ class TTE(Algorithm):
             it["steps"] += n
             it["decisions"] += 1
             it["expert_steps"] += int(skip.by_expert.sum())
-            self.expert_fallbacks += int(info.get("tte_fallbacks", 0))
+            if info.get("tte_fallbacks"):
+                self.expert_fallbacks += int(info["tte_fallbacks"])
+                for reason, count in info.get("tte_fallback_reasons", {}).items():
+                    self.fallbacks[reason] += count
+            self.dropped_episodes += int(info.get("tte_dropped_episodes", 0))
             if "tte_episode_return" in info:
                 it["returns"].append(float(info["tte_episode_return"]))
                 self.episodes += 1
@@ -167,7 +195,12 @@ class TTE(Algorithm):
         B = self.config.train_batch_size_per_learner
         cols = self.buffer.sample(B * n_updates)
         batch = MultiAgentBatch({DEFAULT_MODULE_ID: SampleBatch(cols)}, env_steps=B * n_updates)
-        results = self.learner_group.update(batch=batch)  # the learner steps through it in B-row slices
+        try:  # the learner steps through it in B-row slices
+            results = self.learner_group.update(batch=batch)
+        except NonFiniteLossError as exc:
+            raise NonFiniteLossError(f"{exc}, at real env step {self.real_steps}: training "
+                                     "diverged (lower the learning rates, or check the env's "
+                                     "rewards)") from None
         self.metrics.aggregate(results, key=LEARNER_RESULTS)
         if not self._acts_with_learner_module:
             self.env_runner_group.sync_weights(from_worker_or_learner_group=self.learner_group,
@@ -187,9 +220,13 @@ class TTE(Algorithm):
         return pi
 
     def _evaluate(self) -> None:
-        returns = evaluate_policy(self.actor(), self._eval_env, self.config.eval_episodes, self._eval_seed)
-        self._last_eval = {"eval_return_mean": float(returns.mean()), "eval_return_min": float(returns.min()),
-                           "eval_return_max": float(returns.max()), "eval_at_steps": self.real_steps}
+        returns = evaluate_policy(self.actor(), self._eval_env, self.config.eval_episodes,
+                                  self._eval_seed, self._drop_nonfinite)
+        kept = returns[~np.isnan(returns)]  # a dropped episode (drop_nonfinite_episodes) is NaN
+        self._last_eval = {"eval_return_mean": float(kept.mean()) if kept.size else math.nan,
+                           "eval_return_min": float(kept.min()) if kept.size else math.nan,
+                           "eval_return_max": float(kept.max()) if kept.size else math.nan,
+                           "eval_at_steps": self.real_steps}
         self._evaluations.append(dict(self._last_eval))
         interval = self.config.eval_interval  # on a fixed grid: 0, K, 2K, ... real steps
         self._next_eval = (self.real_steps // interval + 1) * interval
@@ -208,6 +245,8 @@ class TTE(Algorithm):
             **self._iteration_stats,
             "beta": float(self._beta(self.real_steps)),
             "expert_fallbacks": self.expert_fallbacks,
+            **{FALLBACK_KEYS[r]: n for r, n in self.fallbacks.items()},
+            "dropped_episodes": self.dropped_episodes,
             **{("skip_loss" if k == "skip_critic_loss" else k): v for k, v in self._losses.items()},
             "episodes": self.episodes,
         }
@@ -221,6 +260,8 @@ class TTE(Algorithm):
             "real_steps": self.real_steps,
             "episodes": self.episodes,
             "expert_fallbacks": self.expert_fallbacks,
+            "fallbacks": dict(self.fallbacks),
+            "dropped_episodes": self.dropped_episodes,
             "update_debt": self._update_debt,
             "next_eval": self._next_eval,
             "last_eval": dict(self._last_eval),
@@ -238,6 +279,8 @@ class TTE(Algorithm):
         self.real_steps = s["real_steps"]
         self.episodes = s["episodes"]
         self.expert_fallbacks = s["expert_fallbacks"]
+        self.fallbacks = dict.fromkeys(REASONS, 0) | s.get("fallbacks", {})
+        self.dropped_episodes = s.get("dropped_episodes", 0)
         self._update_debt = s["update_debt"]
         self._next_eval = s["next_eval"]
         self._last_eval = dict(s["last_eval"])

@@ -13,6 +13,9 @@ With ``actor_critic="separate"`` (TempoRL's layout):
 - actor ``π``: ``-Q1(s, π(s))`` every ``policy_delay`` steps, then Polyak targets (τ).
 
 For DAgger imitation the actor instead regresses ``MSE(π(s), expert(s))`` every step.
+
+A non-finite loss raises :class:`~tte.algorithms.faults.NonFiniteLossError` before its
+gradients are applied: the trial stops instead of training on NaN weights.
 """
 
 from __future__ import annotations
@@ -22,6 +25,7 @@ from typing import Any
 import torch
 from ray.rllib.core.learner.torch.torch_learner import TorchLearner
 
+from tte.algorithms.faults import NonFiniteLossError
 from tte.algorithms.losses import (
     actor_loss,
     compile_loss,
@@ -114,11 +118,21 @@ class TTETorchLearner(TorchLearner):
                 for mid, mb in minibatch.items()
             }
             losses = {mid: {k: v.detach() for k, v in self._pending[mid].items()} for mid in minibatch}
+            for mid, total in loss_per_module.items():
+                if not torch.isfinite(total):
+                    self._raise_nonfinite(mid, losses[mid])
             self.apply_gradients(self.postprocess_gradients(self.compute_gradients(loss_per_module)))
         for mid, named in losses.items():  # the last step's losses
             for name, value in named.items():
                 self.metrics.log_value((mid, f"{name}_loss"), value, window=1)
         return {}, loss_per_module, {}
+
+    def _raise_nonfinite(self, module_id: str, losses: dict[str, torch.Tensor]) -> None:
+        name, value = next(((k, v) for k, v in losses.items() if not torch.isfinite(v)),
+                           ("total", sum(losses.values())))
+        raise NonFiniteLossError(f"{'skip' if name == 'skip_critic' else name}_loss is "
+                                 f"{float(value)} at gradient update "
+                                 f"{self._num_updates.get(module_id, 0)}")
 
     # -- gradients: each loss reaches only its own network -------------------------
     def compute_gradients(self, loss_per_module: dict, **kwargs) -> dict:

@@ -24,6 +24,8 @@ PROGRESS_COLUMNS = {
     "tte/train_return_mean": "train return",
     "tte/expert_fraction": "expert frac",
     "tte/mean_skip_length": "skip len",
+    "tte/expert_latency_ms": "expert ms",  # median of the recent calls
+    "tte/expert_fallback_rate": "fallbacks",  # share of the recent calls that fell back
     "time_total_s": "time (s)",
 }
 

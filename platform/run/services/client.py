@@ -35,7 +35,13 @@ class ExpertClient:
     on the next call) and, for ``retry_after_s``, calls fail at once (``"backoff"``) rather
     than each waiting ``timeout_s`` on a restarting service.  Replicas are used round-robin;
     ``act_batch`` splits its rows over the replicas of a pool.
+
+    It bounds its own calls (``enforces_timeout``): the skip env's
+    :class:`~tte.algorithms.expert_calls.GuardedExpert` calls it inline and sets
+    ``timeout_s`` to the trial's ``expert_timeout_s`` when one is given.
     """
+
+    enforces_timeout = True
 
     def __init__(self, service: str, *, namespace: str = "tte", timeout_s: float = 1.0,
                  retry_after_s: float = 0.25, report_interval_s: float = 5.0) -> None:

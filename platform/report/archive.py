@@ -93,14 +93,20 @@ def _write(path: Path, content: dict[str, Any]) -> bool:
     return True
 
 
+def _archivable(run: RunData) -> bool:
+    """A trial this sweep tracks itself (not one read from the archive or taken from another
+    sweep) that ran its whole budget and did not fail."""
+    return run.origin == "tracked" and is_finished(run) and run.status != "FAILED"
+
+
 def save(data: SweepData, root: Path | None = None) -> list[Path]:
-    """Write a record for each finished trial ``data`` tracks itself (not one it read from
-    the archive or took from another sweep), and the plot grouping; returns the records
-    written or rewritten (one whose content has not changed is left alone)."""
+    """Write a record for each finished trial ``data`` tracks itself (:func:`_archivable`),
+    and the plot grouping; returns the records written or rewritten (one whose content has
+    not changed is left alone).  A failed trial is never archived."""
     written = [path for run in data.runs
-               if run.origin == "tracked" and run.name and is_finished(run)
+               if run.name and _archivable(run)
                and _write(path := record_path(run, data.name, data.scale, root), to_record(run))]
-    if any(run.origin == "tracked" and is_finished(run) for run in data.runs):
+    if any(_archivable(run) for run in data.runs):
         _write(trials_dir(data.name, data.scale, root) / PLOT_FILE,
                {"panels": data.panels, "lines": data.lines, "labels": data.labels,
                 "method_labels": data.method_labels, "threshold": data.threshold})

@@ -34,6 +34,7 @@ class RunData:
     parent_run: str = ""  # the name of the sweep run it belongs to
     origin: str = "tracked"  # tracked (this sweep's MLflow run), archive, included (--include)
     provenance: dict[str, str] = field(default_factory=dict)  # commit, cpu, started, finished
+    status: str = ""  # the tracked run's MLflow status (FAILED: never archived); "" if untracked
 
     def get(self, key: str) -> str:
         return self.params.get(key, "none")

@@ -61,7 +61,7 @@ def load_sweep(name: str, scale: str | None = None, run_id: str | None = None,
                             steps_done=float(r.data.metrics.get("tte/real_env_steps", math.nan)),
                             wall_s=float(r.data.metrics.get("time_total_s", math.nan)),
                             name=r.info.run_name, parent_run=parent.info.run_name,
-                            provenance=_provenance(r)))
+                            provenance=_provenance(r), status=r.info.status))
     plot = json.loads(parent.data.tags.get("tte.plot", "{}"))
     return SweepData(
         name=name, parent_id=parent.info.run_id, parent_name=parent.info.run_name,

@@ -17,6 +17,8 @@ sweep and scale (:func:`tte.platform.run.resume.experiment_to_resume`; Ctrl-C le
 one): finished trials stay finished, the others continue from their last checkpoint,
 errored ones are resumed too. Each trial's archive record
 (:mod:`tte.platform.report.archive`) is written as it finishes.
+
+A trial that fails prints one line naming the fault.
 """
 
 from __future__ import annotations
@@ -32,6 +34,7 @@ import ray
 from ray import tune
 
 from tte.algorithms.defaults import check_overrides
+from tte.algorithms.faults import one_line
 from tte.platform.locations import sweep_root
 from tte.platform.run import tune_compat
 from tte.platform.run.grid import (
@@ -50,7 +53,7 @@ from tte.platform.run.resume import (
     saved_trial_order,
 )
 from tte.platform.run.services import service_metrics
-from tte.platform.run.trainables import TTETrainable
+from tte.platform.run.trainables import FAULT_FILE, TTETrainable
 from tte.platform.track.callback import MLflowTrackingCallback
 from tte.platform.track.store import default_tracking_uri
 from tte.sweeps.spec import SweepError, SweepSpec
@@ -150,6 +153,8 @@ def run_sweep(spec: SweepSpec, resume: bool = False, trainable: type | None = No
             start_services(spec)
         resources = tune.with_resources(trainable, {"cpu": 1})
         if restoring:
+            for fault in exp_dir.glob(f"*/{FAULT_FILE}"):  # faults of the last run: run again
+                fault.unlink()
             tuner = _restore(exp_dir, resources, spec)
             callback = next((cb for cb in tune_compat.restored_callbacks(tuner) or []
                              if isinstance(cb, MLflowTrackingCallback)), None)
@@ -207,6 +212,10 @@ def _report(spec: SweepSpec, exp_dir: Path, grid: Any, wall_s: float, callback: 
     for r in grid:
         state = "ERROR" if r.error else ("TERMINATED" if _finished(r, spec) else "UNFINISHED")
         states[state] = states.get(state, 0) + 1
+        if r.error:
+            name = ((r.config or {}).get("tte") or {}).get("name") or Path(r.path).name
+            print(f"[tte] trial {name} failed: {one_line(r.error)}", file=sys.stderr,
+                  flush=True)
     line = ", ".join(f"{n} {s.lower()}" for s, n in sorted(states.items()))
     print(f"[tte] sweep {spec.name} [{spec.scale}]: {line} in {wall_s:.0f}s ({exp_dir})",
           flush=True)

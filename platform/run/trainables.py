@@ -5,6 +5,12 @@ Both read their grid point from ``config["tte"]`` (:func:`tte.platform.run.grid.
 report the ``tte/...`` result keys of docs/interfaces.md plus which attempt this is
 (``tte/attempt``, ``tte/restored_at_steps``: see :func:`tte.platform.track.read.metric_curve`),
 and stop at ``tte/real_env_steps >= steps``.
+
+A :class:`~tte.algorithms.faults.TrialFault` (a non-finite env or loss, a failing expert)
+is not retried: a retry from the checkpoint would repeat it.  The trainable writes its
+one line to :data:`FAULT_FILE` in the trial's directory, and a retry in the same run
+raises it again at its first step, building nothing; the runner deletes these files when a
+run (re)starts, so a ``--resume`` after a fix runs the trial again.
 """
 
 from __future__ import annotations
@@ -19,7 +25,10 @@ from ray import tune
 from ray.tune.result import AUTO_RESULT_KEYS
 
 from tte.algorithms import methods
+from tte.algorithms.faults import TrialFault
 from tte.platform.run.tune_compat import is_placeholder
+
+FAULT_FILE = "tte_fault.txt"  # a trial's fault in this run (see the module docstring)
 
 _TUNE_KEYS = frozenset(AUTO_RESULT_KEYS) | {
     "done", "time_this_iter_s", "timesteps_this_iter", "episodes_this_iter", "trial_id",
@@ -41,6 +50,14 @@ class TTETrainable(tune.Trainable):
         from tte.algorithms import build_config
 
         p = check_resolved(config["tte"])
+        self.total_steps = int(p["steps"])
+        self.attempt = {"attempt": time.time(), "restored_at_steps": 0}  # see read.metric_curve
+        self.algo: Any = None
+        self._fault_file = fault_file(self)
+        self._fault = self._fault_file.read_text().strip() \
+            if self._fault_file is not None and self._fault_file.is_file() else None
+        if self._fault is not None:  # failed in this run: step() raises it again
+            return
         kwargs: dict[str, Any] = dict(
             seed=p["seed"], beta_horizon=p["beta_horizon"], beta_schedule=p["beta_schedule"],
             beta_kwargs=p["beta_kwargs"] or None, eval_interval=p["eval_interval"],
@@ -53,11 +70,16 @@ class TTETrainable(tune.Trainable):
             self.algo = algo_config.algo_class(config=algo_config, storage=self._storage)
         except TypeError:
             self.algo = algo_config.build_algo()
-        self.total_steps = int(p["steps"])
-        self.attempt = {"attempt": time.time(), "restored_at_steps": 0}  # see read.metric_curve
 
     def step(self) -> dict[str, Any]:
-        result = self.algo.train()
+        if self._fault is not None:
+            raise TrialFault(self._fault)
+        try:
+            result = self.algo.train()
+        except TrialFault as exc:
+            if self._fault_file is not None:
+                self._fault_file.write_text(f"{exc}\n")
+            raise
         out = {k: v for k, v in result.items() if k not in _TUNE_KEYS}
         # which attempt this is (read.final_trajectory drops what abandoned ones logged)
         out["tte"] = {**result["tte"], **self.attempt}
@@ -68,11 +90,24 @@ class TTETrainable(tune.Trainable):
         self.algo.save_checkpoint(checkpoint_dir)
 
     def load_checkpoint(self, checkpoint: str) -> None:
+        if self.algo is None:  # a fault of this run: nothing to restore
+            return
         self.algo.load_checkpoint(checkpoint)
         self.attempt["restored_at_steps"] = int(self.algo.real_steps)
 
     def cleanup(self) -> None:
-        self.algo.stop()
+        if self.algo is not None:
+            self.algo.stop()
+
+
+def fault_file(trainable: tune.Trainable) -> Path | None:
+    """Where ``trainable`` records a fault: :data:`FAULT_FILE` in its trial directory, if
+    that is on a local (or mounted) filesystem; None otherwise (a fault is then retried)."""
+    try:
+        trial_dir = Path(trainable._storage.trial_fs_path)
+    except (AttributeError, RuntimeError, TypeError):
+        return None
+    return trial_dir / FAULT_FILE if trial_dir.is_dir() else None
 
 
 def check_resolved(trial_config: dict[str, Any]) -> dict[str, Any]:
@@ -136,6 +171,8 @@ class SyntheticTrainable(tune.Trainable):
             "train_return_mean": min(500.0, self._curve(self.steps) + 300 * frac),
             "expert_fraction": frac, "mean_skip_length": 1 + 3 * frac,
             "beta": 1.0 if uses_expert else 0.0, "expert_fallbacks": 0,
+            "expert_latency_ms": 1.0 if uses_expert else math.nan,
+            "expert_fallback_rate": 0.0 if uses_expert else math.nan,
             "critic_loss": 1.0 / (1 + self.steps), "actor_loss": -self.steps / p["steps"],
             "skip_loss": math.nan if not uses_expert else 0.5, "episodes": self.episodes,
             "restores": self.restores, **self.attempt,

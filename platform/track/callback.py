@@ -5,6 +5,7 @@ trial (``tte.trial_id``), params logged once when a run is created (MLflow param
 immutable), so a resumed sweep reuses its runs.  A trial's metrics are those of
 :func:`tte.platform.track.results.result_metrics`, plus the expert services' stats
 (``service/<name>/...``) when the trial uses one and a ``service_metrics`` function is given.
+A failed trial's run is marked FAILED with its one-line error as the tag ``tte.error``.
 
 Compared with Ray's ``MLflowLoggerCallback`` (every config key as a param, every result
 key as its own ``log_metric`` call, steps on ``timesteps_total`` or iterations), see
@@ -21,6 +22,7 @@ from typing import Any
 
 from ray.tune import Callback
 
+from tte.algorithms.faults import one_line
 from tte.platform import provenance
 from tte.platform.track.results import finite, flatten, result_metrics
 from tte.platform.track.store import (
@@ -28,6 +30,7 @@ from tte.platform.track.store import (
     PARENT_TAG,
     STEP_KEY,
     TAG_ACTIVE_SINCE,
+    TAG_ERROR,
     TAG_EXPERIMENT_DIR,
     TAG_ROLE,
     TAG_TRIAL_ID,
@@ -218,6 +221,12 @@ class MLflowTrackingCallback(Callback):
         self._end(trial, "FINISHED")
 
     def on_trial_error(self, iteration: int, trials: list, trial: Any, **info: Any) -> None:
+        try:
+            error = one_line(trial.get_pickled_error() or trial.get_error())
+        except Exception:  # noqa: BLE001 - the status matters, the text is a bonus
+            error = None
+        if error:
+            self.mlflow.set_tag(self.child_run_id(trial), TAG_ERROR, error[:5000])
         self._end(trial, "FAILED")
 
     def _end(self, trial: Any, status: str) -> None:

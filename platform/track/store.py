@@ -18,6 +18,7 @@ EVAL_PREFIX = "tte/eval_"
 EVALUATIONS_KEY = "tte/evaluations"  # list of every evaluation of one iteration
 TAG_ROLE, TAG_EXPERIMENT_DIR, TAG_TRIAL_ID = "tte.role", "tte.experiment_dir", "tte.trial_id"
 TAG_ACTIVE_SINCE = "tte.active_since"  # ms since the epoch of the parent's last (re)start
+TAG_ERROR = "tte.error"  # a failed trial's one-line error
 PARENT_TAG = "mlflow.parentRunId"
 
 

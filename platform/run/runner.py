@@ -18,7 +18,9 @@ one): finished trials stay finished, the others continue from their last checkpo
 errored ones are resumed too. Each trial's archive record
 (:mod:`tte.platform.report.archive`) is written as it finishes.
 
-A trial that fails prints one line naming the fault.
+A trial's MLflow run holds its points up to its last checkpoint (all of them once it
+finishes), so a trial resumed from a checkpoint never leaves there what the abandoned
+attempt logged after it.  A trial that fails prints one line naming the fault.
 """
 
 from __future__ import annotations
@@ -158,13 +160,16 @@ def run_sweep(spec: SweepSpec, resume: bool = False, trainable: type | None = No
             tuner = _restore(exp_dir, resources, spec)
             callback = next((cb for cb in tune_compat.restored_callbacks(tuner) or []
                              if isinstance(cb, MLflowTrackingCallback)), None)
+            if callback is not None:
+                callback.checkpointed_only = True
         else:
             if not resume:
                 save_spec(spec, exp_dir, parent_params(spec))
             callback = MLflowTrackingCallback(
                 experiment_name=spec.name, experiment_dir=str(exp_dir), run_name=exp_dir.name,
                 parent_params=parent_params(spec), parent_tags=parent_tags(spec),
-                tracking_uri=tracking_uri, service_metrics=service_metrics)
+                tracking_uri=tracking_uri, service_metrics=service_metrics,
+                checkpointed_only=True)
             archiver = ArchiveFinishedCallback(spec.name, spec.scale, exp_dir, tracking_uri)
             tuner = tune.Tuner(
                 resources,

@@ -5,7 +5,12 @@ trial (``tte.trial_id``), params logged once when a run is created (MLflow param
 immutable), so a resumed sweep reuses its runs.  A trial's metrics are those of
 :func:`tte.platform.track.results.result_metrics`, plus the expert services' stats
 (``service/<name>/...``) when the trial uses one and a ``service_metrics`` function is given.
-A failed trial's run is marked FAILED with its one-line error as the tag ``tte.error``.
+
+With ``checkpointed_only`` (what ``tte sweep`` uses) a trial's results are held back until
+Tune has checkpointed them (or the trial finished): a trial restored from its checkpoint
+re-reports the steps after it, and what the abandoned attempt reported there is dropped
+unlogged, so the run's history holds each real-step point once and in order.  A failed
+trial's run is marked FAILED with its one-line error as the tag ``tte.error``.
 
 Compared with Ray's ``MLflowLoggerCallback`` (every config key as a param, every result
 key as its own ``log_metric`` call, steps on ``timesteps_total`` or iterations), see
@@ -65,6 +70,9 @@ class MLflowTrackingCallback(Callback):
         service_metrics: ``name -> {metric: float}`` of a service (the runner passes
             ``tte.platform.run.services.service_metrics``; None: no service stats).
         service_every_s: at most one stats query per trial and service in this many seconds.
+        checkpointed_only: log a trial's results only once Tune checkpointed them (or the
+            trial finished); results after the last checkpoint of an attempt that failed or
+            was stopped are dropped (its restored attempt reports them again).
     """
 
     def __init__(self, experiment_name: str, experiment_dir: str, run_name: str | None = None,
@@ -73,7 +81,7 @@ class MLflowTrackingCallback(Callback):
                  trial_params: Callable[[Mapping[str, Any]], dict[str, str]] = default_trial_params,
                  trial_services: Callable[[Mapping[str, Any]], list[str]] = default_trial_services,
                  service_metrics: Callable[[str], dict[str, float]] | None = None,
-                 service_every_s: float = 30.0) -> None:
+                 service_every_s: float = 30.0, checkpointed_only: bool = False) -> None:
         self.experiment_name = experiment_name
         self.experiment_dir = str(experiment_dir)
         self.run_name = run_name or Path(experiment_dir).name
@@ -91,11 +99,14 @@ class MLflowTrackingCallback(Callback):
         self._last_eval: dict[str, int | None] = {}
         self._last_step: dict[str, float] = {}  # trial_id -> last real env steps logged
         self._service_at: dict[str, float] = {}
+        self.checkpointed_only = checkpointed_only
+        self._pending: dict[str, list[tuple[dict, dict]]] = {}  # trial id -> held results
         self.batch_calls = 0
 
     def __getstate__(self) -> dict[str, Any]:  # Tune pickles callbacks into tuner.pkl
         state = self.__dict__.copy()
         state["_client"] = None
+        state["_pending"] = {}  # a restored trial reports them again
         return state
 
     # ------------------------------------------------------------------ runs
@@ -173,15 +184,39 @@ class MLflowTrackingCallback(Callback):
 
     def on_trial_result(self, iteration: int, trials: list, trial: Any, result: dict,
                         **info: Any) -> None:
-        self.log_result(trial, result)
+        if getattr(self, "checkpointed_only", False):
+            self._held(trial).append((flatten(result), self._services(trial)))
+        else:
+            self.log_result(trial, result)
+
+    def on_checkpoint(self, iteration: int, trials: list, trial: Any, checkpoint: Any,
+                      **info: Any) -> None:
+        # Tune saves after processing the result it checkpoints and trains on only after
+        # the save: every result held now is in this checkpoint
+        self._flush(trial)
+
+    def on_trial_recover(self, iteration: int, trials: list, trial: Any, **info: Any) -> None:
+        self._held(trial).clear()  # retried from its checkpoint: reported again
+
+    def _held(self, trial: Any) -> list[tuple[dict, dict]]:
+        pending = self.__dict__.setdefault("_pending", {})  # absent in an older tuner.pkl
+        return pending.setdefault(str(trial.trial_id), [])
+
+    def _flush(self, trial: Any) -> None:
+        held = self._held(trial)
+        while held:
+            flat, services = held.pop(0)
+            self._log(trial, flat, services)
 
     def log_result(self, trial: Any, result: Mapping[str, Any]) -> int:
         """Log one result in one ``log_batch``; returns the number of metrics logged."""
+        return self._log(trial, flatten(result), self._services(trial))
+
+    def _log(self, trial: Any, flat: dict[str, Any], services: dict[str, float]) -> int:
         from mlflow.entities import Metric
 
         run_id = self.child_run_id(trial)
         tid = str(trial.trial_id)
-        flat = flatten(result)
         step_now = finite(flat.get(STEP_KEY))
         if step_now is not None and step_now <= self._last_step.get(tid, -math.inf):
             # restarted from a checkpoint (or from scratch): its evaluations are new again,
@@ -192,7 +227,7 @@ class MLflowTrackingCallback(Callback):
             self._last_step[tid] = step
         if step is None:
             return 0
-        items += [(k, v, step) for k, v in self._services(trial).items()]
+        items += [(k, v, step) for k, v in services.items()]
         if not items:
             return 0
         ts = int(time.time() * 1000)
@@ -218,9 +253,11 @@ class MLflowTrackingCallback(Callback):
         return out
 
     def on_trial_complete(self, iteration: int, trials: list, trial: Any, **info: Any) -> None:
+        self._flush(trial)
         self._end(trial, "FINISHED")
 
     def on_trial_error(self, iteration: int, trials: list, trial: Any, **info: Any) -> None:
+        self._held(trial).clear()  # after its last checkpoint: a resume reports them again
         try:
             error = one_line(trial.get_pickled_error() or trial.get_error())
         except Exception:  # noqa: BLE001 - the status matters, the text is a bonus

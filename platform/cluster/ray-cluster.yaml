@@ -15,6 +15,11 @@
 # MLFLOW_TRACKING_URI points at an MLflow server.
 cluster_name: tte
 
+# Ray's token authentication on every node (Ray's default, said here so that it stays):
+# `ray up` ships this machine's token (~/.ray/auth_token; `ray get-auth-token --generate`
+# makes one) to the cluster; the dashboard asks for it (`ray get-auth-token` prints it).
+auth_mode: token
+
 max_workers: 4
 upscaling_speed: 1.0
 idle_timeout_minutes: 10

@@ -5,6 +5,10 @@
 #   kubectl logs -f job/tte-sweep-cartpole           # Tune's progress table
 #   kubectl port-forward svc/tte-sweep-cartpole-head-svc 8265:8265   # Ray dashboard
 #
+# Ray's token authentication stays on (authOptions, KubeRay >= 1.5.1): KubeRay generates the
+# token into a Secret of the cluster and sets RAY_AUTH_MODE / RAY_AUTH_TOKEN in every pod;
+# the dashboard asks for that token (see README.md next to this file).
+#
 # The image must contain this package installed (`pip install .` in a python:3.11 image
 # with swig; see README.md).  The entrypoint runs on the head node; RAY_ADDRESS makes
 # `tte sweep` connect to this cluster instead of starting a local Ray.  Results: Tune's
@@ -27,6 +31,7 @@ spec:
   backoffLimit: 0                        # continue a failed run with a --resume job
   rayClusterSpec:
     rayVersion: "2.61.0"
+    authOptions: {mode: token}
     headGroupSpec:
       rayStartParams:
         dashboard-host: "0.0.0.0"

@@ -1,11 +1,19 @@
 """Ray for a sweep: connect to ``RAY_ADDRESS`` or start a local instance (dashboard on
 http://127.0.0.1:8265), and start the sweep's expensive experts as shared services.
+
+The local instance is one machine's: every listener of it (GCS, raylets, workers, the
+dashboard and its agents, the runtime-env agent) binds 127.0.0.1 only.  Ray's token
+authentication stays on (Ray's default): its dashboard asks for the token, which
+``ray get-auth-token`` prints.  A cluster (``RAY_ADDRESS``) keeps its own addresses and
+token (``platform/cluster/README.md``).
 """
 
 from __future__ import annotations
 
+import contextlib
 import os
 import time
+from collections.abc import Iterator
 from typing import Any
 
 import ray
@@ -23,16 +31,52 @@ def init_ray(dashboard: bool = True, num_cpus: int | None = None) -> bool:
         print(f"[tte] connected to Ray cluster at {address}", flush=True)
     else:
         # "local": always a new instance; None would join any `ray start` cluster found here
-        kwargs: dict[str, Any] = {"address": "local", **({"num_cpus": num_cpus} if num_cpus else {})}
+        kwargs: dict[str, Any] = {"address": "local", "_node_ip_address": LOOPBACK,
+                                  **({"num_cpus": num_cpus} if num_cpus else {})}
         if dashboard:  # no port given: Ray takes 8265 or, if taken (another sweep), the next free
-            kwargs.update(include_dashboard=True, dashboard_host="127.0.0.1")
+            kwargs.update(include_dashboard=True, dashboard_host=LOOPBACK)
         else:
             kwargs["include_dashboard"] = False
-        ctx = ray.init(**kwargs)
+        with loopback_only():
+            ctx = ray.init(**kwargs)
     url = getattr(ctx, "dashboard_url", None)
     if url:
-        print(f"[tte] Ray dashboard: http://{url}", flush=True)
+        token = " (it asks for Ray's token: `ray get-auth-token` prints it)" \
+            if _token_auth() else ""
+        print(f"[tte] Ray dashboard: http://{url}{token}", flush=True)
     return True
+
+
+LOOPBACK = "127.0.0.1"
+
+
+@contextlib.contextmanager
+def loopback_only() -> Iterator[None]:
+    """While a local Ray starts, its node address is 127.0.0.1.
+
+    Ray turns a loopback ``_node_ip_address`` into the machine's public address, and its
+    processes bind that, ``0.0.0.0`` or ``*``, except where Ray runs without clusters (macOS,
+    Windows): there it keeps loopback.  This sets Ray's (private) switch for that, only
+    while ``ray.init`` starts the node; tested by ``tests/test_reliability_ray_network.py``.
+    """
+    from ray._private import ray_constants
+
+    saved = ray_constants.ENABLE_RAY_CLUSTER
+    ray_constants.ENABLE_RAY_CLUSTER = False
+    try:
+        yield
+    finally:
+        ray_constants.ENABLE_RAY_CLUSTER = saved
+
+
+def _token_auth() -> bool:
+    """Ray's token authentication is on (its default); True if Ray cannot say."""
+    try:
+        from ray._private.authentication.authentication_utils import is_token_auth_enabled
+
+        return bool(is_token_auth_enabled())
+    except Exception:  # noqa: BLE001 - a hint only
+        return True
 
 
 def start_services(spec: SweepSpec) -> list[str]:

@@ -138,6 +138,27 @@ def make_base_env(env: str | Callable[..., gym.Env], env_kwargs: dict | None = N
     return tte.envs.make(env, **env_kwargs)
 
 
+def check_env(env: str | Callable[..., gym.Env], env_kwargs: dict | None = None) -> None:
+    """Build ``env`` once and check it has what the skip MDP needs (a 1-d ``Box``
+    observation and a ``Box`` action space); ``ValueError`` (one line) otherwise."""
+    name = env if isinstance(env, str) else getattr(env, "__name__", type(env).__name__)
+    try:
+        built = make_base_env(env, env_kwargs)
+    except Exception as exc:  # noqa: BLE001 - any failure to build is the user's input
+        lines = str(exc).strip().splitlines() or [""]
+        raise ValueError(f"env {name!r} could not be built: {type(exc).__name__}: "
+                         f"{lines[-1]}") from None
+    try:
+        obs, act = built.observation_space, built.action_space
+        if not isinstance(act, gym.spaces.Box):
+            raise ValueError(f"env {name!r}: the skip MDP needs a Box action space, got {act}")
+        if not (isinstance(obs, gym.spaces.Box) and len(obs.shape) == 1):
+            raise ValueError(f"env {name!r}: the learner needs a 1-d Box observation space, "
+                             f"got {obs}")
+    finally:
+        built.close()
+
+
 def make_skip_env(settings: SkipEnvSettings | Any) -> SkipMDPWrapper:
     """The base env inside the skip-MDP wrapper; takes the settings or an ``env_config``."""
     if not isinstance(settings, SkipEnvSettings):

@@ -33,8 +33,15 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from tte.algorithms.expert_calls import GuardedExpert
-from tte.algorithms.faults import NonFiniteEnvError, env_label, is_finite, show
+from tte.algorithms.expert_calls import GuardedExpert, expert_name
+from tte.algorithms.faults import (
+    ExpertFailed,
+    NonFiniteEnvError,
+    env_label,
+    is_finite,
+    one_line,
+    show,
+)
 from tte.algorithms.methods import MODES
 
 #: The ``info`` key of every step's :class:`SkipTransitions`.
@@ -157,7 +164,11 @@ class SkipMDPWrapper(gym.Wrapper):
         """The expert, built from its factory on first use (in this process)."""
         if self._expert is None and self._expert_or_factory is not None:
             e = self._expert_or_factory
-            self._expert = e if hasattr(e, "act") else e()
+            try:
+                self._expert = e if hasattr(e, "act") else e()
+            except Exception as exc:  # a fault of the trial's expert: one line, not retried
+                raise ExpertFailed(f"expert {expert_name(e)!r} could not be built: "
+                                   f"{one_line(exc)}") from exc
         return self._expert
 
     @property

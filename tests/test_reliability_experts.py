@@ -247,3 +247,15 @@ def test_a_nan_expert_never_reaches_the_learner(ray_local):
     assert r["expert_invalid_actions"] > 0 and r["expert_fallbacks"] == r["expert_invalid_actions"]
     assert np.isfinite(r["skip_loss"]) and np.isfinite(r["eval_return_mean"])
     assert 0 < r["expert_fallback_rate"] < 1 and np.isfinite(r["expert_latency_ms"])
+
+
+def test_an_expert_that_cannot_be_built_is_one_line_naming_it():
+    from tte.experts import ExpertFactory
+
+    w = SkipMDPWrapper(ChainEnv(), expert=ExpertFactory("mpc", {"horizon": "long"}),
+                       mode="expert", max_skip=4, seed=0)
+    w.reset(seed=0)
+    with pytest.raises(ExpertFailed, match=r"^expert 'mpc' could not be built: \w+Error: ") \
+            as raised:
+        w.step((np.array([0.0]), 3))
+    assert "\n" not in str(raised.value)

@@ -37,6 +37,7 @@ from ray import tune
 
 from tte.algorithms.defaults import check_overrides
 from tte.algorithms.faults import one_line
+from tte.algorithms.settings import check_env
 from tte.platform.locations import sweep_root
 from tte.platform.run import tune_compat
 from tte.platform.run.grid import (
@@ -121,11 +122,8 @@ def run_sweep(spec: SweepSpec, resume: bool = False, trainable: type | None = No
         while exp_dir.exists():  # two starts in one second
             time.sleep(1.0)
             exp_dir = sweep_root(spec.name) / f"{spec.scale}-{time.strftime('%Y%m%d-%H%M%S')}"
-    if trainable is TTETrainable:  # a bad learner setting fails here, not in every trial
-        try:
-            check_overrides(spec.overrides)
-        except ValueError as exc:
-            raise SweepError(f"sweep {spec.name!r}: override {exc}") from None
+    if trainable is TTETrainable:  # a bad setting or env fails here, not in every trial
+        check_inputs(spec)
     print(f"[tte] {spec.describe()}", flush=True)
     print(f"[tte] Tune experiment: {exp_dir}", flush=True)
 
@@ -195,6 +193,21 @@ def run_sweep(spec: SweepSpec, resume: bool = False, trainable: type | None = No
         if started:
             ray.shutdown()
     return exp_dir
+
+
+def check_inputs(spec: SweepSpec) -> None:
+    """What the trials need from ``spec`` beyond its grid's own checks, before Ray starts:
+    valid learner overrides, and envs that build with the spaces the skip MDP needs;
+    :class:`SweepError` (one line) otherwise."""
+    try:
+        check_overrides(spec.overrides)
+    except ValueError as exc:
+        raise SweepError(f"sweep {spec.name!r}: override {exc}") from None
+    for env in {id(e): e for e in spec.envs}.values():
+        try:
+            check_env(env)
+        except ValueError as exc:
+            raise SweepError(f"sweep {spec.name!r}: {exc}") from None
 
 
 def _restore(exp_dir: Path, trainable: Any, spec: SweepSpec) -> Any:

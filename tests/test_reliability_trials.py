@@ -19,6 +19,7 @@ from tte.platform.report import archive
 from tte.platform.report.data import RunData, SweepData
 from tte.platform.run.runner import SweepInterrupted
 from tte.platform.run.trainables import FAULT_FILE
+from tte.platform.run.tune_compat import TUNE_CONTROLLER_LOGGER
 from tte.platform.track import read
 from tte.platform.track.store import client
 
@@ -54,11 +55,12 @@ class NaNPendulumFactory:
 
 
 def _pids(path) -> set[str]:
-    return set(path.read_text().split())
+    """The trial processes that built the env (the driver builds it too, to check it)."""
+    return set(path.read_text().split()) - {str(os.getpid())}
 
 
 def test_a_faulty_trial_fails_everywhere_is_not_retried_and_resumes_later(
-        tmp_path, ray_local, monkeypatch, capfd):
+        tmp_path, ray_local, monkeypatch, capfd, caplog):
     uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
     monkeypatch.setenv("TTE_RUNS_DIR", str(tmp_path / "runs"))
     log = tmp_path / "builds.txt"
@@ -75,6 +77,10 @@ def test_a_faulty_trial_fails_everywhere_is_not_retried_and_resumes_later(
     err = capfd.readouterr().err
     assert f"[tte] trial td3-nan-pendulum-s0 failed: {line(300)}\n" in err
     assert len(_pids(log)) == 1  # the two retries failed at once, building nothing
+    failures = [r for r in caplog.records if r.name == TUNE_CONTROLLER_LOGGER
+                and r.getMessage().startswith("Trial task failed")]
+    assert len(failures) == 3  # Tune logs each as the fault's one line, no traceback
+    assert all(r.getMessage().endswith(line(300)) and not r.exc_info for r in failures)
 
     from ray.tune import ExperimentAnalysis
 

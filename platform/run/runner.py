@@ -186,7 +186,8 @@ def run_sweep(spec: SweepSpec, resume: bool = False, trainable: type | None = No
                     verbose=verbose),
             )
         t0 = time.perf_counter()
-        grid = tuner.fit()
+        with tune_compat.one_line_faults():
+            grid = tuner.fit()
         wall = time.perf_counter() - t0
         _report(spec, exp_dir, grid, wall, callback, resume_hint)
     finally:

@@ -24,7 +24,7 @@ from typing import Any
 from ray import tune
 from ray.tune.result import AUTO_RESULT_KEYS
 
-from tte.algorithms import methods
+from tte.algorithms import faults, methods
 from tte.algorithms.faults import TrialFault
 from tte.platform.run.tune_compat import is_placeholder
 
@@ -54,8 +54,7 @@ class TTETrainable(tune.Trainable):
         self.attempt = {"attempt": time.time(), "restored_at_steps": 0}  # see read.metric_curve
         self.algo: Any = None
         self._fault_file = fault_file(self)
-        self._fault = self._fault_file.read_text().strip() \
-            if self._fault_file is not None and self._fault_file.is_file() else None
+        self._fault = read_fault(self._fault_file)
         if self._fault is not None:  # failed in this run: step() raises it again
             return
         kwargs: dict[str, Any] = dict(
@@ -73,12 +72,12 @@ class TTETrainable(tune.Trainable):
 
     def step(self) -> dict[str, Any]:
         if self._fault is not None:
-            raise TrialFault(self._fault)
+            raise self._fault
         try:
             result = self.algo.train()
         except TrialFault as exc:
             if self._fault_file is not None:
-                self._fault_file.write_text(f"{exc}\n")
+                self._fault_file.write_text(f"{type(exc).__name__}: {exc}\n")
             raise
         out = {k: v for k, v in result.items() if k not in _TUNE_KEYS}
         # which attempt this is (read.final_trajectory drops what abandoned ones logged)
@@ -108,6 +107,18 @@ def fault_file(trainable: tune.Trainable) -> Path | None:
     except (AttributeError, RuntimeError, TypeError):
         return None
     return trial_dir / FAULT_FILE if trial_dir.is_dir() else None
+
+
+def read_fault(path: Path | None) -> TrialFault | None:
+    """The fault recorded in ``path`` (``<class name>: <message>``), as that fault class of
+    :mod:`tte.algorithms.faults`; None if there is none."""
+    if path is None or not path.is_file():
+        return None
+    kind, _, message = path.read_text().strip().partition(": ")
+    cls = getattr(faults, kind, None)
+    if not (isinstance(cls, type) and issubclass(cls, TrialFault)):
+        cls, message = TrialFault, f"{kind}: {message}"
+    return cls(message)
 
 
 def check_resolved(trial_config: dict[str, Any]) -> dict[str, Any]:

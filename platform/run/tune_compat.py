@@ -1,12 +1,14 @@
 """Every use of Ray Tune's private state, in one place (checked against Ray 2.61).
 
-Tune has no public API for these three needs of a resumable sweep:
+Tune has no public API for these four needs of a resumable sweep:
 
 - :func:`set_saved_max_concurrent`: a restored Tuner keeps the trials-at-once limit of its
   first start (its trial generator's pickled state);
 - :func:`restored_callbacks`: the callbacks a restored Tuner runs with (its ``tuner.pkl``);
 - :func:`is_placeholder`: the token Tune puts in a trial config where an object of the
-  ``param_space`` belongs, until it resolves it.
+  ``param_space`` belongs, until it resolves it;
+- :func:`one_line_faults`: Tune logs every trial failure with its traceback; a trial's own
+  fault (:class:`~tte.algorithms.faults.TrialFault`) is logged as its one line instead.
 
 ``tests/test_platform_tune_compat.py`` runs a tiny real Tuner and fails when one of them
 no longer finds what it edits or reads.
@@ -14,8 +16,13 @@ no longer finds what it edits or reads.
 
 from __future__ import annotations
 
+import contextlib
+import logging
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
+
+from tte.algorithms.faults import TrialFault, one_line
 
 CHECKED_AGAINST = "2.61"  # the Ray version each function below was checked against
 
@@ -70,3 +77,31 @@ def is_placeholder(value: Any) -> bool:
     # _FunctionResolver.TOKEN = "__fn_ph", get_placeholder() -> (TOKEN, hash)
     return (isinstance(value, tuple) and len(value) == 2 and str(value[0]).startswith("__")
             and str(value[0]).endswith("_ph"))
+
+
+# checked against Ray 2.61: TuneController._trial_task_failure logs
+# "Trial task failed for trial <trial>" with exc_info on this module's logger
+TUNE_CONTROLLER_LOGGER = "ray.tune.execution.tune_controller"
+
+
+class _OneLineFaults(logging.Filter):
+    """A failure record whose exception is a :class:`TrialFault` (Ray's
+    ``RayTaskError(NonFiniteEnvError)`` is one): its one line, without the traceback."""
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        exc = record.exc_info[1] if record.exc_info else None
+        if isinstance(exc, TrialFault):
+            record.msg, record.args = f"{record.getMessage()}: {one_line(exc)}", ()
+            record.exc_info = record.exc_text = None
+        return True
+
+
+@contextlib.contextmanager
+def one_line_faults() -> Iterator[None]:
+    """While a sweep runs, Tune logs a trial's own fault as one line."""
+    log, only = logging.getLogger(TUNE_CONTROLLER_LOGGER), _OneLineFaults()
+    log.addFilter(only)
+    try:
+        yield
+    finally:
+        log.removeFilter(only)

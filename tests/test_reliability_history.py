@@ -152,3 +152,28 @@ def test_a_sweep_stopped_by_ctrl_c_after_a_checkpoint_resumes_with_one_monotonic
     assert _history(uri, child.info.run_id, "tte/eval_return_mean") == list(range(500, 2001, 500))
     (_, first), (_, second) = read.attempts(child.info.run_id, uri)
     assert (first, second) == (0, 1000)
+
+
+def test_a_driver_killed_after_a_checkpoint_restarting_behind_the_store(tmp_path):
+    """SIGKILL right after a checkpoint at 1000 that MLflow holds, before Tune saved its
+    state: the resumed trial restarts from scratch (the same seed: the same points). The
+    store keeps one monotonic history, and the reports' trajectory keeps all of it."""
+    uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
+    first = MLflowTrackingCallback("killed", "/exp/killed", tracking_uri=uri,
+                                   checkpointed_only=True)
+    first.setup()
+    trial = _Trial("t1")
+    for steps in (250, 500, 750, 1000):
+        first.on_trial_result(0, [trial], trial, _result(steps, 0))
+    first.on_checkpoint(0, [trial], trial, checkpoint=None)
+    first.on_trial_result(0, [trial], trial, _result(1250, 0))  # then SIGKILL
+    second = MLflowTrackingCallback("killed", "/exp/killed", tracking_uri=uri,
+                                    checkpointed_only=True)  # the resumed driver
+    second.setup()
+    for steps in range(250, 2001, 250):  # restarted from scratch (a new attempt id: 1)
+        second.on_trial_result(0, [trial], trial, {"tte": {**_result(steps, 0)["tte"],
+                                                           "attempt": 1.0}})
+    second.on_trial_complete(0, [trial], trial)
+    run_id = second.child_run_id(trial)
+    assert _history(uri, run_id, "tte/real_env_steps") == list(range(250, 2001, 250))
+    assert read.metric_curve(run_id, "tte/real_env_steps", uri)[0] == list(range(250, 2001, 250))

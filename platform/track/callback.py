@@ -31,8 +31,10 @@ from tte.algorithms.faults import one_line
 from tte.platform import provenance
 from tte.platform.track.results import finite, flatten, result_metrics
 from tte.platform.track.store import (
+    ATTEMPT_KEY,
     EVAL_STEP_KEY,
     PARENT_TAG,
+    RESTORED_KEY,
     STEP_KEY,
     TAG_ACTIVE_SINCE,
     TAG_ERROR,
@@ -101,12 +103,14 @@ class MLflowTrackingCallback(Callback):
         self._service_at: dict[str, float] = {}
         self.checkpointed_only = checkpointed_only
         self._pending: dict[str, list[tuple[dict, dict]]] = {}  # trial id -> held results
+        self._behind: dict[str, tuple[Any, float]] = {}  # trial id -> (attempt, store's step)
         self.batch_calls = 0
 
     def __getstate__(self) -> dict[str, Any]:  # Tune pickles callbacks into tuner.pkl
         state = self.__dict__.copy()
         state["_client"] = None
         state["_pending"] = {}  # a restored trial reports them again
+        state["_behind"] = {}
         return state
 
     # ------------------------------------------------------------------ runs
@@ -203,9 +207,28 @@ class MLflowTrackingCallback(Callback):
         return pending.setdefault(str(trial.trial_id), [])
 
     def _flush(self, trial: Any) -> None:
-        held = self._held(trial)
+        """Log the held results of ``trial``, in order.
+
+        A driver killed right after a checkpoint that was logged can leave Tune's saved
+        state a checkpoint behind: the restored attempt then re-reports steps the store
+        holds.  Those are not logged again (the same seed gives the same points); the
+        attempt's later results say they continue the store's history (their
+        ``tte/restored_at_steps`` raised to its last step), so
+        :func:`tte.platform.track.read.final_trajectory` keeps what it holds before them.
+        """
+        held, tid = self._held(trial), str(trial.trial_id)
+        self.child_run_id(trial)  # a resumed driver: the store's last step of the trial
+        behind = self.__dict__.setdefault("_behind", {})  # absent in an older tuner.pkl
         while held:
             flat, services = held.pop(0)
+            step, last = finite(flat.get(STEP_KEY)), self._last_step.get(tid)
+            attempt = flat.get(ATTEMPT_KEY)
+            if step is not None and last is not None and step <= last:
+                behind[tid] = (attempt, last)  # re-reports a point the store holds
+                continue
+            if tid in behind and behind[tid][0] == attempt:
+                restored = finite(flat.get(RESTORED_KEY)) or 0.0
+                flat = {**flat, RESTORED_KEY: max(restored, float(behind[tid][1]))}
             self._log(trial, flat, services)
 
     def log_result(self, trial: Any, result: Mapping[str, Any]) -> int:

@@ -13,6 +13,8 @@ from pathlib import Path
 from tte.platform.locations import runs_dir
 
 STEP_KEY = "tte/real_env_steps"
+ATTEMPT_KEY = "tte/attempt"  # an attempt's id (its start time), in each of its results
+RESTORED_KEY = "tte/restored_at_steps"  # the real env steps an attempt of a trial restored at
 EVAL_STEP_KEY = "tte/eval_at_steps"
 EVAL_PREFIX = "tte/eval_"
 EVALUATIONS_KEY = "tte/evaluations"  # list of every evaluation of one iteration

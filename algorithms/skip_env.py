@@ -33,7 +33,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from tte.algorithms.expert_calls import GuardedExpert, expert_name
+from tte.algorithms.expert_calls import REASONS, GuardedExpert, expert_name
 from tte.algorithms.faults import (
     ExpertFailed,
     NonFiniteEnvError,
@@ -145,7 +145,7 @@ class SkipMDPWrapper(gym.Wrapper):
         self._guard: GuardedExpert | None = None
         self._guard_settings = {"timeout_s": expert_timeout_s,
                                 "failure_fraction": expert_failure_fraction}
-        self._reported = dict.fromkeys(("unavailable", "timeout", "error", "invalid"), 0)
+        self._reported = dict.fromkeys(REASONS, 0)  # fallbacks already put in an info
         self.drop_nonfinite_episodes = bool(drop_nonfinite_episodes)
         self.dropped_episodes = 0  # episodes ended at a non-finite value (drop mode)
         self._drops_in_a_row = 0

@@ -331,7 +331,7 @@ def test_the_summary_says_when_beta_ran_over_another_horizon_than_the_budget():
     assert horizon_notes([same]) == []
 
 
-def _run(method: str, seed: int, **params: str) -> RunData:
+def _trial(method: str, seed: int, **params: str) -> RunData:
     return RunData({"method": method, "env": "cartpole", "expert": "mpc", "seed": str(seed),
                     "steps": "1000", "beta_schedule": "default", **params}, ([], []), ([], []))
 
@@ -343,9 +343,9 @@ NEW = {"actor_critic": "skip", "beta_horizon": "1000", "beta_floor": "0.05",
 def test_trials_of_other_learner_options_never_share_a_median():
     from tte.platform.report.group import lines_of
 
-    old = [_run("ours", s) for s in range(2)]  # archived before the options were recorded
-    new = [_run("ours", s, **NEW) for s in range(3)]
-    separate = [_run("ours", s, **(NEW | {"actor_critic": "separate"})) for s in range(2)]
+    old = [_trial("ours", s) for s in range(2)]  # archived before the options were recorded
+    new = [_trial("ours", s, **NEW) for s in range(3)]
+    separate = [_trial("ours", s, **(NEW | {"actor_critic": "separate"})) for s in range(2)]
     lines = lines_of(old + new + separate, ["method"], {}, {"ours": "Ours"})
     assert {k: len(v) for k, v in lines.items()} == {
         "Ours [options not recorded]": 2, "Ours [actor_critic=skip]": 3,
@@ -359,10 +359,10 @@ def test_the_ablation_includes_the_other_sweeps_trials_that_differ_only_in_its_l
     from tte.platform.report.group import include_trials
 
     ablation = SweepData("ablation", "p", "r", "paper", lines=["method", "actor_critic"], runs=[
-        _run("ours", s, **(NEW | {"actor_critic": "separate"}), **{"override.actor_critic": "separate"})
+        _trial("ours", s, **(NEW | {"actor_critic": "separate"}), **{"override.actor_critic": "separate"})
         for s in range(2)])
     cartpole = SweepData("cartpole", "p", "r", "paper", runs=[
-        *(_run("ours", s, **NEW) for s in range(3)), _run("td3", 0, **NEW),
-        _run("ours", 0, **(NEW | {"beta_horizon": "5000"}))])  # another setting: not added
+        *(_trial("ours", s, **NEW) for s in range(3)), _trial("td3", 0, **NEW),
+        _trial("ours", 0, **(NEW | {"beta_horizon": "5000"}))])  # another setting: not added
     assert include_trials(ablation, cartpole) == 3
     assert sorted(r.get("actor_critic") for r in ablation.runs) == ["separate"] * 2 + ["skip"] * 3

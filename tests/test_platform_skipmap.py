@@ -120,7 +120,8 @@ def test_evaluate_with_the_expert_on_the_same_episodes(ray_local, tmp_path):
     diffs = [a - b for a, b in zip(out["ours-s0"]["returns"], expert["returns"], strict=True)]
     assert vs["episodes"] == 3 and vs["better"] == sum(d > 0 for d in diffs)
     assert vs["mean_difference"] == pytest.approx(sum(diffs) / 3)
-    assert min(diffs) <= vs["ci95"][0] <= vs["mean_difference"] <= vs["ci95"][1] <= max(diffs)
+    eps = 1e-9  # a resampled mean of equal differences may differ from them in the last bit
+    assert min(diffs) - eps <= vs["ci95"][0] <= vs["mean_difference"] <= vs["ci95"][1] <= max(diffs) + eps
 
 
 def test_a_trial_without_an_expert_is_compared_with_the_expert_on_its_env(ray_local, tmp_path):

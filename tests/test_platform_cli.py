@@ -27,6 +27,10 @@ BAD = {
     "missing definition": (["sweep", "{tmp}/absent.yaml"], "does not exist"),
     "bad override in a definition": (["sweep", "{bad_override}", "--no-dashboard"],
                                      "override skip_target must be one of eq4, critic"),
+    "bad beta horizon in a definition": (["sweep", "{bad_horizon}", "--no-dashboard"],
+                                         "beta_horizon must be a positive integer"),
+    "bad beta floor in a definition": (["sweep", "{bad_floor}", "--no-dashboard"],
+                                       "give a beta outside [0, 1]"),
     "nothing to resume": (["sweep", "cartpole", "--resume"], "nothing to resume"),
     "no command": ([], "required"),
     "unknown command": (["fly"], "invalid choice"),
@@ -55,7 +59,14 @@ def test_bad_inputs_one_line_exit_2_nothing_started(tmp_path):
     bad_override = tmp_path / "bad_override.yaml"
     bad_override.write_text("name: bad_override\ngrid: {method: [td3], env: [cartpole]}\n"
                             "scales: {smoke: {steps: 100, overrides: {skip_target: temporl}}}\n")
-    cases = {name: [a.format(bad_yaml=bad_yaml, bad_override=bad_override, tmp=tmp_path)
+    bad_horizon = tmp_path / "bad_horizon.yaml"
+    bad_horizon.write_text("name: bad_horizon\ngrid: {method: [td3], env: [cartpole]}\n"
+                           "beta_horizon: -5\nscales: {smoke: {steps: 100}}\n")
+    bad_floor = tmp_path / "bad_floor.yaml"
+    bad_floor.write_text("name: bad_floor\ngrid: {method: [ours], expert: [mpc], env: [cartpole]}\n"
+                         "beta_kwargs: {paper: {floor: 1.5}}\nscales: {smoke: {steps: 100}}\n")
+    cases = {name: [a.format(bad_yaml=bad_yaml, bad_override=bad_override, bad_horizon=bad_horizon,
+                             bad_floor=bad_floor, tmp=tmp_path)
                     for a in argv]
              for name, (argv, _) in BAD.items()}
     env = {**os.environ, "TTE_RUNS_DIR": str(tmp_path / "runs"),
@@ -274,7 +285,11 @@ def test_override_sets_a_learner_setting_for_every_trial(capsys):
                          (["--override", "adam_betas=[0.9, 1]"], "adam_betas must be in [0, 1)"),
                          (["--override", "skip_target=temporl"],
                           "skip_target must be one of eq4, critic"),
-                         (["--override", "gamma=1.5"], "gamma must be in (0.0, 1.0]")):
+                         (["--override", "gamma=1.5"], "gamma must be in (0.0, 1.0]"),
+                         (["--override", "actor_critic=both"],
+                          "actor_critic must be one of skip, separate"),
+                         (["--override", "actor_critic=skip", "--override", "skip_target=critic"],
+                          "skip_target 'critic' bootstraps on the 1-step critic")):
         assert main(["sweep", "cartpole", *bad]) == 2
         err = capsys.readouterr().err
         assert message in err and "Traceback" not in err and err.count("\n") == 1

@@ -53,21 +53,21 @@ print(json.dumps(out))
 
 
 def test_bad_inputs_one_line_exit_2_nothing_started(tmp_path):
-    bad_yaml = tmp_path / "bad.yaml"
-    bad_yaml.write_text("name: bad\ngrid: {method: [ours], expert: [oracle], env: [cartpole]}\n"
-                        "scales: {smoke: {steps: 100}}\n")
-    bad_override = tmp_path / "bad_override.yaml"
-    bad_override.write_text("name: bad_override\ngrid: {method: [td3], env: [cartpole]}\n"
-                            "scales: {smoke: {steps: 100, overrides: {skip_target: temporl}}}\n")
-    bad_horizon = tmp_path / "bad_horizon.yaml"
-    bad_horizon.write_text("name: bad_horizon\ngrid: {method: [td3], env: [cartpole]}\n"
-                           "beta_horizon: -5\nscales: {smoke: {steps: 100}}\n")
-    bad_floor = tmp_path / "bad_floor.yaml"
-    bad_floor.write_text("name: bad_floor\ngrid: {method: [ours], expert: [mpc], env: [cartpole]}\n"
-                         "beta_kwargs: {paper: {floor: 1.5}}\nscales: {smoke: {steps: 100}}\n")
-    cases = {name: [a.format(bad_yaml=bad_yaml, bad_override=bad_override, bad_horizon=bad_horizon,
-                             bad_floor=bad_floor, tmp=tmp_path)
-                    for a in argv]
+    definitions = {  # name -> a YAML definition with one mistake
+        "bad_yaml": "grid: {method: [ours], expert: [oracle], env: [cartpole]}\n"
+                    "scales: {smoke: {steps: 100}}",
+        "bad_override": "grid: {method: [td3], env: [cartpole]}\n"
+                        "scales: {smoke: {steps: 100, overrides: {skip_target: temporl}}}",
+        "bad_horizon": "grid: {method: [td3], env: [cartpole]}\nbeta_horizon: -5\n"
+                       "scales: {smoke: {steps: 100}}",
+        "bad_floor": "grid: {method: [ours], expert: [mpc], env: [cartpole]}\n"
+                     "beta_kwargs: {paper: {floor: 1.5}}\nscales: {smoke: {steps: 100}}",
+    }
+    paths = {}
+    for name, body in definitions.items():
+        paths[name] = tmp_path / f"{name}.yaml"
+        paths[name].write_text(f"name: {name}\n{body}\n")
+    cases = {name: [a.format(tmp=tmp_path, **paths) for a in argv]
              for name, (argv, _) in BAD.items()}
     env = {**os.environ, "TTE_RUNS_DIR": str(tmp_path / "runs"),
            "MLFLOW_TRACKING_URI": f"sqlite:///{tmp_path / 'mlflow.db'}"}

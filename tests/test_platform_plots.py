@@ -18,7 +18,6 @@ from tte.platform.report.metrics import (
     align,
     auc_normalised,
     band,
-    bootstrap_ratio_ci,
     censored_median,
     common_grid,
     median_min_max,
@@ -28,7 +27,7 @@ from tte.platform.report.metrics import (
     steps_to_threshold,
 )
 from tte.platform.report.plot import plot_sweep
-from tte.platform.report.tables import _speedup_cell
+from tte.platform.report.summary import LineStats, Speedup, speedup
 
 # ------------------------------------------------------------------ maths
 
@@ -89,19 +88,6 @@ def test_median_min_max_and_ratio():
     assert ratio_of_medians([1.0], [0.0]) == math.inf
 
 
-def test_bootstrap_ratio_ci():
-    point, lo, hi = bootstrap_ratio_ci([6.0, 6.0, 6.0], [2.0, 2.0], n_boot=200)
-    assert (point, lo, hi) == (3.0, 3.0, 3.0)  # no spread: the CI collapses
-    a, b = [100.0, 200.0, 300.0, 400.0, 500.0], [10.0, 20.0, 30.0]
-    point, lo, hi = bootstrap_ratio_ci(a, b, n_boot=500, seed=1)
-    assert point == 15.0
-    assert 100.0 / 30.0 <= lo <= point <= hi <= 500.0 / 10.0  # bounded by extreme medians
-    assert bootstrap_ratio_ci(a, b, n_boot=500, seed=1) == (point, lo, hi)  # seeded
-    # unreached seeds as +inf in the numerator: the ratio's upper end is infinite
-    _, _, hi = bootstrap_ratio_ci([1000.0, math.inf, math.inf], [500.0, 500.0], n_boot=200)
-    assert hi == math.inf
-
-
 def test_paired_difference_ci_exact_cases():
     # every pair differs by 3: the CI collapses onto 3
     assert paired_difference_ci([5, 7, 9], [2, 4, 6]) == (3.0, 3.0, 3.0)
@@ -119,8 +105,25 @@ def test_ratio_lower_bound_when_the_base_has_not_reached():
     assert ratio_lower_bound([90_000.0, None, None], [300_000, 300_000, 250_000],
                              [50_000.0]) == 5.0
     assert ratio_lower_bound([None], [1.0], [None]) is None  # the method has no median
-    assert _speedup_cell((math.inf, math.inf, math.inf), 5.75) == "> 5.75× (base not reached)"
-    assert _speedup_cell((1.5, 1.2, 1.9), None) == "1.50× [1.20, 1.90]"
+    assert Speedup(5.75, True).cell() == "> 5.75×" and Speedup(1.5, False).cell() == "1.50×"
+
+
+def _line(label: str, *curves: list[float], interval: float = 1000) -> LineStats:
+    runs = [RunData({"method": "x", "seed": str(i), "steps": "3000"},
+                    ([1000 * k for k in range(len(c))], c), ([], [])) for i, c in enumerate(curves)]
+    return LineStats("cartpole", label, runs, 500.0, interval)
+
+
+def test_speedup_is_the_ratio_of_sustained_medians_or_a_bound():
+    base = _line("base", [0, 500, 500, 500, 500], [0, 0, 500, 500, 500], [0, 0, 0, 500, 500, 500])
+    fast = _line("fast", [500, 500, 500, 0], [0, 500, 500, 500], [500, 500, 500])
+    assert base.sustained == [1000.0, 2000.0, 3000.0] and fast.sustained == [0.0, 1000.0, 0.0]
+    assert speedup(base, fast) is None  # the fast line's median is 0 steps: no ratio
+    slow = _line("slow", [0, 0, 500, 500, 500], [0, 0, 0, 0, 500, 500, 500], [0, 0, 0, 0, 0])
+    assert speedup(base, slow) == Speedup(2000.0 / 4000.0, False)
+    never = _line("never", [0, 0, 0, 0], [0, 0, 0, 0], [0, 0, 500, 500])  # 500 only twice
+    assert never.first == [None, None, 2000.0] and never.sustained == [None] * 3
+    assert speedup(never, slow) == Speedup(3000.0 / 4000.0, True)  # never's last steps
 
 
 # ------------------------------------------------------------------ figures from a store
@@ -184,12 +187,18 @@ def test_plot_and_summary_from_a_tiny_store(tmp_path):
     assert ours_m_s2 == [("1000", "70"), ("2000", "200"), ("3000", "300")]
     assert (out / "eval_return.png").read_bytes()[:4] == b"\x89PNG"
     md = (out / "summary.md").read_text()
-    # Ours (mpc): finals 500, 500, 500; reached 500 at 2000, 3000, 2000 -> median 2000
-    assert "| Ours (mpc) | 3 | 500.0 [500.0, 500.0] | 2,000 [2,000–3,000] (3/3) |" in md
-    # Ours_M: finals 500, 500, 300; reached at 3000, 2000, never -> median 3000
-    assert "| Ours_M | 3 | 500.0 [300.0, 500.0] | 3,000 [2,000–3,000] (2/3) |" in md
-    # TD3: reached only by seed 0 -> not reached
-    assert "| TD3 | 3 | 300.0 [200.0, 500.0] | not reached (1/3); 1 unfinished |" in md
+    # Ours (mpc): finals 500, 500, 500 (3 seeds: the range, no interval); 500 reached at
+    # 2000, 3000, 2000, but a crossing at one of the last two evaluations is not sustained
+    assert ("| Ours (mpc) | 3 | 500.0 (range 500.0 to 500.0) | 500.0 (range 500.0 to 500.0) | "
+            "not reached (0/3) | 2,000 [2,000–3,000] (3/3) |") in md
+    # Ours_M: finals 500, 500, 300; first crossings at 3000, 2000, never -> median 3000
+    assert ("| Ours_M | 3 | 433.3 (range 300.0 to 500.0) | 500.0 (range 300.0 to 500.0) | "
+            "not reached (0/3) | 3,000 [2,000–3,000] (2/3) |") in md
+    # TD3: reached only by seed 0 -> not reached; seed 2 stopped short of its budget
+    assert "| TD3 | 3 | 333.3 (range 200.0 to 500.0) | 300.0 (range 200.0 to 500.0) | " \
+        "not reached (0/3); 1 unfinished | not reached (1/3) |" in md
+    # P(Ours final > TD3 final): 3 x 3 pairs, 500 beats 500 / 200 / 300 -> (0.5 + 1 + 1) / 3
+    assert "| – | 0.83 (no interval) | – | – |" in md
     # steps run 3000; wall time median 3000 s = 0.83 h, steps/s median of (1, 1, 0.5) = 1.0
     assert "| 3,000 | 0.83 (1.0) |" in md
     assert md.split("Unfinished:")[0].count("unfinished") == 1  # only TD3 seed 2
@@ -213,8 +222,8 @@ def test_plot_at_another_threshold(tmp_path):
     plot_sweep("tiny", out_dir=tmp_path / "t", tracking_uri=uri, threshold=300)
     md = (tmp_path / "t" / "summary.md").read_text()
     # TD3 reaches 300 at 3000 (seeds 0 and 2), never on seed 1 -> median 3000 over (3000, ∞, 3000)
-    assert "| TD3 | 3 | 300.0 [200.0, 500.0] | 3,000 [3,000–3,000] (2/3); 1 unfinished |" in md
-    assert "steps to 300" in md
+    assert "not reached (0/3); 1 unfinished | 3,000 [3,000–3,000] (2/3) |" in md
+    assert "steps to 300, sustained" in md
 
 
 def test_plot_finished_only_leaves_out_unfinished_trials(tmp_path):
@@ -223,7 +232,7 @@ def test_plot_finished_only_leaves_out_unfinished_trials(tmp_path):
     plot_sweep("tiny", out_dir=tmp_path / "f", tracking_uri=uri, finished_only=True)
     md = (tmp_path / "f" / "summary.md").read_text()
     # TD3 seed 2 (stopped 500 steps short) is left out: seeds 0, 1 with finals 500, 200
-    assert "| TD3 | 2 | 350.0 [200.0, 500.0] |" in md and "unfinished |" not in md
+    assert "| TD3 | 2 | 350.0 (range 200.0 to 500.0) |" in md and "unfinished |" not in md
 
 
 def test_plot_without_experts_json_notes_it(tmp_path):
@@ -331,7 +340,7 @@ def test_the_summary_says_when_beta_ran_over_another_horizon_than_the_budget():
     assert horizon_notes([same]) == []
 
 
-def _run(method: str, seed: int, **params: str) -> RunData:
+def _trial(method: str, seed: int, **params: str) -> RunData:
     return RunData({"method": method, "env": "cartpole", "expert": "mpc", "seed": str(seed),
                     "steps": "1000", "beta_schedule": "default", **params}, ([], []), ([], []))
 
@@ -343,9 +352,9 @@ NEW = {"actor_critic": "skip", "beta_horizon": "1000", "beta_floor": "0.05",
 def test_trials_of_other_learner_options_never_share_a_median():
     from tte.platform.report.group import lines_of
 
-    old = [_run("ours", s) for s in range(2)]  # archived before the options were recorded
-    new = [_run("ours", s, **NEW) for s in range(3)]
-    separate = [_run("ours", s, **(NEW | {"actor_critic": "separate"})) for s in range(2)]
+    old = [_trial("ours", s) for s in range(2)]  # archived before the options were recorded
+    new = [_trial("ours", s, **NEW) for s in range(3)]
+    separate = [_trial("ours", s, **(NEW | {"actor_critic": "separate"})) for s in range(2)]
     lines = lines_of(old + new + separate, ["method"], {}, {"ours": "Ours"})
     assert {k: len(v) for k, v in lines.items()} == {
         "Ours [options not recorded]": 2, "Ours [actor_critic=skip]": 3,
@@ -359,10 +368,10 @@ def test_the_ablation_includes_the_other_sweeps_trials_that_differ_only_in_its_l
     from tte.platform.report.group import include_trials
 
     ablation = SweepData("ablation", "p", "r", "paper", lines=["method", "actor_critic"], runs=[
-        _run("ours", s, **(NEW | {"actor_critic": "separate"}), **{"override.actor_critic": "separate"})
+        _trial("ours", s, **(NEW | {"actor_critic": "separate"}), **{"override.actor_critic": "separate"})
         for s in range(2)])
     cartpole = SweepData("cartpole", "p", "r", "paper", runs=[
-        *(_run("ours", s, **NEW) for s in range(3)), _run("td3", 0, **NEW),
-        _run("ours", 0, **(NEW | {"beta_horizon": "5000"}))])  # another setting: not added
+        *(_trial("ours", s, **NEW) for s in range(3)), _trial("td3", 0, **NEW),
+        _trial("ours", 0, **(NEW | {"beta_horizon": "5000"}))])  # another setting: not added
     assert include_trials(ablation, cartpole) == 3
     assert sorted(r.get("actor_critic") for r in ablation.runs) == ["separate"] * 2 + ["skip"] * 3

@@ -4,10 +4,14 @@
   real env steps; median over seeds with min–max shading; one line per method (or per
   the sweep's ``plot.lines``), one panel per expert/env variant (``plot.panels``);
   methods without an expert appear in every panel of their env; the expert's score
-  (``results/experts.json``, mean return) dotted.
-- ``train_eval.png`` (paper Fig. 6): per env, a training-return and an evaluation-return
-  panel with every method × expert variant.
+  (``results/experts.json``, mean return) dotted, above the curves.
+- ``train_eval.png`` (paper Fig. 6): per env, a training-return panel (with the expert,
+  mean per evaluation interval) and an evaluation-return panel.
 - ``beta_schedules.png``: β_t of each line of a sweep that compares β schedules.
+
+Every curve is on the evaluation grid (:func:`~tte.platform.report.metrics.on_grid`), each
+method in its colour from the method table (:mod:`~tte.platform.report.style`), titles
+name the env setting and the budget, and the y-range keeps the claim's range readable.
 """
 
 from __future__ import annotations
@@ -21,40 +25,90 @@ import numpy as np
 from tte.algorithms import methods
 from tte.platform.report.data import Curve, RunData, SweepData
 from tte.platform.report.group import lines_of, panels_of, ran_beta_schedule
-from tte.platform.report.metrics import align, band, common_grid
+from tte.platform.report.metrics import align, band, binned, common_grid, on_grid
+from tte.platform.report.style import (
+    LineStyle,
+    budget_text,
+    env_title,
+    expert_title,
+    line_styles,
+    steps_label,
+    view_limits,
+)
+
+__all__ = ["plot_beta_schedules", "plot_eval", "plot_train_eval", "steps_label"]
 
 
-def _draw_band(ax: Any, curves: Sequence[Curve], label: str, color: Any) -> None:
-    curves = [c for c in curves if len(c[0])]
-    if not curves:
-        return
+def eval_interval(runs: Sequence[RunData]) -> float:
+    """The trials' evaluation interval (param ``eval_interval``; else the median gap of
+    their evaluations; 0 if unknown)."""
+    given = {r.get("eval_interval") for r in runs} - {"none"}
+    if len(given) == 1 and (value := given.pop()).replace(".", "", 1).isdigit():
+        return float(value)
+    gaps = [d for r in runs for d in np.diff(np.asarray(r.eval[0], dtype=np.float64))]
+    return float(np.median(gaps)) if gaps else 0.0
+
+
+def curves_of(runs: Sequence[RunData], attr: str, interval: float) -> list[Curve]:
+    """Each trial's eval curve on the evaluation grid, or its train curve as the mean per
+    evaluation interval."""
+    shape = binned if attr == "train" else on_grid
+    return [shape(getattr(r, attr), interval) for r in runs if len(getattr(r, attr)[0])]
+
+
+def _band_of(curves: Sequence[Curve]) -> tuple[np.ndarray, ...]:
     grid = common_grid(curves)
-    med, lo, hi = band(align(curves, grid))
-    ax.plot(grid, med, label=f"{label} (n={len(curves)})", color=color, lw=1.6)
-    ax.fill_between(grid, lo, hi, color=color, alpha=0.2, lw=0)
+    return (grid, *band(align(curves, grid)))
 
 
-def _expert_lines(ax: Any, runs: Sequence[RunData], scores: dict | None, notes: list[str]) -> None:
-    if scores is None:
-        return
-    pairs = sorted({(r.get("expert"), r.get("env")) for r in runs if r.get("expert") != "none"})
-    styles = [("k", ":"), ("0.5", ":"), ("k", (0, (3, 1, 1, 1)))]
-    for i, (expert, env) in enumerate(pairs):
-        if (expert, env) in scores:
-            color, ls = styles[i % len(styles)]
-            ax.axhline(scores[(expert, env)], color=color, ls=ls, lw=1.3,
-                       label=f"Expert ({expert})")
-        else:
-            notes.append(f"no score for expert {expert!r} on {env!r} in results/experts.json")
+class _Panel:
+    """What one axes draws: bands per line and the expert lines, then its limits."""
 
+    def __init__(self, ax: Any) -> None:
+        self.ax = ax
+        self.meds: list[np.ndarray] = []
+        self.lows: list[np.ndarray] = []
+        self.highs: list[np.ndarray] = []
+        self.refs: list[float] = []
 
-def steps_label(steps: float) -> str:
-    """A step count as a short tick label: 0, 500, 25k, 1.5M (tick labels that do not collide)."""
-    if abs(steps) >= 1e6:
-        return f"{steps / 1e6:g}M"
-    if abs(steps) >= 1e3:
-        return f"{steps / 1e3:g}k"
-    return f"{steps:g}"
+    def line(self, curves: Sequence[Curve], label: str, style: LineStyle) -> None:
+        if not curves:
+            return
+        grid, med, lo, hi = _band_of(curves)
+        n = len(curves)
+        self.ax.plot(grid, med, color=style.color, ls=style.linestyle, lw=1.7, zorder=3,
+                     label=f"{label} · {n} seed{'s' if n != 1 else ''}")
+        self.ax.fill_between(grid, lo, hi, color=style.color, alpha=0.16, lw=0, zorder=2)
+        self.meds.append(med)
+        self.lows.append(lo)
+        self.highs.append(hi)
+
+    def experts(self, runs: Sequence[RunData], scores: Mapping | None, notes: list[str]) -> None:
+        if scores is None:
+            return
+        pairs = sorted({(r.get("expert"), r.get("env")) for r in runs if r.get("expert") != "none"})
+        for i, (expert, env) in enumerate(pairs):
+            if (expert, env) not in scores:
+                notes.append(f"no score for expert {expert!r} on {env!r} in results/experts.json")
+                continue
+            score = scores[(expert, env)]
+            self.ax.axhline(score, color="k" if i == 0 else "0.45", ls=":", lw=1.6, zorder=6,
+                            label=f"expert: {expert_title(expert)} ({score:.0f})")
+            self.refs.append(score)
+
+    def finish(self, title: str, ylabel: str = "return", legend_title: str | None = None) -> None:
+        ax = self.ax
+        limits = view_limits(self.meds, self.lows, self.highs, self.refs)
+        ax.set_ylim(limits.lo, limits.hi)
+        if limits.clipped_below is not None:
+            ax.text(0.01, 0.01, f"y clipped below {limits.lo:.0f} (lowest {limits.clipped_below:.0f})",
+                    transform=ax.transAxes, fontsize=6.5, color="0.35", va="bottom")
+        ax.set_title(title, fontsize=9)
+        _steps_axis(ax)
+        ax.set_ylabel(ylabel)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.17), ncol=2,
+                  title=legend_title, title_fontsize=7, frameon=False)
 
 
 def _steps_axis(ax: Any) -> None:
@@ -73,11 +127,41 @@ def _save(fig: Any, path: Path) -> Path:
     return path
 
 
-def _colors(labels: Sequence[str]) -> dict[str, Any]:
-    import matplotlib
+def paper_budget(name: str) -> tuple[int | None, float | None]:
+    """Seeds and steps of the paper's protocol for sweep ``name`` (its paper scale)."""
+    from tte.sweeps.definitions import load as load_definition
+    from tte.sweeps.spec import SweepError
 
-    cmap = matplotlib.colormaps["tab10"]
-    return {lab: cmap(i % 10) for i, lab in enumerate(labels)}
+    try:
+        spec = load_definition(name, "paper")
+    except SweepError:
+        return None, None
+    return len(spec.seed_list), float(spec.steps)
+
+
+def budget_of(runs: Sequence[RunData], name: str) -> str:
+    """``3 seeds × 300k steps (paper: 10 × 1M)`` for the trials of a figure."""
+    budgets = sorted({float(r.get("steps")) for r in runs if r.get("steps").isdigit()})
+    seeds = len({r.get("seed") for r in runs})
+    paper_seeds, paper_steps = paper_budget(name)
+    if len(budgets) != 1:
+        return f"up to {seeds} seeds, {' / '.join(steps_label(b) for b in budgets)} steps"
+    return budget_text(seeds, budgets[0], paper_seeds, paper_steps)
+
+
+def _styles(data: SweepData, keys: Sequence[str]) -> dict[str, LineStyle]:
+    groups = lines_of(data.runs, keys, data.labels, data.method_labels)
+    return line_styles([(label, rs[0].get("method")) for label, rs in groups.items()])
+
+
+def panel_title(pkey: Sequence[str], panel_keys: Sequence[str]) -> str:
+    """``CartPole, moving constraints · mismatched MPC (model pole 0.3 m)``."""
+    parts = []
+    for k, v in zip(panel_keys, pkey, strict=True):
+        if v == "none":
+            continue
+        parts.append(env_title(v) if k == "env" else expert_title(v) if k == "expert" else v)
+    return " · ".join(parts)
 
 
 def plot_eval(data: SweepData, out: Path, scores: dict | None, notes: list[str]) -> Path:
@@ -85,46 +169,45 @@ def plot_eval(data: SweepData, out: Path, scores: dict | None, notes: list[str])
     import matplotlib.pyplot as plt
 
     panels = panels_of(data, data.panels)
-    all_labels = list(lines_of(data.runs, data.lines, data.labels, data.method_labels))
-    colors = _colors(all_labels)
+    styles = _styles(data, data.lines)
+    interval = eval_interval(data.runs)
     n = len(panels)
-    fig, axes = plt.subplots(1, n, figsize=(5.2 * n, 3.8), squeeze=False, sharey=True)
+    fig, axes = plt.subplots(1, n, figsize=(5.4 * n, 4.9), squeeze=False)
     for ax, (pkey, runs) in zip(axes[0], panels.items(), strict=True):
+        panel = _Panel(ax)
         for label, rs in lines_of(runs, data.lines, data.labels, data.method_labels).items():
-            _draw_band(ax, [r.eval for r in rs], label, colors[label])
-        _expert_lines(ax, runs, scores, notes)
-        ax.set_title(" / ".join(v for v in pkey if v != "none"))
-        _steps_axis(ax)
-        ax.set_ylabel("evaluation return")
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=7, loc="best")
-    fig.suptitle(f"{data.name} [{data.scale}]\nevaluation without the expert "
-                 f"(median, min–max over seeds)", fontsize=10)  # two lines: fits one panel
+            panel.line(curves_of(rs, "eval", interval), label, styles[label])
+        panel.experts(runs, scores, notes)
+        panel.finish(panel_title(pkey, data.panels), "evaluation return",
+                     legend_title=budget_of(runs, data.name))
+    fig.suptitle("Evaluation return of the policy alone (no expert)\nmedian and min–max over "
+                 "seeds", fontsize=10)
     return _save(fig, out / "eval_return.png")
 
 
 def plot_train_eval(data: SweepData, out: Path, scores: dict | None, notes: list[str]) -> Path:
-    """Fig. 6: training and evaluation return per env, every method × expert variant."""
+    """Fig. 6: per env, training return (with the expert) and evaluation return (alone)
+    side by side, every method × expert variant."""
     import matplotlib.pyplot as plt
 
     keys = ["method", "expert", "beta_schedule"]
     envs = sorted({r.get("env") for r in data.runs})
-    all_labels = list(lines_of(data.runs, keys, data.labels, data.method_labels))
-    colors = _colors(all_labels)
-    fig, axes = plt.subplots(len(envs), 2, figsize=(11, 3.8 * len(envs)), squeeze=False)
+    styles = _styles(data, keys)
+    interval = eval_interval(data.runs)
+    fig, axes = plt.subplots(len(envs), 2, figsize=(11.5, 5.2 * len(envs)), squeeze=False)
     for row, env in zip(axes, envs, strict=True):
         runs = [r for r in data.runs if r.get("env") == env]
         groups = lines_of(runs, keys, data.labels, data.method_labels)
-        for ax, attr, title in ((row[0], "train", "training return (with the expert)"),
-                                (row[1], "eval", "evaluation return (policy alone)")):
+        for ax, attr, title in (
+                (row[0], "train", f"training return, with the expert (mean over "
+                                  f"{steps_label(interval)} steps)"),
+                (row[1], "eval", "evaluation return, policy alone")):
+            panel = _Panel(ax)
             for label, rs in groups.items():
-                _draw_band(ax, [getattr(r, attr) for r in rs], label, colors[label])
-            _expert_lines(ax, runs, scores, notes if attr == "eval" else [])
-            ax.set_title(f"{env}: {title}", fontsize=9)
-            _steps_axis(ax)
-            ax.set_ylabel("return")
-            ax.grid(alpha=0.3)
-            ax.legend(fontsize=7, loc="best")
+                panel.line(curves_of(rs, attr, interval), label, styles[label])
+            panel.experts(runs, scores, notes if attr == "eval" else [])
+            panel.finish(f"{env_title(env)}: {title}", legend_title=budget_of(runs, data.name))
+    fig.suptitle("Training and evaluation return: median and min–max over seeds", fontsize=10)
     return _save(fig, out / "train_eval.png")
 
 
@@ -137,9 +220,17 @@ def _schedule_params(run: RunData, sweep_kwargs: Mapping[str, Mapping]) -> dict:
     return dict(sweep_kwargs.get(run.get("beta_schedule"), {}))
 
 
+def _horizon(runs: Sequence[RunData]) -> int | None:
+    """The β horizon the trials ran (param ``beta_horizon``, else their budget)."""
+    given = [r.get("beta_horizon") for r in runs]
+    values = [float(v) for v in given if v.isdigit()] or \
+        [float(r.get("steps")) for r in runs if r.get("steps").isdigit()]
+    return int(max(values)) if values else None
+
+
 def plot_beta_schedules(data: SweepData, out: Path, notes: list[str]) -> Path | None:
-    """β_t over a trial's budget for each line of a sweep that compares β schedules (None
-    for any other sweep), in the colours of ``eval_return.png``."""
+    """β_t over the β horizon for each line of a sweep that compares β schedules (None
+    for any other sweep), in the styles of ``eval_return.png``."""
     if "beta_schedule" not in data.lines:
         return None
     import matplotlib.pyplot as plt
@@ -150,8 +241,8 @@ def plot_beta_schedules(data: SweepData, out: Path, notes: list[str]) -> Path | 
 
     groups = lines_of(data.runs, data.lines, data.labels, data.method_labels)
     lines = {label: rs[0] for label, rs in groups.items() if ran_beta_schedule(rs[0]) in SCHEDULES}
-    budgets = [float(r.get("steps")) for r in data.runs if r.get("steps").isdigit()]
-    if len({ran_beta_schedule(r) for r in lines.values()}) < 2 or not budgets:
+    total = _horizon(data.runs)
+    if len({ran_beta_schedule(r) for r in lines.values()}) < 2 or not total:
         return None
     try:
         sweep_kwargs = load_definition(data.name, data.scale).beta_kwargs
@@ -159,14 +250,14 @@ def plot_beta_schedules(data: SweepData, out: Path, notes: list[str]) -> Path | 
         sweep_kwargs = {}
         notes.append(f"no built-in sweep {data.name!r}: beta_schedules.png draws each named "
                      "schedule with its default parameters")
-    total = int(max(budgets))
     t = np.linspace(0, total, 1001)
-    colors = _colors(list(groups))
-    fig, ax = plt.subplots(figsize=(5.2, 3.0))
+    styles = _styles(data, data.lines)
+    fig, ax = plt.subplots(figsize=(5.4, 3.1))
     for label, run in lines.items():
         beta = make_beta_schedule(ran_beta_schedule(run), total,
                                   **_schedule_params(run, sweep_kwargs))
-        ax.plot(t, [beta(int(x)) for x in t], label=label, color=colors[label], lw=1.4)
+        ax.plot(t, [beta(int(x)) for x in t], label=label, color=styles[label].color,
+                ls=styles[label].linestyle, lw=1.5)
     ax.set_title(f"β schedules over T = {steps_label(total)} real steps "
                  "(α_t ~ Bern(β_t); α_t = 0 forces j = 1)", fontsize=8)
     _steps_axis(ax)

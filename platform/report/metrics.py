@@ -1,7 +1,9 @@
 """The metric maths of the reports, small pure functions (exact tests in
-tests/test_platform_plots.py): curves on a common grid, median and min-max bands,
-steps to a return threshold, normalised area under the curve, and bootstrap confidence
-intervals of speed-ups and paired differences.
+tests/test_platform_plots.py and tests/test_platform_stats.py): curves on the evaluation
+grid, median and min-max bands, steps to a return threshold (first crossing and
+sustained), normalised area under the curve, and the paired difference of an agent and
+its expert on shared episodes.  Statistics across seeds (IQM, probability of improvement,
+performance profiles) are :mod:`tte.platform.report.stats`'.
 """
 
 from __future__ import annotations
@@ -18,6 +20,33 @@ def common_grid(curves: Iterable[Curve]) -> np.ndarray:
     """Sorted union of the curves' steps (the points where some seed was evaluated)."""
     steps = [np.asarray(s, dtype=np.float64) for s, _ in curves]
     return np.unique(np.concatenate(steps)) if steps else np.zeros(0)
+
+
+def on_grid(curve: Curve, interval: float) -> Curve:
+    """The curve with its steps snapped to the evaluation grid ``0, K, 2K, ...``
+    (``K = interval``): an evaluation runs up to a skip late and a trial may stop a few steps
+    past its budget (100,001), so seeds evaluated "at 100k" share one grid point.  A point
+    snapped onto the grid step of the one before it replaces it."""
+    steps, values = curve
+    if interval <= 0:
+        return list(steps), list(values)
+    out: dict[float, float] = {}
+    for s, v in zip(steps, values, strict=True):
+        out[float(round(float(s) / interval) * interval)] = float(v)
+    grid = sorted(out)
+    return grid, [out[g] for g in grid]
+
+
+def binned(curve: Curve, interval: float) -> Curve:
+    """The mean of the values within half an interval of each grid step ``k K`` (``K =
+    interval``): training returns (one per iteration, noisy, their steps drifting off the
+    grid as iterations overshoot) as a centred mean on the evaluation grid."""
+    steps, values = np.asarray(curve[0], dtype=np.float64), np.asarray(curve[1], dtype=np.float64)
+    if len(steps) == 0 or interval <= 0:
+        return list(steps), list(values)
+    centres = np.round(steps / interval) * interval
+    grid = np.unique(centres)
+    return grid.tolist(), [float(values[centres == g].mean()) for g in grid]
 
 
 def align(curves: Sequence[Curve], grid: Sequence[float]) -> np.ndarray:
@@ -52,6 +81,18 @@ def steps_to_threshold(steps: Sequence[float], values: Sequence[float],
     for s, v in zip(steps, values, strict=True):
         if v >= threshold:
             return float(s)
+    return None
+
+
+def sustained_steps_to_threshold(steps: Sequence[float], values: Sequence[float],
+                                 threshold: float, confirm: int = 2) -> float | None:
+    """The first step from which this evaluation and the next ``confirm`` all reach
+    ``threshold`` (a lucky spike followed by a drop does not count); None if there is none.
+    A crossing among the last ``confirm`` evaluations has nothing to confirm it: None."""
+    ok = [v >= threshold for v in values]
+    for i in range(len(ok) - confirm):
+        if all(ok[i:i + confirm + 1]):
+            return float(steps[i])
     return None
 
 
@@ -94,34 +135,21 @@ def ratio_of_medians(a: Sequence[float], b: Sequence[float]) -> float:
     return na / nb
 
 
-def bootstrap_ratio_ci(a: Sequence[float], b: Sequence[float], n_boot: int = 2000,
-                       ci: float = 0.95, seed: int = 0) -> tuple[float, float, float]:
-    """``(median(a)/median(b), lo, hi)``: percentile bootstrap CI, ``a`` and ``b``
-    resampled independently with replacement (``+inf`` entries are allowed)."""
-    a, b = np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)
-    point = ratio_of_medians(a, b)
-    rng = np.random.default_rng(seed)
-    ma = np.median(a[rng.integers(0, len(a), size=(n_boot, len(a)))], axis=1)
-    mb = np.median(b[rng.integers(0, len(b), size=(n_boot, len(b)))], axis=1)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        ratios = ma / mb
-    ratios = ratios[~np.isnan(ratios)]
-    if len(ratios) == 0:
-        return point, math.nan, math.nan
-    lo, hi = np.percentile(ratios, [50 * (1 - ci), 50 * (1 + ci)], method="lower")
-    return point, float(lo), float(hi)
-
-
 def paired_difference_ci(a: Sequence[float], b: Sequence[float], n_boot: int = 10_000,
                          ci: float = 0.95, seed: int = 0) -> tuple[float, float, float]:
     """``(mean(a - b), lo, hi)`` for paired samples (e.g. an agent's and its expert's return
-    on the same seeded episodes): percentile bootstrap CI, the pairs resampled together."""
+    on the same seeded episodes): a percentile bootstrap over the pairs (``arch``'s
+    ``IIDBootstrap``).  It measures one policy's episodes, not the spread across seeds."""
+    from arch.bootstrap import IIDBootstrap
+
     a, b = np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)
     if a.ndim != 1 or a.shape != b.shape or len(a) == 0:
         raise ValueError("need two equally long, non-empty sequences")
     d = a - b
-    means = d[np.random.default_rng(seed).integers(0, len(d), size=(n_boot, len(d)))].mean(axis=1)
-    lo, hi = np.percentile(means, [50 * (1 - ci), 50 * (1 + ci)], method="lower")
+    if np.all(d == d[0]):  # no spread: the interval is the point
+        return float(d[0]), float(d[0]), float(d[0])
+    lo, hi = IIDBootstrap(d, seed=seed).conf_int(np.mean, reps=n_boot, method="percentile",
+                                                 size=ci)[:, 0]
     return float(d.mean()), float(lo), float(hi)
 
 

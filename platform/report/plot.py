@@ -16,7 +16,7 @@ from tte.platform.report.data import PlotError, is_unfinished
 from tte.platform.report.figures import plot_beta_schedules, plot_eval, plot_train_eval
 from tte.platform.report.group import include_trials
 from tte.platform.report.load import expert_scores, load_with_archive
-from tte.platform.report.tables import summary_markdown, summary_rows, write_curves_csv
+from tte.platform.report.tables import summary_markdown, write_curves_csv
 
 
 def plot_sweep(name: str, scale: str | None = None, run_id: str | None = None,
@@ -64,9 +64,8 @@ def plot_sweep(name: str, scale: str | None = None, run_id: str | None = None,
     paths = [plot_eval(data, out, scores, notes), plot_train_eval(data, out, scores, notes)]
     if (schedules := plot_beta_schedules(data, out, notes)) is not None:
         paths.append(schedules)
-    rows = summary_rows(data, scores)
     md = out / "summary.md"
-    md.write_text(summary_markdown(data, rows, notes))
+    md.write_text(summary_markdown(data, scores, notes))
     paths.append(md)
     paths.append(write_curves_csv(data, out / "curves.csv"))
     for n in sorted(set(notes)):

@@ -1,0 +1,127 @@
+"""How the figures look: a method's colour everywhere (the method table's), the line style
+of its variants, readable y-limits, and the names a reader sees for envs, experts and
+budgets (not the sweeps' internal names).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from tte.algorithms import methods
+
+#: expert name -> what a reader calls it
+EXPERT_TITLES = {
+    "mpc": "nominal MPC",
+    "mpc_mismatched": "mismatched MPC (model pole 0.3 m)",
+    "mpc_mismatched_strong": "strongly mismatched MPC (model pole 0.15 m)",
+    "ppo": "PPO expert (trained without wind)",
+    "half": "half expert (random where x < 0)",
+    "heuristic": "gymnasium heuristic",
+}
+_LINESTYLES = ("-", "--", "-.", ":")
+_SHADES = (0.0, -0.35, 0.4, -0.6)  # variant k of a method: darker (< 0) or lighter (> 0)
+FALLBACK_COLOR = "0.35"
+
+
+def steps_label(steps: float) -> str:
+    """A step count as a short tick label: 0, 500, 25k, 1.5M (tick labels that do not collide)."""
+    if abs(steps) >= 1e6:
+        return f"{steps / 1e6:g}M"
+    if abs(steps) >= 1e3:
+        return f"{steps / 1e3:g}k"
+    return f"{steps:g}"
+
+
+def env_title(env: str) -> str:
+    """``lunarlander-wind`` -> ``LunarLander, wind 15 / turbulence 1.5``."""
+    if env.startswith("cartpole"):
+        return "CartPole, moving constraints"
+    if env.startswith("lunarlander-"):
+        from tte.envs.lunar_lander import WIND_PRESETS
+
+        wind, turbulence = WIND_PRESETS.get(env.split("-", 1)[1], (None, None))
+        if wind == 0:
+            return "LunarLander, no wind"
+        if wind is not None:
+            return f"LunarLander, wind {wind:g} / turbulence {turbulence:g}"
+    return env
+
+
+def expert_title(expert: str) -> str:
+    return EXPERT_TITLES.get(expert, expert)
+
+
+def budget_text(seeds: int, steps: float, paper_seeds: int | None = None,
+                paper_steps: float | None = None) -> str:
+    """``3 seeds × 300k steps (paper: 10 × 1M)``; the paper's part only where it differs."""
+    text = f"{seeds} seed{'s' if seeds != 1 else ''} × {steps_label(steps)} steps"
+    if paper_seeds and paper_steps and (paper_seeds, paper_steps) != (seeds, steps):
+        text += f" (paper: {paper_seeds} × {steps_label(paper_steps)})"
+    return text
+
+
+def _shade(color: str, amount: float) -> tuple[float, float, float]:
+    from matplotlib.colors import to_rgb
+
+    rgb = np.asarray(to_rgb(color))
+    target = np.ones(3) if amount > 0 else np.zeros(3)
+    return tuple(float(c) for c in rgb + (target - rgb) * abs(amount))
+
+
+@dataclass(frozen=True)
+class LineStyle:
+    color: tuple[float, float, float]
+    linestyle: str
+
+
+def line_styles(lines: Sequence[tuple[str, str]]) -> dict[str, LineStyle]:
+    """``[(label, method)]`` in drawing order -> a style per label: the method's colour
+    (``methods.METHODS[..].color``), and for its second, third, ... line in one figure (another
+    expert, β schedule or critic) a darker or lighter shade and another dash."""
+    out: dict[str, LineStyle] = {}
+    seen: dict[str, int] = {}
+    for label, method in lines:
+        row = methods.METHODS.get(method)
+        k = seen.get(method, 0)
+        seen[method] = k + 1
+        base = row.color if row is not None else FALLBACK_COLOR
+        out[label] = LineStyle(_shade(base, _SHADES[k % len(_SHADES)]),
+                               _LINESTYLES[k % len(_LINESTYLES)])
+    return out
+
+
+@dataclass(frozen=True)
+class Limits:
+    lo: float
+    hi: float
+    clipped_below: float | None  # the lowest value left out of the frame, if any
+
+
+def view_limits(medians: Sequence[np.ndarray], lows: Sequence[np.ndarray],
+                highs: Sequence[np.ndarray], references: Sequence[float] = (),
+                keep: float = 0.75) -> Limits:
+    """y-limits that keep the claim's range readable: everything, unless a few low
+    transients (a −500 crash early in training) take more than ``1 - keep`` of the axis;
+    then the frame starts a little below the 10th percentile of the median curves and the
+    transient is clipped (``clipped_below``: its lowest value, for a note in the figure)."""
+    def finite(arrays: Sequence[np.ndarray]) -> np.ndarray:
+        flat = [np.asarray(a, dtype=np.float64).ravel() for a in arrays] or [np.zeros(0)]
+        v = np.concatenate(flat)
+        return v[np.isfinite(v)]
+
+    med, low = finite(medians), finite(lows)
+    top_values = np.concatenate([finite(highs), med, np.asarray(references, dtype=np.float64)])
+    if len(top_values) == 0:
+        return Limits(0.0, 1.0, None)
+    top = float(top_values.max())
+    bottom = float(min(low.min() if len(low) else top, med.min() if len(med) else top))
+    span = max(top - bottom, 1e-9)
+    robust = float(np.percentile(med, 10)) if len(med) else bottom
+    robust -= 0.1 * max(top - robust, 1e-9)
+    pad = 0.04 * span
+    if len(med) and (robust - bottom) > (1 - keep) * span:
+        return Limits(robust, top + 0.04 * (top - robust), bottom)
+    return Limits(bottom - pad, top + pad, None)

@@ -161,3 +161,40 @@ def test_a_kept_entry_is_outdated_when_its_trial_has_a_newer_checkpoint(tmp_path
                "gone-s0": {"checkpoint": str(tmp_path / "gone" / "checkpoint_000000")},
                "expert x on y": {"env": "y", "returns": [1.0]}}
     assert outdated_entries(entries) == {"a-s0": tmp_path / "a" / "checkpoint_000001"}
+
+
+def _trajectory(xs, skips) -> Trajectory:
+    dec = np.column_stack([xs, np.linspace(1, 0, len(xs)), np.zeros(len(xs))])
+    return Trajectory(dec, np.asarray(skips), dec.copy(), 100.0)
+
+
+def test_fig4_is_redrawn_from_its_json_with_one_panel_per_expert(tmp_path):
+    """The normal expert's panel beside the half expert's, each pooling its agents; the
+    colour scale spans the skip lengths that occur; the caption names budget and agents."""
+    from tte.platform.report.skipmap import (
+        _panels_by_expert,
+        caption,
+        from_json,
+        redraw,
+        to_json,
+    )
+
+    half = _trajectory([-0.5, -0.1, 0.2, 0.6], [1, 1, 3, 4])
+    normal = _trajectory([-0.3, 0.3], [2, 2])
+    back = from_json(to_json(half, (0, 1)))
+    assert back.skips.tolist() == [1, 1, 3, 4] and back.decisions[:, 0].tolist() == [-0.5, -0.1, 0.2, 0.6]
+    stats = {f"ours-{e}-s{s}": {"env": "lunarlander-nowind", "expert": e, "steps": "60000",
+                                "trajectories": [to_json(t, (0, 1))]}
+             for e, t, s in (("half", half, 0), ("ppo", normal, 0), ("half", half, 1))}
+    trials = {k: (v, [from_json(e) for e in v["trajectories"]]) for k, v in stats.items()}
+    panels = _panels_by_expert(trials)
+    assert [len(p) for p in panels.values()] == [1, 2]  # ppo first, then both half agents
+    assert list(panels) == ["PPO expert (trained without wind)", "half expert (random where x < 0)"]
+    assert caption(stats).startswith("Agents after 60k training steps; 2 agents with half, "
+                                     "1 agent with ppo")
+    (tmp_path / "skip_map.json").write_text(json.dumps(stats))
+    png = redraw(tmp_path / "skip_map.json")
+    assert png == tmp_path / "skip_map.png" and png.read_bytes()[:4] == b"\x89PNG"
+    (tmp_path / "old.json").write_text(json.dumps({"a": {"env": "x", "expert": "half"}}))
+    with pytest.raises(PlotError, match="no trajectories"):
+        redraw(tmp_path / "old.json")

@@ -9,7 +9,11 @@ length chosen, over the path the episode took.  With the "half" expert (random w
     tte skipmap half                       # newest `half` sweep: one panel per trial
     tte skipmap runs/ray_results/half/paper-.../ours-ppo-...   # or trial / checkpoint dirs
 
-Writes ``results/<name>/skip_map.png`` and ``skip_map.json``.
+Writes ``results/<name>/skip_map.png``: one panel per expert (the normal one beside the
+half one), every agent of that expert pooled, the colour scale over the skip lengths that
+occur, and the agents' budget and seed count in the caption; and ``skip_map.json``: per
+agent its statistics, its training budget, and the decisions ``[x, y, j]`` and paths drawn,
+so :func:`redraw` draws the figure again without the checkpoints.
 """
 
 from __future__ import annotations
@@ -95,40 +99,100 @@ def rollout(policy: SkipPolicy, env_name: str, expert: Any, episodes: int = 5,
 
 # ------------------------------------------------------------------ figure
 
+def to_json(t: Trajectory, axes: tuple[int, int], every: int = 4) -> dict[str, Any]:
+    """A trajectory as drawn: decisions ``[a, b, j]`` on the two drawn axes and every
+    ``every``-th point of its path, 3 decimals."""
+    dec = np.column_stack([t.decisions[:, list(axes)], t.skips]) if len(t.skips) else np.zeros((0, 3))
+    return {"decisions": np.round(dec, 3).tolist(), "path": np.round(t.path[::every][:, list(axes)], 3).tolist(),
+            "return": t.episode_return}
+
+
+def from_json(entry: dict[str, Any]) -> Trajectory:
+    """A :func:`to_json` trajectory back, its two drawn axes as obs 0 and 1."""
+    dec = np.asarray(entry["decisions"], dtype=np.float64).reshape(-1, 3)
+    return Trajectory(dec[:, :2], dec[:, 2].astype(int),
+                      np.asarray(entry["path"], dtype=np.float64).reshape(-1, 2),
+                      float(entry["return"]))
+
+
+def caption(agents: dict[str, dict[str, Any]]) -> str:
+    """``Ours after 60k steps (paper: 1M), 1 seed per expert; 5 episodes each ...``"""
+    from tte.platform.report.style import steps_label
+
+    steps = sorted({int(a["steps"]) for a in agents.values() if str(a.get("steps", "")).isdigit()})
+    per_expert: dict[str, int] = {}
+    for a in agents.values():
+        per_expert[a["expert"]] = per_expert.get(a["expert"], 0) + 1
+    seeds = ", ".join(f"{n} agent{'s' if n != 1 else ''} with {e}" for e, n in per_expert.items())
+    trained = " / ".join(steps_label(s) for s in steps) or "?"
+    return (f"Agents after {trained} training steps; {seeds}; rolled out with the expert always "
+            "available, every decision coloured by the chosen skip length j.")
+
+
 def plot_skip_maps(panels: dict[str, list[Trajectory]], out: Path, axes: tuple[int, int] = (0, 1),
-                   split: float | None = 0.0, max_skip: int | None = None,
-                   axis_names: tuple[str, str] = ("x", "y")) -> Path:
-    """One panel per agent: path in grey, decisions coloured by j; the split as a line."""
+                   split: float | None = 0.0, axis_names: tuple[str, str] = ("x", "y"),
+                   note: str = "") -> Path:
+    """One panel per expert side by side: paths in grey, decisions coloured by j over the
+    skip lengths that occur; the split as a line; ``note`` as the caption."""
     import matplotlib.pyplot as plt
     from matplotlib.colors import BoundaryNorm
 
-    J = max_skip or max(int(t.skips.max()) for ts in panels.values() for t in ts if len(t.skips))
-    cmap = plt.get_cmap("viridis", J)
-    norm = BoundaryNorm(np.arange(0.5, J + 1.5), J)
+    occurring = [int(j) for ts in panels.values() for t in ts for j in t.skips]
+    lo, hi = (min(occurring), max(occurring)) if occurring else (1, 1)
+    cmap = plt.get_cmap("viridis", hi - lo + 1)
+    norm = BoundaryNorm(np.arange(lo - 0.5, hi + 1.5), hi - lo + 1)
     n = len(panels)
-    fig, axs = plt.subplots(1, n, figsize=(5.0 * n, 4.2), squeeze=False, sharex=True, sharey=True)
+    fig, axs = plt.subplots(1, n, figsize=(5.2 * n, 4.6), squeeze=False, sharex=True, sharey=True)
     sc = None
     for ax, (title, trajs) in zip(axs[0], panels.items(), strict=True):
         for t in trajs:
-            ax.plot(t.path[:, axes[0]], t.path[:, axes[1]], color="0.75", lw=0.8, zorder=1)
+            ax.plot(t.path[:, axes[0]], t.path[:, axes[1]], color="0.8", lw=0.7, zorder=1)
             sc = ax.scatter(t.decisions[:, axes[0]], t.decisions[:, axes[1]], c=t.skips, cmap=cmap,
-                            norm=norm, s=14, zorder=2)
+                            norm=norm, s=12, zorder=2)
         if split is not None:
             ax.axvline(split, color="k", ls=":", lw=1)
             st = skip_stats(trajs, axes[0], split)
-            ax.set_title(f"{title}\nmean j: {st['mean_skip_below']:.2f} ({axis_names[0]} < {split:g}), "
-                         f"{st['mean_skip_above']:.2f} (≥)", fontsize=9)
+            ax.set_title(f"{title}\nmean j {st['mean_skip_below']:.2f} where {axis_names[0]} < "
+                         f"{split:g}, {st['mean_skip_above']:.2f} where ≥", fontsize=9)
         else:
             ax.set_title(title, fontsize=9)
         ax.set_xlabel(axis_names[0])
         ax.set_ylabel(axis_names[1])
         ax.grid(alpha=0.3)
     if sc is not None:
-        fig.colorbar(sc, ax=axs[0].tolist(), ticks=range(1, J + 1), label="chosen skip length j")
+        fig.colorbar(sc, ax=axs[0].tolist(), ticks=range(lo, hi + 1), label="chosen skip length j")
+    if note:
+        fig.text(0.01, -0.02, note, fontsize=8, va="top", wrap=True)
     path = out / "skip_map.png"
     fig.savefig(path, dpi=120, bbox_inches="tight")
     plt.close(fig)
     return path
+
+
+def _panels_by_expert(trials: dict[str, tuple[dict[str, Any], list[Trajectory]]]
+                      ) -> dict[str, list[Trajectory]]:
+    """One panel per expert, the normal expert first: every agent trained with it pooled."""
+    from tte.platform.report.style import expert_title
+
+    out: dict[str, list[Trajectory]] = {}
+    for info, trajs in sorted(trials.values(), key=lambda it: (it[0]["expert"] == "half",
+                                                                it[0]["expert"])):
+        out.setdefault(expert_title(info["expert"]), []).extend(trajs)
+    return out
+
+
+def redraw(json_path: str | Path, out_dir: str | Path | None = None) -> Path:
+    """Draw ``skip_map.png`` again from a ``skip_map.json`` that holds the trajectories."""
+    json_path = Path(json_path)
+    stats = json.loads(json_path.read_text())
+    trials = {title: (info, [from_json(e) for e in info["trajectories"]])
+              for title, info in stats.items() if info.get("trajectories")}
+    if not trials:
+        raise PlotError(f"{json_path} holds no trajectories (written before they were kept): "
+                        "run `tte skipmap` on the trained agents again")
+    env = next(iter(trials.values()))[0]["env"]
+    return plot_skip_maps(_panels_by_expert(trials), Path(out_dir or json_path.parent), axes=(0, 1),
+                          axis_names=axes_for(env)[1], note=caption(stats))
 
 
 def skipmap(targets: Sequence[str], out_dir: str | None = None, episodes: int = 5,
@@ -140,9 +204,7 @@ def skipmap(targets: Sequence[str], out_dir: str | None = None, episodes: int = 
     import tte.experts
 
     dirs, name = trial_dirs(targets, scale)
-    panels: dict[str, list[Trajectory]] = {}
-    stats: dict[str, Any] = {}
-    J = 1
+    trials: dict[str, tuple[dict[str, Any], list[Trajectory]]] = {}
     for d, explicit in dirs:
         checkpoints = find_checkpoints(d)
         params = trial_params(checkpoints[0])
@@ -154,20 +216,26 @@ def skipmap(targets: Sequence[str], out_dir: str | None = None, episodes: int = 
             print(f"[skipmap] {d.name}: no expert, skipped", flush=True)
             continue
         policy, ckpt = newest_policy(checkpoints)
-        J = max(J, policy.max_skip)
         title = params.get("name", d.name)
         print(f"[skipmap] {title}: {episodes} episodes with expert {expert_name!r}", flush=True)
-        panels[title] = rollout(policy, env_name, tte.experts.make(expert_name), episodes, seed)
-        stats[title] = {"checkpoint": str(ckpt), "env": env_name, "expert": expert_name,
-                        **skip_stats(panels[title], index=axes_for(env_name)[0][0])}
-    if not panels:
+        trajs = rollout(policy, env_name, tte.experts.make(expert_name), episodes, seed)
+        drawn = axes_for(env_name)[0]
+        info = {"checkpoint": str(ckpt), "env": env_name, "expert": expert_name,
+                "steps": params.get("params", {}).get("steps"),
+                "seed": params.get("params", {}).get("seed"),
+                **skip_stats(trajs, index=drawn[0]),
+                "trajectories": [to_json(t, drawn) for t in trajs]}
+        trials[title] = (info, [from_json(e) for e in info["trajectories"]])
+    if not trials:
         raise PlotError(f"no trial with an expert in {', '.join(targets)}")
     scales = {trial_params(find_checkpoints(d)[0]).get("params", {}).get("scale") for d, _ in dirs}
     trials_scale = scales.pop() if len(scales) == 1 else None
     out = Path(out_dir) if out_dir else results_dir(name or "skipmap", trials_scale)
     out.mkdir(parents=True, exist_ok=True)
-    axes, names = axes_for(next(iter(stats.values()))["env"])
-    png = plot_skip_maps(panels, out, axes=axes, max_skip=J, axis_names=names)
+    stats = {title: info for title, (info, _) in trials.items()}
+    env_name = next(iter(stats.values()))["env"]
+    png = plot_skip_maps(_panels_by_expert(trials), out, axes=(0, 1),
+                         axis_names=axes_for(env_name)[1], note=caption(stats))
     js = out / "skip_map.json"
-    js.write_text(json.dumps(stats, indent=2))
+    js.write_text(json.dumps(stats, indent=1))
     return [png, js]

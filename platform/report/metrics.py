@@ -150,6 +150,7 @@ def paired_difference_ci(a: Sequence[float], b: Sequence[float], n_boot: int = 1
         return float(d[0]), float(d[0]), float(d[0])
     lo, hi = IIDBootstrap(d, seed=seed).conf_int(np.mean, reps=n_boot, method="percentile",
                                                  size=ci)[:, 0]
+    lo, hi = np.clip([lo, hi], d.min(), d.max())  # a mean of resampled pairs lies within them
     return float(d.mean()), float(lo), float(hi)
 
 

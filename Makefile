@@ -18,7 +18,7 @@ SWEEP_ARGS = --scale $(SCALE) $(if $(SEEDS),--seeds $(SEEDS)) $(if $(STEPS),--st
              $(if $(RESUME),--resume) \
              $(foreach o,$(OVERRIDES),--override $(o))
 
-.PHONY: help install test lint sweep repro repro-cartpole repro-ablation repro-lunarlander repro-wind repro-beta plot skipmap mlflow-ui expert band-configs experts-table \
+.PHONY: help install test lint sweep report report-check repro repro-cartpole repro-ablation repro-lunarlander repro-wind repro-beta plot skipmap mlflow-ui expert band-configs experts-table \
         bench bench-expert bench-learner bench-services bench-tracking clean
 
 help:  ## list the targets
@@ -71,6 +71,12 @@ repro-beta: $(STAMP)  ## claim 5: beta schedules on CartPole, 10 seeds x 1e5 ste
 
 plot: $(STAMP)  ## figures + markdown table from the tracked runs: make plot EXP=cartpole
 	$(PY) -m tte.platform.cli plot $(EXP)
+
+report: $(STAMP)  ## regenerate every number of docs/results.md (and results/report/) from results/
+	$(PY) -m tte.platform.report.document
+
+report-check: $(STAMP)  ## fail if docs/results.md is out of date with results/
+	$(PY) -m tte.platform.report.document --check
 
 skipmap: $(STAMP)  ## Fig. 4: skip lengths along trajectories of a sweep's agents: make skipmap EXP=half
 	$(PY) -m tte.platform.cli skipmap $(EXP)

@@ -15,12 +15,17 @@ OURS, TD3 = "ours", "td3"
 
 
 def test_every_method_keeps_its_table_colour_and_variants_get_another_dash():
-    styles = line_styles([("Ours", OURS), ("TD3", TD3), ("Ours_M", OURS)])
+    styles = line_styles([("Ours", OURS, "paper"), ("TD3", TD3, "none"), ("Ours_M", OURS, "paper"),
+                          ("Ours (linear)", OURS, "linear")])
     assert styles["Ours"].color == to_rgb(methods.METHODS[OURS].color)
     assert styles["TD3"].color == to_rgb(methods.METHODS[TD3].color)
     assert styles["Ours_M"].linestyle != styles["Ours"].linestyle
     assert styles["Ours_M"].color != styles["Ours"].color  # a shade of it
-    assert line_styles([("TD3 alone", TD3)])["TD3 alone"] == styles["TD3"]  # every figure
+    assert line_styles([("TD3 alone", TD3, "none")])["TD3 alone"] == styles["TD3"]  # every figure
+    # a β schedule other than the method's own has its schedule's colour, in every figure
+    assert styles["Ours (linear)"].color == to_rgb("tab:cyan")
+    assert line_styles([("Ours (linear)", OURS, "linear")])["Ours (linear)"] == styles["Ours (linear)"]
+    assert all(s.linestyle != ":" for s in styles.values())  # dotted: the experts' lines
 
 
 def test_a_crash_transient_is_clipped_but_a_full_range_is_kept():

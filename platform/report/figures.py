@@ -24,7 +24,7 @@ import numpy as np
 
 from tte.algorithms import methods
 from tte.platform.report.data import Curve, RunData, SweepData
-from tte.platform.report.group import lines_of, panels_of, ran_beta_schedule
+from tte.platform.report.group import distinguishing_keys, lines_of, panels_of, ran_beta_schedule
 from tte.platform.report.metrics import align, band, binned, common_grid, on_grid
 from tte.platform.report.style import (
     LineStyle,
@@ -101,8 +101,9 @@ class _Panel:
         limits = view_limits(self.meds, self.lows, self.highs, self.refs)
         ax.set_ylim(limits.lo, limits.hi)
         if limits.clipped_below is not None:
-            ax.text(0.01, 0.01, f"y clipped below {limits.lo:.0f} (lowest {limits.clipped_below:.0f})",
-                    transform=ax.transAxes, fontsize=6.5, color="0.35", va="bottom")
+            ax.text(0.01, 0.015, f"y clipped below {limits.lo:.0f} (lowest {limits.clipped_below:.0f})",
+                    transform=ax.transAxes, fontsize=6.5, color="0.3", va="bottom", zorder=7,
+                    bbox={"facecolor": "white", "alpha": 0.75, "lw": 0, "pad": 1.5})
         ax.set_title(title, fontsize=9)
         _steps_axis(ax)
         ax.set_ylabel(ylabel)
@@ -151,7 +152,8 @@ def budget_of(runs: Sequence[RunData], name: str) -> str:
 
 def _styles(data: SweepData, keys: Sequence[str]) -> dict[str, LineStyle]:
     groups = lines_of(data.runs, keys, data.labels, data.method_labels)
-    return line_styles([(label, rs[0].get("method")) for label, rs in groups.items()])
+    return line_styles([(label, rs[0].get("method"), ran_beta_schedule(rs[0]))
+                        for label, rs in groups.items()])
 
 
 def panel_title(pkey: Sequence[str], panel_keys: Sequence[str]) -> str:
@@ -190,7 +192,7 @@ def plot_train_eval(data: SweepData, out: Path, scores: dict | None, notes: list
     side by side, every method × expert variant."""
     import matplotlib.pyplot as plt
 
-    keys = ["method", "expert", "beta_schedule"]
+    keys = distinguishing_keys(data.runs, ["method", "expert", "beta_schedule"])
     envs = sorted({r.get("env") for r in data.runs})
     styles = _styles(data, keys)
     interval = eval_interval(data.runs)

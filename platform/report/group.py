@@ -60,6 +60,16 @@ def include_trials(data: SweepData, other: SweepData) -> int:
     return len(added)
 
 
+def distinguishing_keys(runs: Sequence[RunData], keys: Sequence[str]) -> list[str]:
+    """``keys`` without those every trial shares (one expert throughout, one β schedule),
+    ``method`` always kept: labels name only what tells the lines apart."""
+    def varies(key: str) -> bool:
+        values = {ran_beta_schedule(r) if key == "beta_schedule" else r.get(key) for r in runs}
+        return len(values - {"none", "default"}) > 1
+
+    return [k for k in keys if k == "method" or varies(k)]
+
+
 def threshold_for(data: SweepData, env: str) -> float | None:
     """The sweep's return threshold, else the default of ``env``'s family (None: none)."""
     if data.threshold is not None:

@@ -21,9 +21,12 @@ EXPERT_TITLES = {
     "half": "half expert (random where x < 0)",
     "heuristic": "gymnasium heuristic",
 }
-_LINESTYLES = ("-", "--", "-.", ":")
+_LINESTYLES = ("-", "--", "-.", (0, (5, 1, 1, 1, 1, 1)))  # never ":", the experts' style
 _SHADES = (0.0, -0.35, 0.4, -0.6)  # variant k of a method: darker (< 0) or lighter (> 0)
 FALLBACK_COLOR = "0.35"
+#: a β schedule other than its method's own: one colour per schedule in every figure
+SCHEDULE_COLORS = {"linear": "tab:cyan", "exponential": "tab:olive", "sinusoidal": "tab:pink",
+                   "constant": "tab:brown", "paper": "tab:gray"}
 
 
 def steps_label(steps: float) -> str:
@@ -77,14 +80,20 @@ class LineStyle:
     linestyle: str
 
 
-def line_styles(lines: Sequence[tuple[str, str]]) -> dict[str, LineStyle]:
-    """``[(label, method)]`` in drawing order -> a style per label: the method's colour
-    (``methods.METHODS[..].color``), and for its second, third, ... line in one figure (another
-    expert, β schedule or critic) a darker or lighter shade and another dash."""
+def line_styles(lines: Sequence[tuple[str, str, str]]) -> dict[str, LineStyle]:
+    """``[(label, method, β schedule run)]`` in drawing order -> a style per label: the
+    method's colour (``methods.METHODS[..].color``); a β schedule other than the method's own
+    in that schedule's colour (:data:`SCHEDULE_COLORS`); and for a method's second, third, ...
+    line otherwise (another expert or learner options) a darker or lighter shade and another
+    dash."""
     out: dict[str, LineStyle] = {}
     seen: dict[str, int] = {}
-    for label, method in lines:
+    for label, method, schedule in lines:
         row = methods.METHODS.get(method)
+        if row is not None and row.uses_expert and schedule not in (row.beta_schedule, "none") \
+                and schedule in SCHEDULE_COLORS:
+            out[label] = LineStyle(_shade(SCHEDULE_COLORS[schedule], 0.0), "-")
+            continue
         k = seen.get(method, 0)
         seen[method] = k + 1
         base = row.color if row is not None else FALLBACK_COLOR

@@ -19,7 +19,7 @@ import numpy as np
 from tte.platform.report import stats
 from tte.platform.report.data import RunData, SweepData
 from tte.platform.report.figures import curves_of, eval_interval
-from tte.platform.report.group import lines_of, threshold_for
+from tte.platform.report.group import distinguishing_keys, lines_of, threshold_for
 from tte.platform.report.metrics import (
     auc_normalised,
     censored_median,
@@ -118,8 +118,9 @@ def line_stats(data: SweepData, env: str) -> list[LineStats]:
     runs = [r for r in data.runs if r.get("env") == env]
     thr = threshold_for(data, env)
     interval = eval_interval(runs)
+    keys = distinguishing_keys(runs, LINE_KEYS)
     return [LineStats(env, label, rs, thr, interval)
-            for label, rs in lines_of(runs, LINE_KEYS, data.labels, data.method_labels).items()]
+            for label, rs in lines_of(runs, keys, data.labels, data.method_labels).items()]
 
 
 def sweep_stats(data: SweepData) -> dict[str, list[LineStats]]:

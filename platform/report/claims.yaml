@@ -1,0 +1,171 @@
+# The paper's claims (../../../shared/paper.md) and how the results report tests each one
+# (`make report` -> docs/results.md and results/report/). A test compares two lines of the
+# trial archive (a line: the trials of one method, expert and β schedule on one env) or an
+# agent with its expert; its verdict comes from the rule in platform/report/claims.py.
+#
+# `paper` quotes the paper (its numbers are the paper's). `note` is this project's context
+# and carries no digits: every number of the report is computed from results/.
+#
+# Test kinds: sooner (S reaches the threshold, sustained, in fewer steps than R; `factor`:
+# by at least that many times), as_fast (S's AUC is at least R's over `factor`),
+# higher_final / higher_auc (a seed of S ends higher / has the larger AUC than a seed of R),
+# above_expert / near_expert (S's final policies against S's expert on the shared
+# evaluation episodes; near: within `tolerance` of the expert's score), not_hurt / hurt
+# (S on the harder env reaches the threshold no later / later than R on the easier one),
+# skip_side (the skip policy's mean j where the half expert is good against where it is
+# random), table1 (the experts' scores against the paper's). `needs_steps`: the claim is
+# about training this long; a shorter budget is "not tested at budget".
+
+claims:
+  - id: "1"
+    title: CartPole, nominal MPC expert
+    figure: Fig. 2 (left), Fig. 6
+    paper: >-
+      Ours' median evaluation return reaches a perfect 500 within 1e5 steps, sooner than TD3
+      and TempoRL (which stays level with TD3); Ours_O trains high but evaluates poorly.
+    sweep: cartpole
+    figures: [cartpole/eval_return.png, cartpole/train_eval.png]
+    command: make repro-cartpole
+    note: >-
+      The nominal MPC is nearly optimal here, so the claim is about speed and about the
+      policy acting alone, not about beating the expert.
+    tests:
+      - {kind: sooner, name: Ours holds 500 sooner than TD3,
+         subject: {method: ours, expert: mpc}, reference: {method: td3}}
+      - {kind: higher_auc, name: Ours rises faster than TD3,
+         subject: {method: ours, expert: mpc}, reference: {method: td3}}
+      - {kind: higher_auc, name: Ours rises faster than TempoRL,
+         subject: {method: ours, expert: mpc}, reference: {method: temporl}}
+      - {kind: higher_final, name: Ours_O evaluates below Ours,
+         subject: {method: ours, expert: mpc}, reference: {method: ours_o, expert: mpc}}
+
+  - id: "2"
+    title: CartPole, mismatched MPC expert
+    figure: Fig. 3 (left), Fig. 6
+    paper: >-
+      With the mismatched expert (model pole 0.3 m) Ours beats the expert and learns about as
+      fast as with the nominal one.
+    sweep: cartpole
+    figures: [cartpole/eval_return.png, mismatch/eval_return.png]
+    command: [make repro-cartpole, tte sweep mismatch --scale paper --seeds 3 --methods ours --resume-or-start, tte plot mismatch --scale paper]
+    note: >-
+      The last test is a probe that is not in the paper: an expert whose model pole is much
+      shorter, which fails often enough to leave room above it.
+    tests:
+      - {kind: above_expert, name: Ours_M above the mismatched expert,
+         subject: {method: ours, expert: mpc_mismatched}}
+      - {kind: as_fast, name: Ours_M about as fast as Ours, factor: 1.5,
+         subject: {method: ours, expert: mpc_mismatched}, reference: {method: ours, expert: mpc}}
+      - {kind: above_expert, name: "probe: Ours above a strongly mismatched expert", sweep: mismatch,
+         subject: {method: ours, expert: mpc_mismatched_strong}}
+
+  - id: "3"
+    title: LunarLander without wind, PPO expert
+    figure: Fig. 2 (right)
+    paper: >-
+      Ours reaches 200 in less than a third of TD3's steps and about half of TempoRL's, and
+      matches the expert by 300k steps, ending slightly above it.
+    sweep: lunarlander
+    figures: [lunarlander/eval_return.png]
+    command: make repro-lunarlander
+    note: >-
+      The paper's statement that TD3 and TempoRL need about twice that long to match the
+      expert lies beyond this budget.
+    tests:
+      - {kind: sooner, name: Ours sooner than TD3, factor: 3,
+         subject: {method: ours}, reference: {method: td3}}
+      - {kind: sooner, name: Ours sooner than TempoRL, factor: 2,
+         subject: {method: ours}, reference: {method: temporl}}
+      - {kind: above_expert, name: Ours ends above the expert, needs_steps: 300000,
+         subject: {method: ours}}
+
+  - id: "4"
+    title: LunarLander with wind, PPO expert trained without wind
+    figure: Fig. 3 (right)
+    paper: >-
+      Ours beats the expert; TempoRL is unaffected by the wind while TD3 is hurt; DAgger ends
+      near the expert's score.
+    sweep: wind
+    figures: [wind/eval_return.png]
+    command: make repro-wind
+    note: >-
+      Whether the wind hurts TD3 can only be judged where TD3 converges without wind.
+    tests:
+      - {kind: above_expert, name: Ours above the expert,
+         subject: {method: ours}}
+      - {kind: not_hurt, name: TempoRL not slowed by the wind,
+         subject: {method: temporl}, reference: {method: temporl, sweep: lunarlander}}
+      - {kind: hurt, name: TD3 slowed by the wind,
+         subject: {method: td3}, reference: {method: td3, sweep: lunarlander}}
+      - {kind: near_expert, name: DAgger ends near the expert, tolerance: 0.1,
+         subject: {method: dagger}}
+
+  - id: "5"
+    title: β schedules on CartPole
+    figure: section 4, text
+    paper: >-
+      The parameter-free schedule 1(t < T/20) performed best against linear, decaying and
+      sinusoidal schedules.
+    sweep: beta
+    include: [cartpole]
+    figures: [beta/eval_return.png, beta/beta_schedules.png]
+    command: make repro-beta
+    note: >-
+      The paper gives no numbers for this comparison; the area under the evaluation curve
+      measures the sample efficiency it is about.
+    tests:
+      - {kind: higher_auc, name: paper above linear,
+         subject: {beta_schedule: paper}, reference: {beta_schedule: linear}}
+      - {kind: higher_auc, name: paper above exponential,
+         subject: {beta_schedule: paper}, reference: {beta_schedule: exponential}}
+      - {kind: higher_auc, name: paper above sinusoidal,
+         subject: {beta_schedule: paper}, reference: {beta_schedule: sinusoidal}}
+
+  - id: "6"
+    title: Where the skip policy trusts the half expert
+    figure: Fig. 4
+    paper: >-
+      With the half expert (random actions where x < 0) the skip policy chooses longer skips
+      where the expert is knowledgeable (x > 0).
+    sweep: half
+    figures: [half/skip_map.png]
+    command: [make sweep EXP=half SCALE=paper, make skipmap EXP=half]
+    note: >-
+      The skip map needs the trained agents' checkpoints; the figure is that of the short run.
+    tests:
+      - {kind: skip_side, name: longer skips where the half expert is good, needs_steps: paper,
+         subject: {method: ours, expert: half}}
+
+  - id: "7"
+    title: The experts' scores (Table 1)
+    figure: Table 1
+    paper: >-
+      The PPO expert trained without wind scores 272 without wind, 249 with wind 15 /
+      turbulence 1.5 and 176 with wind 20 / turbulence 2.
+    command: make experts-table
+    note: >-
+      Each cell is the mean over seeded episodes of one deterministic expert, not a seed
+      statistic of a learner.
+    tests:
+      - {kind: table1, name: PPO expert's scores, expert: ppo, tolerance: 0.15,
+         paper_scores: {ppo: {lunarlander-nowind: 272, lunarlander-wind: 249, lunarlander-maxwind: 176},
+                        mpc: {cartpole: 500}}}
+
+# The pooled view of the summary: final returns over the expert's score on each task, for
+# the methods every task ran (a performance profile and the IQM across tasks).
+pooled:
+  tasks:
+    - {sweep: cartpole, expert: mpc}
+    - {sweep: lunarlander, expert: ppo}
+    - {sweep: wind, expert: ppo}
+  methods: [ours, temporl, td3]
+
+# The compute section: the sweeps whose paper-scale grids make the paper's protocol, and
+# the machines it is projected onto (CPU cores that run one trial each; the learner is
+# CPU-bound and was not measured on a GPU).
+compute:
+  sweeps: [cartpole, lunarlander, beta, half]
+  machines:
+    here: {name: this machine (2 cores), cores: 2}
+    node: {name: "a 16-core node (a GPU unused)", cores: 16}
+    cluster: {name: 8 such nodes, cores: 128}

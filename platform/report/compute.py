@@ -1,0 +1,95 @@
+"""What the runs cost, from the trial archive's wall times, and what the paper's full
+protocol would cost: its grid at the paper scale (``tte.sweeps``) at the real steps per
+second measured here, one trial per CPU core."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+from tte.platform.report import archive
+from tte.platform.report.data import RunData, SweepData
+from tte.platform.report.summary import finite_median
+
+
+@dataclass(frozen=True)
+class Cost:
+    """The archived trials of one sweep: how many, their real steps and trial-hours, the
+    median real steps per second of a trial, and how many have no wall time."""
+
+    sweep: str
+    trials: int
+    steps: float
+    trial_hours: float
+    steps_per_s: float
+    untimed: int
+
+
+def cost_of(data: SweepData) -> Cost:
+    own = [r for r in data.runs if r.get("sweep") == data.name]
+    timed = [r for r in own if r.wall_s > 0 and not math.isnan(r.wall_s)]
+    return Cost(data.name, len(own), sum(r.steps_done for r in own),
+                sum(r.wall_s for r in timed) / 3600,
+                finite_median([r.steps_done / r.wall_s for r in timed]), len(own) - len(timed))
+
+
+@dataclass(frozen=True)
+class Protocol:
+    """The paper's protocol of one sweep: its grid at the paper scale, and the trials of
+    it the archive holds finished with the same setting (budget, evaluation, learner)."""
+
+    sweep: str
+    trials: int
+    steps: float
+    done: int
+
+
+def protocol_of(name: str, runs: Sequence[RunData]) -> Protocol:
+    from tte.sweeps import definitions as sweeps
+
+    spec = sweeps.load(name, "paper")
+    points = spec.points()
+    done = archive.finished_elsewhere(points, runs)
+    return Protocol(name, len(points), float(len(points) * spec.steps), len(done))
+
+
+def hours_on(trials: int, steps: float, steps_per_s: float, cores: int) -> float:
+    """Wall hours for ``trials`` trials of ``steps`` real steps each at ``steps_per_s`` per
+    trial, one trial per core (the learner is CPU-bound), in waves of ``cores`` trials: a
+    trial is never split, so more cores than trials do not help."""
+    if not steps_per_s or math.isnan(steps_per_s) or cores <= 0:
+        return math.nan
+    return math.ceil(trials / cores) * steps / steps_per_s / 3600
+
+
+def projection_rows(protocols: Sequence[Protocol], costs: Mapping[str, Cost],
+                    machines: Mapping[str, Mapping[str, Any]]) -> list[list[str]]:
+    """Per sweep: the paper's grid, what the archive holds of it, and its wall time on each
+    machine at the sweep's measured steps per second."""
+    rows = []
+    for p in protocols:
+        rate = costs[p.sweep].steps_per_s if p.sweep in costs else math.nan
+        cells = [p.sweep, f"{p.trials} × {p.steps / p.trials:,.0f}", f"{p.done} of {p.trials}",
+                 "–" if math.isnan(rate) else f"{rate:.1f}"]
+        per_trial = p.steps / p.trials
+        cells += [_hours(hours_on(p.trials, per_trial, rate, int(m["cores"])))
+                  for m in machines.values()]
+        rows.append(cells)
+    return rows
+
+
+def _hours(h: float) -> str:
+    if math.isnan(h):
+        return "–"
+    return f"{h / 24:.1f} days" if h >= 48 else f"{h:.1f} h"
+
+
+def bench_rows(bench: Mapping[str, Any]) -> list[str]:
+    """``make bench-learner`` (``results/bench.json``): steps/s of each learner path on one
+    pinned core, and against SB3's TD3."""
+    rows = ["| learner path (one pinned core) | real steps/s | × SB3's TD3 |", "|---|---|---|"]
+    for name, r in bench.get("results", {}).items():
+        rows.append(f"| {name} | {r['steps_per_s']:.1f} | {r['vs_sb3']:.2f} |")
+    return rows

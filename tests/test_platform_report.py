@@ -1,0 +1,146 @@
+"""The results report: the verdict rule on small archives, the claims file, and
+docs/results.md regenerated from the committed results."""
+
+from __future__ import annotations
+
+import json
+import re
+from pathlib import Path
+
+import pytest
+
+from tte.platform.report import archive
+from tte.platform.report.claims import (
+    DIRECTION,
+    NOT_REPRODUCED,
+    NOT_TESTED,
+    REPRODUCED,
+    judge,
+    load_claims,
+    run_tests,
+)
+from tte.platform.report.data import RunData
+from tte.platform.report.document import DOC, fill, render
+from tte.platform.report.evidence import gather
+
+RUN = "paper-20260101-000000"
+
+
+def _trial(root: Path, sweep: str, method: str, seed: int, values: list[float],
+           expert: str = "none", env: str = "cartpole", steps: int = 100_000) -> RunData:
+    name = f"{method}-{expert}-{env}-s{seed}"
+    params = {"sweep": sweep, "method": method, "expert": expert, "env": env,
+              "seed": str(seed), "steps": str(steps), "beta_schedule": "default",
+              "eval_interval": "5000", "scale": "paper"}
+    grid = [5000 * i for i in range(len(values))]
+    run = RunData(params, (grid, values), (grid, values), steps_done=float(steps), wall_s=100.0,
+                  name=name, parent_run=RUN)
+    path = archive.record_path(run, sweep, "paper", root)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(archive.to_record(run)))
+    (path.parent / archive.PLOT_FILE).write_text(json.dumps(
+        {"panels": ["env", "expert"], "lines": ["method"], "labels": {}, "threshold": 500,
+         "method_labels": {"ours": "Ours", "td3": "TD3"}}))
+    return run
+
+
+def _claim(kind: str, **test) -> dict:
+    return {"id": "x", "sweep": "cartpole", "tests": [{"kind": kind, "name": kind,
+            "subject": {"method": "ours", "expert": "mpc"}, **test}]}
+
+
+def _curve(reach_at: int, n: int = 21) -> list[float]:
+    return [500.0 if i >= reach_at else 100.0 for i in range(n)]
+
+
+def test_the_verdict_rule():
+    assert judge(False, True) == NOT_REPRODUCED
+    assert judge(True, False) == DIRECTION
+    assert judge(True, True) == REPRODUCED
+
+
+@pytest.mark.parametrize("seeds, ours_at, td3_at, verdict", [
+    (3, 4, 12, DIRECTION),       # the paper's way, but 3 seeds: no interval
+    (6, 4, 12, REPRODUCED),      # every Ours seed before every TD3 seed, 6 seeds: CI above 1/2
+    (6, 12, 4, NOT_REPRODUCED),  # the other way
+    (3, 30, 30, NOT_REPRODUCED),  # Ours never holds 500 within the paper's full budget
+])
+def test_sooner(tmp_path, seeds, ours_at, td3_at, verdict):
+    for s in range(seeds):
+        _trial(tmp_path, "cartpole", "ours", s, _curve(ours_at + s % 2), expert="mpc")
+        _trial(tmp_path, "cartpole", "td3", s, _curve(td3_at + s % 2))
+    claim = _claim("sooner", reference={"method": "td3"})
+    (outcome,) = run_tests(gather([claim], tmp_path), claim)
+    assert outcome.verdict == verdict, outcome.measured
+
+
+def test_a_short_budget_or_an_unconverged_baseline_is_not_tested(tmp_path):
+    for s in range(3):  # 20k of the paper's 100k: neither holds 500
+        _trial(tmp_path, "cartpole", "ours", s, _curve(30, 5), expert="mpc", steps=20_000)
+        _trial(tmp_path, "cartpole", "td3", s, _curve(30, 5), steps=20_000)
+    claim = _claim("sooner", reference={"method": "td3"})
+    (outcome,) = run_tests(gather([claim], tmp_path), claim)
+    assert outcome.verdict == NOT_TESTED and "the claim needs 100k" in outcome.measured
+    hurt = _claim("hurt", reference={"method": "td3"})
+    (outcome,) = run_tests(gather([hurt], tmp_path), hurt)
+    assert outcome.verdict == NOT_TESTED and "does not converge" in outcome.measured
+
+
+def _evaluation(root: Path, runs: list[RunData], agent: list[float], expert: list[float]) -> None:
+    doc = {r.name: {"checkpoint": f"runs/ray_results/cartpole/{RUN}/{r.name}_0/checkpoint_000009",
+                    "env": "cartpole", "episodes": len(agent), "first_seed": 10_000,
+                    "returns": agent} for r in runs}
+    doc["expert mpc on cartpole"] = {"env": "cartpole", "episodes": len(expert),
+                                     "first_seed": 10_000, "returns": expert}
+    (root / "cartpole" / "evaluation.json").write_text(json.dumps(doc))
+
+
+def test_beating_an_expert_that_scores_the_maximum_is_not_tested(tmp_path):
+    runs = [_trial(tmp_path, "cartpole", "ours", s, _curve(4), expert="mpc") for s in range(3)]
+    claim = _claim("above_expert")
+    _evaluation(tmp_path, runs, [500.0, 400.0, 500.0], [500.0, 500.0, 500.0])
+    (outcome,) = run_tests(gather([claim], tmp_path), claim)
+    assert outcome.verdict == NOT_TESTED and "nothing to beat" in outcome.measured
+    assert "per seed: -33.3 / -33.3 / -33.3" in outcome.measured
+    _evaluation(tmp_path, runs, [500.0, 400.0, 500.0], [450.0, 300.0, 450.0])
+    (outcome,) = run_tests(gather([claim], tmp_path), claim)
+    assert outcome.verdict == DIRECTION  # +66.7 on every seed, but 3 seeds
+
+
+def test_an_evaluation_of_another_run_of_the_trial_is_not_joined(tmp_path):
+    runs = [_trial(tmp_path, "cartpole", "ours", s, _curve(4), expert="mpc") for s in range(3)]
+    _evaluation(tmp_path, runs, [500.0], [450.0])
+    path = tmp_path / "cartpole" / "evaluation.json"
+    path.write_text(path.read_text().replace(RUN, "paper-20250101-000000"))
+    claim = _claim("above_expert")
+    (outcome,) = run_tests(gather([claim], tmp_path), claim)
+    assert outcome.verdict == NOT_TESTED and "not every seed ran" in outcome.measured
+
+
+def test_the_claims_file_is_complete_and_its_notes_carry_no_numbers():
+    """Every number of the report is computed: the project's prose in claims.yaml has none."""
+    from tte.algorithms import methods
+
+    claims = load_claims()
+    assert [c["id"] for c in claims] == [str(i) for i in range(1, 8)]
+    for c in claims:
+        prose = c["note"]
+        for label in methods.labels().values():  # "TD3" is a name, not a number
+            prose = prose.replace(label, "")
+        assert not re.search(r"\d", prose), c["note"]
+        assert c["tests"] and c["command"] and c["paper"]
+
+
+def test_fill_rewrites_only_the_generated_blocks():
+    text = ("keep\n<!-- BEGIN generated: a -->\nold\n<!-- END generated: a -->\nkeep too\n")
+    assert fill(text, {"a": "new"}) == text.replace("old", "new")
+    with pytest.raises(KeyError, match="'a'"):
+        fill(text, {})
+
+
+def test_docs_results_is_regenerated_from_the_committed_results(tmp_path):
+    """Every number of docs/results.md is one the report computes from results/: the page
+    equals its regeneration (after new runs land: `make report`)."""
+    assert render(out=tmp_path) == DOC.read_text(), "docs/results.md is out of date: make report"
+    verdicts = json.loads((tmp_path / "verdicts.json").read_text())
+    assert len(verdicts["claims"]) == 7

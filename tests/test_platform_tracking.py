@@ -84,11 +84,13 @@ def test_one_log_batch_per_result_and_services(store, monkeypatch):
     from mlflow.tracking import MlflowClient
 
     calls = {"log_batch": 0, "log_metric": 0}
+    batches: dict[str, int] = {}
     orig_batch, orig_metric = MlflowClient.log_batch, MlflowClient.log_metric
 
-    def batch(self, *a, **k):
+    def batch(self, run_id, *a, **k):
         calls["log_batch"] += 1
-        return orig_batch(self, *a, **k)
+        batches[run_id] = batches.get(run_id, 0) + 1
+        return orig_batch(self, run_id, *a, **k)
 
     def metric(self, *a, **k):
         calls["log_metric"] += 1
@@ -105,9 +107,11 @@ def test_one_log_batch_per_result_and_services(store, monkeypatch):
     monkeypatch.setattr(MlflowClient, "log_metric", metric)
     for i, (steps, eval_at) in enumerate([(100, math.nan), (200, 200), (300, 200)]):
         cb.on_trial_result(i, [trial], trial, _result(steps, eval_at))
-    assert calls == {"log_batch": 3, "log_metric": 0}
-    c = client(store)
     run_id = cb.child_run_id(trial)
+    # one batch per result on the trial's run, one on the parent per new evaluation
+    assert calls == {"log_batch": 4, "log_metric": 0}
+    assert batches == {run_id: 3, cb.parent_run_id: 1}
+    c = client(store)
     assert [(m.step, m.value) for m in c.get_metric_history(run_id, "tte/eval_return_mean")] \
         == [(200, 20.0)]
     assert [m.step for m in c.get_metric_history(run_id, "tte/beta")] == [100, 200, 300]

@@ -12,7 +12,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from tte.platform.locations import results_dir
-from tte.platform.report.data import PlotError, is_unfinished
+from tte.platform.report.data import ARCHIVE_ONLY, PlotError, SweepData, is_unfinished
 from tte.platform.report.figures import plot_beta_schedules, plot_eval, plot_train_eval
 from tte.platform.report.group import include_trials
 from tte.platform.report.load import expert_scores, load_with_archive
@@ -68,6 +68,20 @@ def plot_sweep(name: str, scale: str | None = None, run_id: str | None = None,
     md.write_text(summary_markdown(data, scores, notes))
     paths.append(md)
     paths.append(write_curves_csv(data, out / "curves.csv"))
+    if data.parent_id != ARCHIVE_ONLY:
+        _attach(data, paths, tracking_uri)
     for n in sorted(set(notes)):
         print(f"[tte] note: {n}")
     return paths
+
+
+def _attach(data: SweepData, paths: Sequence[Path], tracking_uri: str | None) -> None:
+    """The figures and tables as artifacts of the sweep's parent run (``report/``), where
+    the MLflow UI shows them beside the per-method curves; a warning if that fails."""
+    from tte.platform.track.aggregate import log_artifacts
+
+    try:
+        log_artifacts(data.parent_id, paths, tracking_uri)
+    except Exception as exc:  # noqa: BLE001 - the files are written; the upload is a bonus
+        print(f"[tte] warning: figures not attached to MLflow run {data.parent_name}: {exc}",
+              flush=True)

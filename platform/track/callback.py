@@ -22,6 +22,7 @@ from typing import Any
 from ray.tune import Callback
 
 from tte.platform import provenance
+from tte.platform.track import aggregate
 from tte.platform.track.results import finite, flatten, result_metrics
 from tte.platform.track.store import (
     EVAL_STEP_KEY,
@@ -88,6 +89,7 @@ class MLflowTrackingCallback(Callback):
         self._last_eval: dict[str, int | None] = {}
         self._last_step: dict[str, float] = {}  # trial_id -> last real env steps logged
         self._service_at: dict[str, float] = {}
+        self._aggregate = aggregate.MethodAggregate.from_tags(self.parent_tags)
         self.batch_calls = 0
 
     def __getstate__(self) -> dict[str, Any]:  # Tune pickles callbacks into tuner.pkl
@@ -106,9 +108,12 @@ class MLflowTrackingCallback(Callback):
     def setup(self, **info: Any) -> None:
         c = self.mlflow
         exp = c.get_experiment_by_name(self.experiment_name)
-        self.experiment_id = exp.experiment_id if exp else c.create_experiment(self.experiment_name)
+        self.experiment_id = exp.experiment_id if exp else c.create_experiment(
+            self.experiment_name, aggregate.artifact_location(self.tracking_uri, self.experiment_name))
         self.parent_run_id = self._find_parent() or self._create_parent()
         self.mlflow.set_tag(self.parent_run_id, TAG_ACTIVE_SINCE, str(int(time.time() * 1000)))
+        self._aggregate = aggregate.start(c, self.tracking_uri, self.experiment_id, self.experiment_name,
+                                          self.parent_run_id, self.parent_tags)
 
     def _find_parent(self) -> str | None:
         runs = self.mlflow.search_runs(
@@ -195,7 +200,18 @@ class MLflowTrackingCallback(Callback):
         ts = int(time.time() * 1000)
         self.mlflow.log_batch(run_id, metrics=[Metric(k, v, ts, s) for k, v, s in items])
         self.batch_calls += 1
+        self._log_comparison(trial, items, ts)
         return len(items)
+
+    def _log_comparison(self, trial: Any, items: list[tuple[str, float, int]], ts: int) -> None:
+        """The parent run's per-line median, min and max at the steps this result evaluated."""
+        from mlflow.entities import Metric
+
+        evals = [(s, v) for k, v, s in items if k == aggregate.EVAL_KEY]
+        parent = self._aggregate.add(str(trial.trial_id), self.trial_params(trial.config), evals)
+        if parent and self.parent_run_id:
+            self.mlflow.log_batch(self.parent_run_id,
+                                  metrics=[Metric(k, v, ts, s) for k, v, s in parent])
 
     def _services(self, trial: Any) -> dict[str, float]:
         out: dict[str, float] = {}

@@ -245,7 +245,9 @@ def test_benchmark_against_stock_callback(tmp_path):
     spec.loader.exec_module(bench)
     out = bench.benchmark(n_results=3, n_trials=1, workdir=tmp_path, n_metrics=40,
                              n_params=30)
-    assert out["tte"]["store_calls_per_result"] == 1.0
+    # one batch on the trial's run per result, and one on the parent run for the one result
+    # that carries a new evaluation (the per-method curves)
+    assert out["tte"]["store_calls_per_result"] == pytest.approx((3 + 1) / 3)
     assert out["stock"]["store_calls_per_result"] >= 40  # one call per metric
     assert out["tte"]["eval_steps"] == [0]  # stepped on eval_at_steps (real env steps)
     assert out["stock"]["eval_steps"] == [1, 2, 3]  # stepped on iterations

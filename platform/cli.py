@@ -3,7 +3,7 @@
     tte sweep cartpole --scale smoke [--seeds 3] [--steps 5000] [--resume] [--dry-run]
     tte sweep cartpole --scale paper --seeds 3 --resume-or-start   # re-run to continue
     tte plot cartpole                    # results/cartpole/*.png + summary.md from MLflow
-    tte mlflow-ui                        # http://127.0.0.1:5000 on the SQLite store
+    tte mlflow-ui [--sweep cartpole]     # http://127.0.0.1:5000 on the SQLite store
     tte list                             # sweeps, scales and their grids
     tte skipmap half                     # Fig. 4: skip lengths along trajectories
     tte evaluate cartpole --episodes 20  # trained agents alone, on more episodes
@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import argparse
 import shlex
-import subprocess
 import sys
 from collections.abc import Sequence
 from typing import Any, NoReturn
@@ -93,6 +92,10 @@ def build_parser() -> argparse.ArgumentParser:
     ui = sub.add_parser("mlflow-ui", help="serve the MLflow UI on the tracking store")
     ui.add_argument("--host", default="127.0.0.1")
     ui.add_argument("--port", type=_positive_int, default=5000)
+    ui.add_argument("--workers", type=_positive_int, default=1,
+                    help="server worker processes (default 1: enough for one user)")
+    ui.add_argument("--sweep", help="the sweep whose experiment to open (default: the most "
+                                    "recently active one)")
 
     sub.add_parser("list", help="the sweeps, their scales and grids")
 
@@ -282,19 +285,9 @@ def cmd_plot(args: argparse.Namespace) -> int:
 
 
 def cmd_mlflow_ui(args: argparse.Namespace) -> int:
-    from tte.platform.locations import runs_artifacts_dir
-    from tte.platform.track.store import default_tracking_uri
+    from tte.platform.track.ui import serve
 
-    uri = default_tracking_uri()
-    print(f"[tte] MLflow UI on http://{args.host}:{args.port} (store {uri}); Ctrl-C stops it",
-          flush=True)
-    cmd = [sys.executable, "-m", "mlflow", "ui", "--backend-store-uri", uri,
-           "--default-artifact-root", str(runs_artifacts_dir()),
-           "--host", args.host, "--port", str(args.port)]
-    try:
-        return subprocess.call(cmd)
-    except KeyboardInterrupt:
-        return 0
+    return serve(args.host, args.port, workers=args.workers, sweep=args.sweep)
 
 
 def cmd_list(args: argparse.Namespace) -> int:

@@ -39,19 +39,20 @@ def _result(steps: int, value: float) -> dict:
 def test_metric_keys_are_names_mlflow_accepts():
     assert aggregate.metric_key("median", "Ours") == "eval_return_median/Ours"
     assert aggregate.metric_key("min", "Ours (mpc) [options not recorded]") == \
-        "eval_return_min/Ours mpc options not recorded"
-    assert aggregate.metric_key("max", "a/b") == "eval_return_max/a b"
+        "eval_return_seed_min/Ours mpc options not recorded"
+    assert aggregate.metric_key("max", "a/b") == "eval_return_seed_max/a b"
 
 
 def test_the_aggregate_is_per_line_on_the_evaluation_grid():
     agg = aggregate.MethodAggregate(PLOT)
     assert agg.add("a", _params("ours", 0), [(1000, 10.0)]) == [
-        ("eval_return_median/Ours", 10.0, 1000), ("eval_return_min/Ours", 10.0, 1000),
-        ("eval_return_max/Ours", 10.0, 1000)]
+        ("eval_return_median/Ours", 10.0, 1000), ("eval_return_seed_min/Ours", 10.0, 1000),
+        ("eval_return_seed_max/Ours", 10.0, 1000)]
     # a second seed evaluated a step late (1003) joins the same grid point: updated values
     out = dict(((k, s), v) for k, v, s in agg.add("b", _params("ours", 1), [(1003, 30.0)]))
-    assert out == {("eval_return_median/Ours", 1000): 20.0, ("eval_return_min/Ours", 1000): 10.0,
-                   ("eval_return_max/Ours", 1000): 30.0}
+    assert out == {("eval_return_median/Ours", 1000): 20.0,
+                   ("eval_return_seed_min/Ours", 1000): 10.0,
+                   ("eval_return_seed_max/Ours", 1000): 30.0}
     # the mismatched expert's Ours is its own line, as in the figures
     assert agg.add("c", _params("ours", 0, "mpc_mismatched"), [(1000, 5.0)])[0][0] == \
         "eval_return_median/Ours_M"
@@ -70,7 +71,7 @@ def test_the_parent_run_carries_the_comparison_and_keeps_it_across_a_resume(tmp_
     parent = first.parent_run_id
     history = [(m.step, m.value) for m in c.get_metric_history(parent, "eval_return_median/Ours")]
     assert history == [(1000, 100.0), (1000, 200.0)]  # updated as the second seed reported
-    assert c.get_run(parent).data.metrics["eval_return_max/Ours"] == 300.0
+    assert c.get_run(parent).data.metrics["eval_return_seed_max/Ours"] == 300.0
     assert c.get_run(parent).data.metrics["eval_return_median/TD3"] == 50.0
     # a resumed driver knows the trials' evaluations so far: seed 0's next point is pooled
     # with seed 1's, not alone
@@ -113,5 +114,5 @@ def test_min_and_max_bound_the_median(label):
     method = "ours" if label == "Ours" else "td3"
     for seed, value in enumerate((3.0, -1.0, 7.0, math.pi)):
         got = dict((k.split("/")[0], v) for k, v, _ in agg.add(str(seed), _params(method, seed), [(0, value)]))
-    assert got["eval_return_min"] <= got["eval_return_median"] <= got["eval_return_max"]
-    assert (got["eval_return_min"], got["eval_return_max"]) == (-1.0, 7.0)
+    assert got["eval_return_seed_min"] <= got["eval_return_median"] <= got["eval_return_seed_max"]
+    assert (got["eval_return_seed_min"], got["eval_return_seed_max"]) == (-1.0, 7.0)

@@ -2,8 +2,9 @@
 
 Per line of the sweep's figures (a method label: ``Ours``, ``TD3``, ``Ours_M``, ...), the
 median, min and max evaluation return over its trials at each step of the evaluation grid,
-logged on the parent run as ``eval_return_median/<label>``, ``eval_return_min/<label>`` and
-``eval_return_max/<label>``, stepped on real env steps, and logged again as each trial
+logged on the parent run as ``eval_return_median/<label>``, ``eval_return_seed_min/<label>``
+and ``eval_return_seed_max/<label>`` (so that MLflow, which sorts its chart sections by
+name, shows the medians first), stepped on real env steps, and logged again as each trial
 reports the step (MLflow keeps the latest value of a step).  The experiment's description
 says how to compare the child runs, and its kind opens MLflow's machine-learning view.
 """
@@ -17,6 +18,8 @@ from typing import Any
 
 EVAL_KEY = "tte/eval_return_mean"
 STATS = ("median", "min", "max")
+PREFIX = {"median": "eval_return_median", "min": "eval_return_seed_min",
+          "max": "eval_return_seed_max"}
 EXPERIMENT_KIND = ("mlflow.experimentKind", "custom_model_development")
 _INVALID = re.compile(r"[^\w.\- ]+")
 
@@ -25,7 +28,7 @@ def metric_key(stat: str, label: str) -> str:
     """``eval_return_median/Ours_M``: one chart per line; characters MLflow does not accept
     in a metric name (brackets, parentheses, slashes) become spaces."""
     name = " ".join(_INVALID.sub(" ", label).split())
-    return f"eval_return_{stat}/{name}"
+    return f"{PREFIX[stat]}/{name}"
 
 
 class MethodAggregate:
@@ -114,7 +117,7 @@ def description(sweep: str) -> str:
         "**Compare the methods:** open the parent run (the top row of the Runs table) and "
         "its *Model metrics* tab: `eval_return_median/<method>` is the median evaluation "
         "return of that method's trials (the policy alone, no expert) against real env "
-        "steps, with `eval_return_min/...` and `eval_return_max/...` beside it; its "
+        "steps, with `eval_return_seed_min/...` and `eval_return_seed_max/...` below; its "
         "*Artifacts* hold the sweep's figures and summary table (written by `tte plot`).\n\n"
         "**Compare trials:** expand the parent run, select child runs, choose *Group by* → "
         "`params.method` (or `params.expert`, `params.seed`) and open *Chart view*: "

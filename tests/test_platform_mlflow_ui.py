@@ -91,7 +91,8 @@ def test_the_url_is_the_sweeps_experiment_and_printed_once_it_answers(server):
     assert len(server["urls"]) == 2, "".join(server["lines"])
     (experiment, up1), (charts, up2) = server["urls"]
     assert up1 and up2
-    assert "#/experiments/" in experiment and experiment.endswith("?workflowType=machine_learning")
+    assert "#/experiments/" in experiment and "workflowType=machine_learning" in experiment
+    assert experiment.endswith("compareRunsMode=CHART")  # the comparison is what it opens on
     assert "/runs/" in charts and "/model-metrics" in charts
 
 

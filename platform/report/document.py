@@ -46,7 +46,11 @@ def _summary(spec: Mapping, ev: Evidence, outcomes: Mapping[str, list[Outcome]],
     for claim in spec["claims"]:
         if (text := runs_text(ev, claim, outcomes[claim["id"]], cells=True)) is not None:
             lines.append(f"| {claim['id']}. {claim['title']} | {text} |")
-    lines += ["", "| # | claim | paper | measured | verdict |", "|---|---|---|---|---|"]
+    runs = list({(r.name, r.parent_run): r for d in ev.sweeps.values() for r in d.runs}.values())
+    earlier = sum(1 for r in runs if r.get("actor_critic") == "none")
+    lines += ["", f"Of the {len(runs)} archived trials these parts draw on, {earlier} recorded no "
+                  "learner options (the earlier learner, below).", ""]
+    lines += ["| # | claim | paper | measured | verdict |", "|---|---|---|---|---|"]
     for claim in spec["claims"]:
         tests = outcomes[claim["id"]]
         verdicts = " · ".join(f"*{o.verdict}* ({o.name})" for o in tests)

@@ -113,7 +113,9 @@ def artifact_location(tracking_uri: str, sweep: str) -> str | None:
 def description(sweep: str) -> str:
     """The experiment's description: where the comparison is, and how to compare trials."""
     return (
-        f"Sweep `{sweep}`: every trial is a child run of the sweep's parent run.\n\n"
+        f"Sweep `{sweep}`: compare the methods in the chart view (the parent run's "
+        "`eval_return_median/<method>`), or open the parent run's *Model metrics*; every "
+        "trial is a child run.\n\n"
         "**Compare the methods:** open the parent run (the top row of the Runs table) and "
         "its *Model metrics* tab: `eval_return_median/<method>` is the median evaluation "
         "return of that method's trials (the policy alone, no expert) against real env "

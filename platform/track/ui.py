@@ -61,12 +61,13 @@ def newest_parent(tracking_uri: str, sweep: str | None = None) -> Any | None:
 
 
 def sweep_urls(base: str, parent: Any | None) -> list[str]:
-    """The sweep's experiment (runs table, machine-learning view) and its parent run's
-    charts; the home page when nothing is tracked yet."""
+    """The sweep's experiment in its chart view (the machine-learning view; the parent run's
+    per-method curves are its charts) and the parent run's own charts; the experiments list
+    when nothing is tracked yet."""
     if parent is None:
         return [f"{base}/#/experiments?workflowType=machine_learning"]
     exp, run = parent.info.experiment_id, parent.info.run_id
-    return [f"{base}/#/experiments/{exp}?workflowType=machine_learning",
+    return [f"{base}/#/experiments/{exp}/runs?workflowType=machine_learning&compareRunsMode=CHART",
             f"{base}/#/experiments/{exp}/runs/{run}/model-metrics?workflowType=machine_learning"]
 
 
@@ -101,6 +102,7 @@ def serve(host: str = "127.0.0.1", port: int = 5000, workers: int = 1,
     print(f"[tte] starting the MLflow UI on store {uri} ({workers} worker"
           f"{'s' if workers != 1 else ''}); waiting for it to answer", flush=True)
     proc = subprocess.Popen(cmd, env={**os.environ, **LEAN_ENV}, start_new_session=True)
+    previous = _stop_on_signals()
     try:
         if not wait_until_answers(base, proc):
             print("[tte] the MLflow server did not come up", file=sys.stderr)
@@ -115,3 +117,16 @@ def serve(host: str = "127.0.0.1", port: int = 5000, workers: int = 1,
         stop(proc)
         print("[tte] MLflow UI stopped", flush=True)
         return 0
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+
+
+def _stop_on_signals() -> dict[int, Any]:
+    """Ctrl-C, a closed terminal and ``kill`` all stop the server: it runs in a session of
+    its own (so that its workers stop together), which none of these signals reaches."""
+    def interrupt(signum: int, frame: Any) -> None:
+        raise KeyboardInterrupt
+
+    return {sig: signal.signal(sig, interrupt)
+            for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)}

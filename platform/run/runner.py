@@ -17,6 +17,10 @@ sweep and scale (:func:`tte.platform.run.resume.experiment_to_resume`; Ctrl-C le
 one): finished trials stay finished, the others continue from their last checkpoint,
 errored ones are resumed too. Each trial's archive record
 (:mod:`tte.platform.report.archive`) is written as it finishes.
+
+A trial's MLflow run holds its points up to its last checkpoint (all of them once it
+finishes), so a trial resumed from a checkpoint never leaves there what the abandoned
+attempt logged after it.  A trial that fails prints one line naming the fault.
 """
 
 from __future__ import annotations
@@ -32,6 +36,8 @@ import ray
 from ray import tune
 
 from tte.algorithms.defaults import check_overrides
+from tte.algorithms.faults import one_line
+from tte.algorithms.settings import check_env
 from tte.platform.locations import sweep_root
 from tte.platform.run import tune_compat
 from tte.platform.run.grid import (
@@ -50,7 +56,7 @@ from tte.platform.run.resume import (
     saved_trial_order,
 )
 from tte.platform.run.services import service_metrics
-from tte.platform.run.trainables import TTETrainable
+from tte.platform.run.trainables import FAULT_FILE, TTETrainable
 from tte.platform.track.callback import MLflowTrackingCallback
 from tte.platform.track.store import default_tracking_uri
 from tte.sweeps.spec import SweepError, SweepSpec
@@ -116,11 +122,8 @@ def run_sweep(spec: SweepSpec, resume: bool = False, trainable: type | None = No
         while exp_dir.exists():  # two starts in one second
             time.sleep(1.0)
             exp_dir = sweep_root(spec.name) / f"{spec.scale}-{time.strftime('%Y%m%d-%H%M%S')}"
-    if trainable is TTETrainable:  # a bad learner setting fails here, not in every trial
-        try:
-            check_overrides(spec.overrides)
-        except ValueError as exc:
-            raise SweepError(f"sweep {spec.name!r}: override {exc}") from None
+    if trainable is TTETrainable:  # a bad setting or env fails here, not in every trial
+        check_inputs(spec)
     print(f"[tte] {spec.describe()}", flush=True)
     print(f"[tte] Tune experiment: {exp_dir}", flush=True)
 
@@ -150,16 +153,21 @@ def run_sweep(spec: SweepSpec, resume: bool = False, trainable: type | None = No
             start_services(spec)
         resources = tune.with_resources(trainable, {"cpu": 1})
         if restoring:
+            for fault in exp_dir.glob(f"*/{FAULT_FILE}"):  # faults of the last run: run again
+                fault.unlink()
             tuner = _restore(exp_dir, resources, spec)
             callback = next((cb for cb in tune_compat.restored_callbacks(tuner) or []
                              if isinstance(cb, MLflowTrackingCallback)), None)
+            if callback is not None:
+                callback.checkpointed_only = True
         else:
             if not resume:
                 save_spec(spec, exp_dir, parent_params(spec))
             callback = MLflowTrackingCallback(
                 experiment_name=spec.name, experiment_dir=str(exp_dir), run_name=exp_dir.name,
                 parent_params=parent_params(spec), parent_tags=parent_tags(spec),
-                tracking_uri=tracking_uri, service_metrics=service_metrics)
+                tracking_uri=tracking_uri, service_metrics=service_metrics,
+                checkpointed_only=True)
             archiver = ArchiveFinishedCallback(spec.name, spec.scale, exp_dir, tracking_uri)
             tuner = tune.Tuner(
                 resources,
@@ -187,6 +195,21 @@ def run_sweep(spec: SweepSpec, resume: bool = False, trainable: type | None = No
     return exp_dir
 
 
+def check_inputs(spec: SweepSpec) -> None:
+    """What the trials need from ``spec`` beyond its grid's own checks, before Ray starts:
+    valid learner overrides, and envs that build with the spaces the skip MDP needs;
+    :class:`SweepError` (one line) otherwise."""
+    try:
+        check_overrides(spec.overrides)
+    except ValueError as exc:
+        raise SweepError(f"sweep {spec.name!r}: override {exc}") from None
+    for env in {id(e): e for e in spec.envs}.values():
+        try:
+            check_env(env)
+        except ValueError as exc:
+            raise SweepError(f"sweep {spec.name!r}: {exc}") from None
+
+
 def _restore(exp_dir: Path, trainable: Any, spec: SweepSpec) -> Any:
     """The Tuner of experiment ``exp_dir`` restored, with its saved callbacks (MLflow
     tracking, archiving).  ``param_space`` again: trials created after the restore get
@@ -207,6 +230,10 @@ def _report(spec: SweepSpec, exp_dir: Path, grid: Any, wall_s: float, callback: 
     for r in grid:
         state = "ERROR" if r.error else ("TERMINATED" if _finished(r, spec) else "UNFINISHED")
         states[state] = states.get(state, 0) + 1
+        if r.error:
+            name = ((r.config or {}).get("tte") or {}).get("name") or Path(r.path).name
+            print(f"[tte] trial {name} failed: {one_line(r.error)}", file=sys.stderr,
+                  flush=True)
     line = ", ".join(f"{n} {s.lower()}" for s, n in sorted(states.items()))
     print(f"[tte] sweep {spec.name} [{spec.scale}]: {line} in {wall_s:.0f}s ({exp_dir})",
           flush=True)

@@ -9,22 +9,27 @@ from matplotlib.colors import to_rgb
 from tte.algorithms import methods
 from tte.platform.report.data import RunData
 from tte.platform.report.figures import _band_of, curves_of, panel_title
-from tte.platform.report.style import budget_text, env_title, line_styles, view_limits
+from tte.platform.report.style import LineKey, budget_text, env_title, line_styles, view_limits
 
 OURS, TD3 = "ours", "td3"
 
 
 def test_every_method_keeps_its_table_colour_and_variants_get_another_dash():
-    styles = line_styles([("Ours", OURS, "paper"), ("TD3", TD3, "none"), ("Ours_M", OURS, "paper"),
-                          ("Ours (linear)", OURS, "linear")])
+    styles = line_styles([LineKey("Ours", OURS, "paper"), LineKey("TD3", TD3),
+                          LineKey("Ours_M", OURS, "paper", expert_rank=1),
+                          LineKey("Ours (linear)", OURS, "linear"),
+                          LineKey("Ours [earlier]", OURS, "paper", earlier=True)])
     assert styles["Ours"].color == to_rgb(methods.METHODS[OURS].color)
     assert styles["TD3"].color == to_rgb(methods.METHODS[TD3].color)
     assert styles["Ours_M"].linestyle != styles["Ours"].linestyle
-    assert styles["Ours_M"].color != styles["Ours"].color  # a shade of it
-    assert line_styles([("TD3 alone", TD3, "none")])["TD3 alone"] == styles["TD3"]  # every figure
+    assert styles["Ours_M"].color == styles["Ours"].color  # the other expert: dashed only
+    assert styles["Ours [earlier]"].color != styles["Ours"].color  # a lighter shade of it
+    assert styles["Ours [earlier]"].linestyle == styles["Ours"].linestyle
+    assert line_styles([LineKey("TD3 alone", TD3)])["TD3 alone"] == styles["TD3"]  # every figure
     # a β schedule other than the method's own has its schedule's colour, in every figure
     assert styles["Ours (linear)"].color == to_rgb("tab:cyan")
-    assert line_styles([("Ours (linear)", OURS, "linear")])["Ours (linear)"] == styles["Ours (linear)"]
+    assert line_styles([LineKey("Ours (linear)", OURS, "linear")])["Ours (linear)"] == \
+        styles["Ours (linear)"]
     assert all(s.linestyle != ":" for s in styles.values())  # dotted: the experts' lines
 
 

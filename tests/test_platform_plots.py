@@ -357,11 +357,11 @@ def test_trials_of_other_learner_options_never_share_a_median():
     separate = [_trial("ours", s, **(NEW | {"actor_critic": "separate"})) for s in range(2)]
     lines = lines_of(old + new + separate, ["method"], {}, {"ours": "Ours"})
     assert {k: len(v) for k, v in lines.items()} == {
-        "Ours [options not recorded]": 2, "Ours [actor_critic=skip]": 3,
+        "Ours [earlier learner]": 2, "Ours [actor_critic=skip]": 3,
         "Ours [actor_critic=separate]": 2}
     assert list(lines_of(new, ["method"], {}, {"ours": "Ours"})) == ["Ours"]  # one setting
     assert list(lines_of(old + new, ["method"], {}, {"ours": "Ours"})) == [
-        "Ours [options not recorded]", "Ours"]
+        "Ours", "Ours [earlier learner]"]  # the current learner's line first
 
 
 def test_the_ablation_includes_the_other_sweeps_trials_that_differ_only_in_its_line_key():

@@ -66,12 +66,14 @@ def _per_seed(values: Sequence[float] | None, fmt: str = "{:.0f}") -> str:
     return "–" if not values else " / ".join(fmt.format(v) for v in values)
 
 
-def _lines_of(outcomes: Sequence[Outcome]) -> list[LineStats]:
+def _lines_of(ev: Evidence, outcomes: Sequence[Outcome]) -> list[LineStats]:
+    """The lines the tests compared, each with its siblings of other learner options."""
     out: list[LineStats] = []
     for o in outcomes:
-        for line in (o.subject, o.reference):
-            if line is not None and all(line is not seen for seen in out):
-                out.append(line)
+        for chosen in (o.subject, o.reference):
+            for line in ev.siblings(chosen) if chosen is not None else []:
+                if all(line is not seen for seen in out):
+                    out.append(line)
     return out
 
 
@@ -114,7 +116,7 @@ def claim_section(ev: Evidence, claim: Mapping, outcomes: Sequence[Outcome]) -> 
     head += [f"| {o.name} | {o.measured} | *{o.verdict}* |" for o in outcomes]
     subject = _subject(outcomes)
     expert = subject.expert if subject is not None and subject.expert != "none" else ""
-    table = lines_table(ev, _lines_of(outcomes), expert)
+    table = lines_table(ev, _lines_of(ev, outcomes), expert)
     if table:
         head += ["", *table]
     commands = claim["command"] if isinstance(claim["command"], list) else [claim["command"]]

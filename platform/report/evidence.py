@@ -17,7 +17,7 @@ import numpy as np
 from tte.platform.locations import RESULTS_DIR
 from tte.platform.report import archive
 from tte.platform.report.data import ARCHIVE_ONLY, RunData, SweepData
-from tte.platform.report.group import include_trials, ran_beta_schedule
+from tte.platform.report.group import include_trials, options_recorded, ran_beta_schedule
 from tte.platform.report.load import expert_scores
 from tte.platform.report.metrics import paired_difference_ci
 from tte.platform.report.summary import LineStats, sweep_stats
@@ -80,8 +80,20 @@ class Evidence:
         several (other learner options), the one with the most seeds."""
         found = [ln for e, lines in self.lines.get(sweep, {}).items() if env in (None, e)
                  for ln in lines if ln.runs and matches(ln.runs[0], want)]
-        return max(found, key=lambda ln: (ln.n, "options not recorded" not in ln.label),
-                   default=None)
+        return max(found, key=lambda ln: (ln.n, options_recorded(ln.runs[0])), default=None)
+
+    def siblings(self, line: LineStats) -> list[LineStats]:
+        """``line`` and the lines of the same method, expert and β schedule that ran other
+        learner options, in the same sweep and env."""
+        def key(ln: LineStats) -> tuple[str, ...]:
+            run = ln.runs[0]
+            return run.get("method"), run.get("expert"), ran_beta_schedule(run)
+
+        for per_env in self.lines.values():
+            for lines in per_env.values():
+                if any(ln is line for ln in lines):
+                    return [ln for ln in lines if ln.runs and key(ln) == key(line)]
+        return [line]
 
     def held_out(self, run: RunData) -> Episodes | None:
         """The trial's final policy on the shared evaluation episodes, if ``tte evaluate``

@@ -24,9 +24,16 @@ import numpy as np
 
 from tte.algorithms import methods
 from tte.platform.report.data import Curve, RunData, SweepData
-from tte.platform.report.group import distinguishing_keys, lines_of, panels_of, ran_beta_schedule
+from tte.platform.report.group import (
+    distinguishing_keys,
+    lines_of,
+    options_recorded,
+    panels_of,
+    ran_beta_schedule,
+)
 from tte.platform.report.metrics import align, band, binned, common_grid, on_grid
 from tte.platform.report.style import (
+    LineKey,
     LineStyle,
     budget_text,
     env_title,
@@ -96,7 +103,7 @@ class _Panel:
                             label=f"expert: {expert_title(expert)} ({score:.0f})")
             self.refs.append(score)
 
-    def finish(self, title: str, ylabel: str = "return", legend_title: str | None = None) -> None:
+    def finish(self, title: str, ylabel: str = "return") -> None:
         ax = self.ax
         limits = view_limits(self.meds, self.lows, self.highs, self.refs)
         ax.set_ylim(limits.lo, limits.hi)
@@ -109,7 +116,7 @@ class _Panel:
         ax.set_ylabel(ylabel)
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.17), ncol=2,
-                  title=legend_title, title_fontsize=7, frameon=False)
+                  frameon=False)
 
 
 def _steps_axis(ax: Any) -> None:
@@ -150,10 +157,22 @@ def budget_of(runs: Sequence[RunData], name: str) -> str:
     return budget_text(seeds, budgets[0], paper_seeds, paper_steps)
 
 
+def style_keys(groups: Mapping[str, Sequence[RunData]]) -> list[LineKey]:
+    """The style key of each line (label -> its trials) of a figure."""
+    experts: dict[str, list[str]] = {}
+    current = {rs[0].get("method") for rs in groups.values() if options_recorded(rs[0])}
+    for rs in groups.values():
+        ranks = experts.setdefault(rs[0].get("method"), [])
+        if rs[0].get("expert") not in ranks:
+            ranks.append(rs[0].get("expert"))
+    return [LineKey(label, rs[0].get("method"), ran_beta_schedule(rs[0]),
+                    experts[rs[0].get("method")].index(rs[0].get("expert")),
+                    not options_recorded(rs[0]) and rs[0].get("method") in current)
+            for label, rs in groups.items()]
+
+
 def _styles(data: SweepData, keys: Sequence[str]) -> dict[str, LineStyle]:
-    groups = lines_of(data.runs, keys, data.labels, data.method_labels)
-    return line_styles([(label, rs[0].get("method"), ran_beta_schedule(rs[0]))
-                        for label, rs in groups.items()])
+    return line_styles(style_keys(lines_of(data.runs, keys, data.labels, data.method_labels)))
 
 
 def panel_title(pkey: Sequence[str], panel_keys: Sequence[str]) -> str:
@@ -180,8 +199,8 @@ def plot_eval(data: SweepData, out: Path, scores: dict | None, notes: list[str])
         for label, rs in lines_of(runs, data.lines, data.labels, data.method_labels).items():
             panel.line(curves_of(rs, "eval", interval), label, styles[label])
         panel.experts(runs, scores, notes)
-        panel.finish(panel_title(pkey, data.panels), "evaluation return",
-                     legend_title=budget_of(runs, data.name))
+        panel.finish(f"{panel_title(pkey, data.panels)}\n{budget_of(runs, data.name)}",
+                     "evaluation return")
     fig.suptitle("Evaluation return of the policy alone (no expert)\nmedian and min–max over "
                  "seeds", fontsize=10)
     return _save(fig, out / "eval_return.png")
@@ -208,7 +227,7 @@ def plot_train_eval(data: SweepData, out: Path, scores: dict | None, notes: list
             for label, rs in groups.items():
                 panel.line(curves_of(rs, attr, interval), label, styles[label])
             panel.experts(runs, scores, notes if attr == "eval" else [])
-            panel.finish(f"{env_title(env)}: {title}", legend_title=budget_of(runs, data.name))
+            panel.finish(f"{env_title(env)}: {title}\n{budget_of(runs, data.name)}")
     fig.suptitle("Training and evaluation return: median and min–max over seeds", fontsize=10)
     return _save(fig, out / "train_eval.png")
 

@@ -141,9 +141,9 @@ def lines_of(runs: Sequence[RunData], keys: Sequence[str], labels: Mapping[str, 
             continue
         recorded = {o for o in options if o != _UNRECORDED}
         differ = [k for i, k in enumerate(LEARNER_OPTIONS) if len({o[i] for o in recorded}) > 1]
-        for r in rs:
+        for r in sorted(rs, key=lambda r: _options(r) == _UNRECORDED):  # the current first
             if _options(r) == _UNRECORDED:
-                name = f"{label} [options not recorded]"
+                name = f"{label} [earlier learner]"
             else:
                 name = f"{label} [{', '.join(f'{k}={r.get(k)}' for k in differ)}]" if differ else label
             split.setdefault(name, []).append(r)
@@ -151,6 +151,11 @@ def lines_of(runs: Sequence[RunData], keys: Sequence[str], labels: Mapping[str, 
 
 
 _UNRECORDED = ("none",) * len(LEARNER_OPTIONS)  # a trial archived before options were recorded
+
+
+def options_recorded(run: RunData) -> bool:
+    """The trial's record holds the learner options it ran (a later learner than the first)."""
+    return _options(run) != _UNRECORDED
 
 
 def _options(run: RunData) -> tuple[str, ...]:

@@ -14,7 +14,7 @@ import numpy as np
 from tte.algorithms import methods
 from tte.platform.report import stats
 from tte.platform.report.evidence import Evidence
-from tte.platform.report.style import env_title, line_styles
+from tte.platform.report.style import LineKey, env_title, line_styles
 
 
 @dataclass
@@ -74,7 +74,7 @@ def plot_profile(p: Pooled, out: Path) -> Path:
     taus = np.linspace(-0.5, 1.25, 176)
     prof = stats.performance_profile(p.scores, taus)
     by_label = {methods.METHODS[m].label: m for m in methods.names()}
-    styles = line_styles([(label, by_label.get(label, ""), "none") for label in p.scores])
+    styles = line_styles([LineKey(label, by_label.get(label, "")) for label in p.scores])
     fig, ax = plt.subplots(figsize=(6.2, 4.2))
     for label, (curve, band) in prof.items():
         runs = p.scores[label].size

@@ -22,7 +22,6 @@ EXPERT_TITLES = {
     "heuristic": "gymnasium heuristic",
 }
 _LINESTYLES = ("-", "--", "-.", (0, (5, 1, 1, 1, 1, 1)))  # never ":", the experts' style
-_SHADES = (0.0, -0.35, 0.4, -0.6)  # variant k of a method: darker (< 0) or lighter (> 0)
 FALLBACK_COLOR = "0.35"
 #: a β schedule other than its method's own: one colour per schedule in every figure
 SCHEDULE_COLORS = {"linear": "tab:cyan", "exponential": "tab:olive", "sinusoidal": "tab:pink",
@@ -80,25 +79,33 @@ class LineStyle:
     linestyle: str
 
 
-def line_styles(lines: Sequence[tuple[str, str, str]]) -> dict[str, LineStyle]:
-    """``[(label, method, β schedule run)]`` in drawing order -> a style per label: the
-    method's colour (``methods.METHODS[..].color``); a β schedule other than the method's own
-    in that schedule's colour (:data:`SCHEDULE_COLORS`); and for a method's second, third, ...
-    line otherwise (another expert or learner options) a darker or lighter shade and another
-    dash."""
+@dataclass(frozen=True)
+class LineKey:
+    """What a line's style is read from: its method, the β schedule it ran, the rank of its
+    expert among the method's experts in the figure, and whether it ran the earlier learner
+    beside lines of the current one."""
+
+    label: str
+    method: str
+    schedule: str = "none"
+    expert_rank: int = 0
+    earlier: bool = False
+
+
+def line_styles(lines: Sequence[LineKey]) -> dict[str, LineStyle]:
+    """A style per label, the same for the same line in every figure: the method's colour
+    (``methods.METHODS[..].color``), or a β schedule's other than the method's own
+    (:data:`SCHEDULE_COLORS`); solid for the method's first expert, dashed, dash-dotted, ...
+    for the next; lighter for the earlier learner's trials beside the current learner's."""
     out: dict[str, LineStyle] = {}
-    seen: dict[str, int] = {}
-    for label, method, schedule in lines:
-        row = methods.METHODS.get(method)
-        if row is not None and row.uses_expert and schedule not in (row.beta_schedule, "none") \
-                and schedule in SCHEDULE_COLORS:
-            out[label] = LineStyle(_shade(SCHEDULE_COLORS[schedule], 0.0), "-")
-            continue
-        k = seen.get(method, 0)
-        seen[method] = k + 1
+    for key in lines:
+        row = methods.METHODS.get(key.method)
         base = row.color if row is not None else FALLBACK_COLOR
-        out[label] = LineStyle(_shade(base, _SHADES[k % len(_SHADES)]),
-                               _LINESTYLES[k % len(_LINESTYLES)])
+        if row is not None and row.uses_expert and key.schedule not in (row.beta_schedule, "none") \
+                and key.schedule in SCHEDULE_COLORS:
+            base = SCHEDULE_COLORS[key.schedule]
+        out[key.label] = LineStyle(_shade(base, 0.45 if key.earlier else 0.0),
+                                   _LINESTYLES[key.expert_rank % len(_LINESTYLES)])
     return out
 
 

@@ -144,3 +144,27 @@ def test_docs_results_is_regenerated_from_the_committed_results(tmp_path):
     assert render(out=tmp_path) == DOC.read_text(), "docs/results.md is out of date: make report"
     verdicts = json.loads((tmp_path / "verdicts.json").read_text())
     assert len(verdicts["claims"]) == 7
+
+
+def test_a_claim_takes_the_current_learners_trials_once_they_are_as_many(tmp_path):
+    new = {"actor_critic": "skip", "beta_horizon": "100000", "beta_floor": "0.05",
+           "terminal_subskips": "True", "sample_chunk": "1"}
+
+    def add(seed: int, options: dict) -> None:
+        run = _trial(tmp_path, "cartpole", "ours", seed, _curve(4), expert="mpc")
+        run.params.update(options)
+        path = archive.record_path(run, "cartpole", "paper", tmp_path)
+        path.write_text(json.dumps(archive.to_record(run)))
+
+    for s in range(3):
+        add(s, {})
+    add(0, new)
+    claim = _claim("sooner")
+    found = gather([claim], tmp_path).find("cartpole", {"method": "ours"})
+    assert found.n == 3 and found.label == "Ours [earlier learner]"
+    for s in (1, 2):
+        add(s, new)
+    ev = gather([claim], tmp_path)
+    found = ev.find("cartpole", {"method": "ours"})
+    assert found.n == 3 and found.label == "Ours"  # as many seeds: the current learner's
+    assert [ln.label for ln in ev.siblings(found)] == ["Ours", "Ours [earlier learner]"]

@@ -100,7 +100,7 @@ def test_beating_an_expert_that_scores_the_maximum_is_not_tested(tmp_path):
     claim = _claim("above_expert")
     _evaluation(tmp_path, runs, [500.0, 400.0, 500.0], [500.0, 500.0, 500.0])
     (outcome,) = run_tests(gather([claim], tmp_path), claim)
-    assert outcome.verdict == NOT_TESTED and "nothing to beat" in outcome.measured
+    assert outcome.verdict == NOT_TESTED and "the maximum on every" in outcome.measured
     assert "per seed: -33.3 / -33.3 / -33.3" in outcome.measured
     _evaluation(tmp_path, runs, [500.0, 400.0, 500.0], [450.0, 300.0, 450.0])
     (outcome,) = run_tests(gather([claim], tmp_path), claim)

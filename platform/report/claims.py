@@ -199,7 +199,7 @@ def _versus_expert(ev: Evidence, claim: Mapping, test: Mapping) -> Outcome:
     if test["kind"] == "above_expert":
         if _saturated(ev, s):
             return Outcome(test["name"], NOT_TESTED, f"{text}; the expert scores the maximum "
-                           "on every shared episode: nothing to beat", s)
+                           "on every shared episode", s)
         return Outcome(test["name"], judge(est.point > 0, est.interval and est.lo > 0), text, s)
     first = ev.held_out(s.runs[0])
     score = abs(ev.expert_on(s.expert, s.env, first).mean)

@@ -21,8 +21,8 @@ claims:
     title: CartPole, nominal MPC expert
     figure: Fig. 2 (left), Fig. 6
     paper: >-
-      Ours' median evaluation return reaches a perfect 500 within 1e5 steps, sooner than TD3
-      and TempoRL (which stays level with TD3); Ours_O trains high but evaluates poorly.
+      Ours' median reaches a perfect 500 within 1e5 steps, faster than TD3 and TempoRL (level
+      with each other); Ours_O trains high but evaluates poorly.
     sweep: cartpole
     figures: [cartpole/eval_return.png, cartpole/train_eval.png]
     command: make repro-cartpole
@@ -63,8 +63,8 @@ claims:
     title: LunarLander without wind, PPO expert
     figure: Fig. 2 (right)
     paper: >-
-      Ours reaches 200 in less than a third of TD3's steps and about half of TempoRL's, and
-      matches the expert by 300k steps, ending slightly above it.
+      Ours reaches 200 in under a third of TD3's steps and about half of TempoRL's; it matches
+      the expert by 300k steps, ending slightly above.
     sweep: lunarlander
     figures: [lunarlander/eval_return.png]
     command: make repro-lunarlander

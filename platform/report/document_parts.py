@@ -161,24 +161,31 @@ def learner_table(ev: Evidence) -> str:
     ours = next(m for m in methods.names() if methods.METHODS[m].beta_schedule == "paper"
                 and not methods.METHODS[m].imitation)
     now = {s: _current_point(s, ours).learner_options() for s in ("cartpole", "lunarlander")}
-    runs = [r for d in ev.sweeps.values() for r in d.runs]
+    every = list({(r.name, r.parent_run): r for d in ev.sweeps.values() for r in d.runs}.values())
+    skips = [r for r in every if methods.METHODS.get(r.get("method")) is not None
+             and methods.METHODS[r.get("method")].mode == "expert"]
 
-    def committed(key: str, unrecorded: str) -> str:
+    who = ", ".join(m.label for m in methods.METHODS.values() if m.mode == "expert")
+
+    def trials(n: int) -> str:
+        return f"{n} trial{'s' if n != 1 else ''}"
+
+    def committed(key: str, unrecorded: str, runs: Sequence[Any] = every) -> str:
         values = sorted({r.get(key) for r in runs} - {"none"})
         missing = sum(1 for r in runs if r.get(key) == "none")
-        parts = ([f"{unrecorded} ({missing} trials)"] if missing else []) + \
-            [f"{v} ({sum(1 for r in runs if r.get(key) == v)} trials)" for v in values]
+        parts = ([f"{unrecorded} ({trials(missing)})"] if missing else []) + \
+            [f"{v} ({trials(sum(1 for r in runs if r.get(key) == v))})" for v in values]
         return "; ".join(parts)
 
     rows = [
-        ("the critic the actor maximises (Ours)", committed("actor_critic", "a separate one-step "
-         "critic, TempoRL's layout"), now["cartpole"]["actor_critic"] + " (the twin skip critic "
+        (f"the critic the actor maximises ({who})", committed("actor_critic", "a separate "
+         "one-step critic, TempoRL's layout", skips), now["cartpole"]["actor_critic"] + " (the twin skip critic "
          "Q̄(s, π(s), 1))", "Q̄(s, a, 1) = Q(s, a) (Lemma 1), layout not stated"),
-        ("β horizon T", committed("beta_horizon", "the run's own steps"),
+        (f"β horizon T ({who})", committed("beta_horizon", "the run's own steps", skips),
          f"the paper's budget: {steps_label(float(now['cartpole']['beta_horizon']))} CartPole, "
          f"{steps_label(float(now['lunarlander']['beta_horizon']))} LunarLander",
          "the maximum number of steps"),
-        ("β floor after T/20", committed("beta_floor", "not recorded"),
+        (f"β floor after T/20 ({who})", committed("beta_floor", "not recorded", skips),
          f"{DEFAULT_FLOOR:g}, every schedule", "\"a small offset\""),
         ("skip exploration", "not recorded", f"ε-greedy over j, ε = {TABLE2.skip_epsilon:g}",
          "not stated"),

@@ -103,9 +103,12 @@ class _Panel:
                             label=f"expert: {expert_title(expert)} ({score:.0f})")
             self.refs.append(score)
 
-    def finish(self, title: str, ylabel: str = "return") -> None:
+    def finish(self, title: str, ylabel: str = "return", clip: bool = True) -> None:
+        """Title, axes and legend; ``clip``: let a low transient leave the frame (an
+        evaluation panel), else show the whole range (a training panel, whose dip after
+        the expert-only phase is the point of Fig. 6)."""
         ax = self.ax
-        limits = view_limits(self.meds, self.lows, self.highs, self.refs)
+        limits = view_limits(self.meds, self.lows, self.highs, self.refs, keep=0.75 if clip else 0.0)
         ax.set_ylim(limits.lo, limits.hi)
         if limits.clipped_below is not None:
             ax.text(0.01, 0.015, f"y clipped below {limits.lo:.0f} (lowest {limits.clipped_below:.0f})",
@@ -227,7 +230,8 @@ def plot_train_eval(data: SweepData, out: Path, scores: dict | None, notes: list
             for label, rs in groups.items():
                 panel.line(curves_of(rs, attr, interval), label, styles[label])
             panel.experts(runs, scores, notes if attr == "eval" else [])
-            panel.finish(f"{env_title(env)}: {title}\n{budget_of(runs, data.name)}")
+            panel.finish(f"{env_title(env)}: {title}\n{budget_of(runs, data.name)}",
+                         clip=attr == "eval")
     fig.suptitle("Training and evaluation return: median and min–max over seeds", fontsize=10)
     return _save(fig, out / "train_eval.png")
 

@@ -66,12 +66,14 @@ def _per_seed(values: Sequence[float] | None, fmt: str = "{:.0f}") -> str:
     return "–" if not values else " / ".join(fmt.format(v) for v in values)
 
 
-def _lines_of(outcomes: Sequence[Outcome]) -> list[LineStats]:
+def _lines_of(ev: Evidence, outcomes: Sequence[Outcome]) -> list[LineStats]:
+    """The lines the tests compared, each with its siblings of other learner options."""
     out: list[LineStats] = []
     for o in outcomes:
-        for line in (o.subject, o.reference):
-            if line is not None and all(line is not seen for seen in out):
-                out.append(line)
+        for chosen in (o.subject, o.reference):
+            for line in ev.siblings(chosen) if chosen is not None else []:
+                if all(line is not seen for seen in out):
+                    out.append(line)
     return out
 
 
@@ -114,7 +116,7 @@ def claim_section(ev: Evidence, claim: Mapping, outcomes: Sequence[Outcome]) -> 
     head += [f"| {o.name} | {o.measured} | *{o.verdict}* |" for o in outcomes]
     subject = _subject(outcomes)
     expert = subject.expert if subject is not None and subject.expert != "none" else ""
-    table = lines_table(ev, _lines_of(outcomes), expert)
+    table = lines_table(ev, _lines_of(ev, outcomes), expert)
     if table:
         head += ["", *table]
     commands = claim["command"] if isinstance(claim["command"], list) else [claim["command"]]
@@ -159,24 +161,31 @@ def learner_table(ev: Evidence) -> str:
     ours = next(m for m in methods.names() if methods.METHODS[m].beta_schedule == "paper"
                 and not methods.METHODS[m].imitation)
     now = {s: _current_point(s, ours).learner_options() for s in ("cartpole", "lunarlander")}
-    runs = [r for d in ev.sweeps.values() for r in d.runs]
+    every = list({(r.name, r.parent_run): r for d in ev.sweeps.values() for r in d.runs}.values())
+    skips = [r for r in every if methods.METHODS.get(r.get("method")) is not None
+             and methods.METHODS[r.get("method")].mode == "expert"]
 
-    def committed(key: str, unrecorded: str) -> str:
+    who = ", ".join(m.label for m in methods.METHODS.values() if m.mode == "expert")
+
+    def trials(n: int) -> str:
+        return f"{n} trial{'s' if n != 1 else ''}"
+
+    def committed(key: str, unrecorded: str, runs: Sequence[Any] = every) -> str:
         values = sorted({r.get(key) for r in runs} - {"none"})
         missing = sum(1 for r in runs if r.get(key) == "none")
-        parts = ([f"{unrecorded} ({missing} trials)"] if missing else []) + \
-            [f"{v} ({sum(1 for r in runs if r.get(key) == v)} trials)" for v in values]
+        parts = ([f"{unrecorded} ({trials(missing)})"] if missing else []) + \
+            [f"{v} ({trials(sum(1 for r in runs if r.get(key) == v))})" for v in values]
         return "; ".join(parts)
 
     rows = [
-        ("the critic the actor maximises (Ours)", committed("actor_critic", "a separate one-step "
-         "critic, TempoRL's layout"), now["cartpole"]["actor_critic"] + " (the twin skip critic "
+        (f"the critic the actor maximises ({who})", committed("actor_critic", "a separate "
+         "one-step critic, TempoRL's layout", skips), now["cartpole"]["actor_critic"] + " (the twin skip critic "
          "Q̄(s, π(s), 1))", "Q̄(s, a, 1) = Q(s, a) (Lemma 1), layout not stated"),
-        ("β horizon T", committed("beta_horizon", "the run's own steps"),
+        (f"β horizon T ({who})", committed("beta_horizon", "the run's own steps", skips),
          f"the paper's budget: {steps_label(float(now['cartpole']['beta_horizon']))} CartPole, "
          f"{steps_label(float(now['lunarlander']['beta_horizon']))} LunarLander",
          "the maximum number of steps"),
-        ("β floor after T/20", committed("beta_floor", "not recorded"),
+        (f"β floor after T/20 ({who})", committed("beta_floor", "not recorded", skips),
          f"{DEFAULT_FLOOR:g}, every schedule", "\"a small offset\""),
         ("skip exploration", "not recorded", f"ε-greedy over j, ε = {TABLE2.skip_epsilon:g}",
          "not stated"),

@@ -60,6 +60,16 @@ def include_trials(data: SweepData, other: SweepData) -> int:
     return len(added)
 
 
+def distinguishing_keys(runs: Sequence[RunData], keys: Sequence[str]) -> list[str]:
+    """``keys`` without those every trial shares (one expert throughout, one β schedule),
+    ``method`` always kept: labels name only what tells the lines apart."""
+    def varies(key: str) -> bool:
+        values = {ran_beta_schedule(r) if key == "beta_schedule" else r.get(key) for r in runs}
+        return len(values - {"none", "default"}) > 1
+
+    return [k for k in keys if k == "method" or varies(k)]
+
+
 def threshold_for(data: SweepData, env: str) -> float | None:
     """The sweep's return threshold, else the default of ``env``'s family (None: none)."""
     if data.threshold is not None:
@@ -131,9 +141,9 @@ def lines_of(runs: Sequence[RunData], keys: Sequence[str], labels: Mapping[str, 
             continue
         recorded = {o for o in options if o != _UNRECORDED}
         differ = [k for i, k in enumerate(LEARNER_OPTIONS) if len({o[i] for o in recorded}) > 1]
-        for r in rs:
+        for r in sorted(rs, key=lambda r: _options(r) == _UNRECORDED):  # the current first
             if _options(r) == _UNRECORDED:
-                name = f"{label} [options not recorded]"
+                name = f"{label} [earlier learner]"
             else:
                 name = f"{label} [{', '.join(f'{k}={r.get(k)}' for k in differ)}]" if differ else label
             split.setdefault(name, []).append(r)
@@ -141,6 +151,11 @@ def lines_of(runs: Sequence[RunData], keys: Sequence[str], labels: Mapping[str, 
 
 
 _UNRECORDED = ("none",) * len(LEARNER_OPTIONS)  # a trial archived before options were recorded
+
+
+def options_recorded(run: RunData) -> bool:
+    """The trial's record holds the learner options it ran (a later learner than the first)."""
+    return _options(run) != _UNRECORDED
 
 
 def _options(run: RunData) -> tuple[str, ...]:

@@ -4,6 +4,7 @@ docs/results.md regenerated from the committed results."""
 from __future__ import annotations
 
 import json
+import math
 import re
 from pathlib import Path
 
@@ -168,3 +169,13 @@ def test_a_claim_takes_the_current_learners_trials_once_they_are_as_many(tmp_pat
     found = ev.find("cartpole", {"method": "ours"})
     assert found.n == 3 and found.label == "Ours"  # as many seeds: the current learner's
     assert [ln.label for ln in ev.siblings(found)] == ["Ours", "Ours [earlier learner]"]
+
+
+def test_compute_runs_whole_trials_in_waves_of_one_per_core():
+    from tte.platform.report.compute import hours_on
+
+    one = 100_000 / 25 / 3600  # a trial of 1e5 real steps at 25 steps/s
+    assert hours_on(60, 100_000, 25, 2) == pytest.approx(30 * one)
+    assert hours_on(60, 100_000, 25, 16) == pytest.approx(4 * one)  # 16 + 16 + 16 + 12
+    assert hours_on(60, 100_000, 25, 128) == pytest.approx(one)  # a trial is never split
+    assert math.isnan(hours_on(60, 100_000, math.nan, 2))

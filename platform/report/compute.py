@@ -69,14 +69,18 @@ def projection_rows(protocols: Sequence[Protocol], costs: Mapping[str, Cost],
     """Per sweep: the paper's grid, what the archive holds of it, and its wall time on each
     machine at the sweep's measured steps per second."""
     rows = []
+    totals = [0.0] * len(machines)
     for p in protocols:
         rate = costs[p.sweep].steps_per_s if p.sweep in costs else math.nan
         cells = [p.sweep, f"{p.trials} × {p.steps / p.trials:,.0f}", f"{p.done} of {p.trials}",
                  "–" if math.isnan(rate) else f"{rate:.1f}"]
         per_trial = p.steps / p.trials
-        cells += [_hours(hours_on(p.trials, per_trial, rate, int(m["cores"])))
-                  for m in machines.values()]
-        rows.append(cells)
+        hours = [hours_on(p.trials, per_trial, rate, int(m["cores"])) for m in machines.values()]
+        totals = [t + h for t, h in zip(totals, hours, strict=True)]
+        rows.append(cells + [_hours(h) for h in hours])
+    if rows:
+        rows.append(["all, one after the other", f"{sum(p.trials for p in protocols)} trials",
+                     f"{sum(p.done for p in protocols)}", "", *(_hours(t) for t in totals)])
     return rows
 
 

@@ -7,19 +7,22 @@
 - per trial: real env steps per second of Ours on PointReach (400-300 nets, Table 2), its
   expert (a proportional controller) on the worker thread against inline.
 
-Prints JSON; ``--out PATH`` also writes it.
+Prints JSON with its provenance (commit, date, CPU); ``--out PATH`` also writes it
+(``make bench-expert-calls``: ``results/bench_expert_calls.json``).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import time
 from pathlib import Path
 
 import numpy as np
 
 from tte.algorithms.expert_calls import GuardedExpert
+from tte.platform import provenance
 
 
 class Constant:
@@ -67,10 +70,11 @@ def main() -> None:
     inline = GuardedExpert(expert, (1,), timeout_s=float("inf"))
     threaded.act(obs)
     direct = per_call_us(expert.act, obs)
-    out = {"per_call_us": {"direct": direct,
-                           "guarded_worker_thread": per_call_us(threaded.act, obs),
-                           "guarded_inline": per_call_us(inline.act, obs)}}
+    out = {**provenance.stamp(), "per_call_us": {"direct": direct,
+                                              "guarded_worker_thread": per_call_us(threaded.act, obs),
+                                              "guarded_inline": per_call_us(inline.act, obs)}}
     out["overhead_us"] = {k: v - direct for k, v in out["per_call_us"].items() if k != "direct"}
+    out["load_avg_at_end"] = os.getloadavg()
     out["ours_point_reach_steps_per_s"] = {"worker_thread": trial_steps_per_s(None, args.steps),
                                            "inline": trial_steps_per_s(float("inf"), args.steps)}
     text = json.dumps(out, indent=1)

@@ -63,7 +63,9 @@ def run_custom(env: Any, expert: Any = None, methods: Sequence[str] = CUSTOM_DEF
     spec = custom(name, env, expert, methods=methods, seeds=seeds, steps=steps, **spec_kwargs)
     from tte.platform.run.runner import run_sweep
 
-    return run_sweep(spec, resume=resume, **(runner_kwargs or {}))
+    kwargs = {"resume_hint": f"the same run_custom(..., name={name!r}) with resume=True",
+              **(runner_kwargs or {})}
+    return run_sweep(spec, resume=resume, **kwargs)
 
 
 __all__ = [

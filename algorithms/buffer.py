@@ -55,6 +55,8 @@ class SkipReplayBuffer:
         max_skip: J; 1 disables the skip ring.
         gamma: discount used for ``R_expert`` and ``γ^j``.
         with_labels: keep the expert's action per 1-step row (DAgger).
+        with_expert_actions: keep ``expert(s)`` and ``expert(s')`` per 1-step row (IBRL,
+            residual RL); a row where either is missing (NaN) is not kept.
         terminal_subskips: a skip that ended by termination also yields the longer skips
             that would have ended at the same termination
             (:func:`~tte.algorithms.skip_math.terminal_subskips`).
@@ -69,16 +71,20 @@ class SkipReplayBuffer:
         gamma: float,
         *,
         with_labels: bool = False,
+        with_expert_actions: bool = False,
         terminal_subskips: bool = False,
         seed: int | None = None,
     ) -> None:
         f = np.float32
         self.max_skip, self.gamma, self.with_labels = int(max_skip), float(gamma), with_labels
         self.terminal_subskips = terminal_subskips
+        self.with_expert_actions = with_expert_actions
         one = {"obs": ((obs_dim,), f), "act": ((act_dim,), f), "rew": ((), f),
                "next_obs": ((obs_dim,), f), "term": ((), f)}
         if with_labels:
             one["label"] = ((act_dim,), f)
+        if with_expert_actions:
+            one["expert_act"] = one["next_expert_act"] = ((act_dim,), f)
         self.one = Ring(capacity, one)
         self.skip = Ring(capacity if max_skip > 1 else 1, {
             "obs": ((obs_dim,), f), "act": ((act_dim,), f), "len": ((), np.int64), "ret": ((), f),
@@ -99,6 +105,11 @@ class SkipReplayBuffer:
             labels = skip.labels
             keep = ~np.isnan(labels).any(axis=1)  # no label where the expert was unavailable
             cols = {k: v[keep] for k, v in cols.items()} | {"label": labels[keep]}
+        if self.with_expert_actions:
+            here, there = skip.expert_act, skip.next_expert_act
+            keep = ~(np.isnan(here).any(axis=1) | np.isnan(there).any(axis=1))
+            cols = {k: v[keep] for k, v in cols.items()} | {"expert_act": here[keep],
+                                                            "next_expert_act": there[keep]}
         self.one.add(**cols)
         if self.max_skip > 1:
             sub = subskip_transitions(rew, term, self.gamma, self.max_skip, self.terminal_subskips)
@@ -115,6 +126,8 @@ class SkipReplayBuffer:
                  "new_obs": one["next_obs"], "terminateds": one["term"]}
         if self.with_labels:
             batch["expert_actions"] = one["label"]
+        if self.with_expert_actions:
+            batch["expert_act"], batch["next_expert_act"] = one["expert_act"], one["next_expert_act"]
         if self.max_skip > 1 and self.skip.size > 0:
             batch |= {f"skip_{k}": v for k, v in self.skip.sample(self.rng, batch_size).items()}
         return batch

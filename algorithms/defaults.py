@@ -77,6 +77,16 @@ class Hyperparameters:
     """Share of the last 1000 expert calls that may fail before the trial stops; 1: never."""
     drop_nonfinite_episodes: bool = False
     """A non-finite observation or reward ends its episode (counted), not the trial."""
+    residual_scale: float = 0.3
+    """Residual RL: executed action ``clip(expert(s) + residual_scale · π(s), -1, 1)``."""
+    jsrl_stages: int = 10
+    """JSRL: stages ``n`` of the curriculum ``h ∈ linspace(H0, 0, n)`` (real env steps)."""
+    jsrl_window: int = 5
+    """JSRL: evaluations of the combined policy averaged for the advancement rule."""
+    jsrl_tolerance: float = 0.05
+    """JSRL: advance when that mean is within this share of the best mean so far."""
+    jsrl_expert_episodes: int = 5
+    """JSRL: expert episodes run at start to measure H0, its mean episode length."""
 
     def validate(self) -> None:
         """Raise ``ValueError`` (one line naming the setting) unless every value is usable."""
@@ -103,6 +113,16 @@ class Hyperparameters:
         if not 0.0 <= self.expert_failure_fraction <= 1.0:
             raise ValueError(f"expert_failure_fraction must be in [0, 1], got "
                              f"{self.expert_failure_fraction!r}")
+        if not (math.isfinite(self.residual_scale) and self.residual_scale > 0):
+            raise ValueError(f"residual_scale must be positive, got {self.residual_scale!r}")
+        if self.jsrl_stages < 2:
+            raise ValueError(f"jsrl_stages must be >= 2 (from H0 down to 0), got "
+                             f"{self.jsrl_stages!r}")
+        for name in ("jsrl_window", "jsrl_expert_episodes"):
+            if getattr(self, name) <= 0:
+                raise ValueError(f"{name} must be positive, got {getattr(self, name)!r}")
+        if not 0.0 <= self.jsrl_tolerance < 1.0:
+            raise ValueError(f"jsrl_tolerance must be in [0, 1), got {self.jsrl_tolerance!r}")
         if not 0.0 <= self.skip_epsilon <= 1.0:
             raise ValueError(f"skip_epsilon must be in [0, 1], got {self.skip_epsilon!r}")
         if not all(0.0 <= b < 1.0 for b in self.adam_betas):

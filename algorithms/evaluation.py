@@ -1,4 +1,9 @@
-"""Evaluation of the low-level policy alone: deterministic, no expert, no skips."""
+"""Evaluation of the low-level policy alone: deterministic, no expert, no skips.
+
+A policy that needs the expert (residual RL's deployed policy, JSRL's combined policy,
+IBRL's hybrid) is evaluated the same way; its ``reset_episode()``, where it has one, is
+called before every episode.
+"""
 
 from __future__ import annotations
 
@@ -62,6 +67,8 @@ def _episode(policy: Callable[[torch.Tensor], torch.Tensor], env: gym.Env, seed:
              ) -> tuple[float, bool, dict, tuple | None]:
     """One episode: ``(return, terminated, last info, bad)``; ``bad`` is ``(obs, reward,
     step)`` where the env first returned a non-finite value (the episode stops there)."""
+    if callable(getattr(policy, "reset_episode", None)):
+        policy.reset_episode()
     obs, info = env.reset(seed=seed)
     ret, r, step = 0.0, 0.0, 0
     terminated = truncated = False

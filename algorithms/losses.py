@@ -4,16 +4,20 @@ by the raw-PyTorch benchmark loop alike).
 ``m`` holds ``pi, q, skip_q`` and their ``target_*`` copies (see ``rl_module.py``); ``batch``
 maps RLlib column names to tensors: ``obs, actions, rewards, new_obs, terminateds`` ``[B, ·]``
 and, for skips, ``skip_obs, skip_act, skip_len, skip_ret, skip_discount, skip_next_obs,
-skip_term``.
+skip_term``; IBRL and residual RL add ``expert_act, next_expert_act`` (``expert(s)``,
+``expert(s')`` in [-1, 1]).
 """
 
 from __future__ import annotations
 
+from functools import partial
 from typing import Any
 
 import torch
 import torch.nn.functional as F
 
+from tte.algorithms.ibrl import ibrl_target
+from tte.algorithms.residual import residual_action
 from tte.algorithms.skip_math import (
     skip_target_critic,
     skip_target_eq4,
@@ -85,6 +89,49 @@ def actor_loss(m: Any, batch: dict) -> torch.Tensor:
 def imitation_loss(m: Any, batch: dict) -> torch.Tensor:
     """DAgger: ``MSE(π(s), expert(s))``."""
     return F.mse_loss(m.pi(batch["obs"]), batch["expert_actions"])
+
+
+def ibrl_critic_loss(m: Any, batch: dict, gamma: float, target_noise: float,
+                     noise_clip: float) -> torch.Tensor:
+    """IBRL's twin-critic loss: TD3's, its target bootstrapping on the better of
+    ``π~(s') + ε`` and ``expert(s')`` (:func:`~tte.algorithms.ibrl.ibrl_target`)."""
+    with torch.no_grad():
+        next_obs = batch["new_obs"]
+        q_agent = m.target_q(next_obs, target_action(m, next_obs, target_noise, noise_clip))
+        q_expert = m.target_q(next_obs, batch["next_expert_act"])
+        y = ibrl_target(batch["rewards"], batch["terminateds"], q_agent, q_expert, gamma)
+    q = m.q(batch["obs"], batch["actions"])
+    return F.mse_loss(q[0], y) + F.mse_loss(q[1], y)
+
+
+def residual_critic_loss(m: Any, batch: dict, gamma: float, target_noise: float,
+                         noise_clip: float, *, scale: float) -> torch.Tensor:
+    """Residual RL's twin-critic loss on the executed action, its target at
+    ``clip(expert(s') + scale · (π~(s') + ε), -1, 1)``."""
+    with torch.no_grad():
+        next_obs = batch["new_obs"]
+        a2 = residual_action(batch["next_expert_act"],
+                             target_action(m, next_obs, target_noise, noise_clip), scale)
+        q_next = m.target_q(next_obs, a2)
+        y = td3_target(batch["rewards"], batch["terminateds"], q_next[0], q_next[1], gamma)
+    q = m.q(batch["obs"], batch["actions"])
+    return F.mse_loss(q[0], y) + F.mse_loss(q[1], y)
+
+
+def residual_actor_loss(m: Any, batch: dict, *, scale: float) -> torch.Tensor:
+    """``-E[Q1(s, clip(expert(s) + scale · π(s), -1, 1))]``: the gradient reaches π through
+    the executed action."""
+    obs = batch["obs"]
+    return -m.q.q1(obs, residual_action(batch["expert_act"], m.pi(obs), scale)).mean()
+
+
+def expert_method_losses(expert_target: bool, residual_scale: float | None) -> dict[str, Any]:
+    """The 1-step ``critic`` and ``actor`` losses that replace TD3's (same signatures): IBRL's
+    critic with ``expert_target``, residual RL's pair with a ``residual_scale``; none else."""
+    if residual_scale is not None:
+        return {"critic": partial(residual_critic_loss, scale=residual_scale),
+                "actor": partial(residual_actor_loss, scale=residual_scale)}
+    return {"critic": ibrl_critic_loss} if expert_target else {}
 
 
 def compile_loss(fn: Any) -> Any:

@@ -16,8 +16,18 @@ from typing import Any
 #: How a method uses the skip MDP (``skip_env.SkipMDPWrapper``):
 #: ``expert`` runs ``a`` then ``j - 1`` expert actions (eq. 1-2), ``repeat`` repeats ``a``
 #: ``j`` times (TempoRL), ``none`` is plain TD3 (``j = 1``), ``mix`` executes the
-#: expert's action with probability β and records it as a label (DAgger).
-MODES = ("expert", "repeat", "none", "mix")
+#: expert's action with probability β and records it as a label (DAgger).  With ``j = 1``
+#: too: ``jump_start`` lets the expert act for the first ``h`` steps of every episode, then
+#: the agent (JSRL); ``propose`` executes whichever of the agent's and the expert's action
+#: the target critic values more (IBRL); ``add_to_expert`` executes
+#: ``clip(expert(s) + scale · a, -1, 1)`` (residual RL).
+MODES = ("expert", "repeat", "none", "mix", "jump_start", "propose", "add_to_expert")
+
+#: How a ``jump_start`` method picks the expert's horizon ``h`` (``Method.jump_start``):
+#: ``curriculum`` steps it down through ``linspace(H0, 0, n)`` as the combined policy keeps
+#: its return (:class:`tte.algorithms.jsrl.JumpStartCurriculum`); ``random`` draws
+#: ``h ~ U{0, ..., H0 - 1}`` every episode.
+JUMP_STARTS = ("curriculum", "random")
 
 
 @dataclass(frozen=True)
@@ -46,7 +56,14 @@ class Method:
     beta_axis: bool = False
     """A sweep's β-schedule axis applies to it (the methods the paper compares β on)."""
     needs_expert_at_deployment: bool = False
-    """Its evaluation needs the expert (it never acts alone): flagged in every table."""
+    """Its evaluation needs the expert (it never acts alone): evaluated with the expert and
+    flagged in every table ("uses expert at deployment")."""
+    jump_start: str | None = None
+    """``jump_start`` mode only: how the expert's horizon ``h`` is chosen, one of
+    :data:`JUMP_STARTS`."""
+    expert_target: bool = False
+    """The 1-step critic's target takes the max over ``{π~(s') + ε, expert(s')}`` of the
+    pessimistic target twins (IBRL), with ``expert(s')`` recorded at collection."""
 
     def __post_init__(self) -> None:
         if self.mode not in MODES:
@@ -55,11 +72,29 @@ class Method:
             raise ValueError(f"method {self.name!r}: unknown skip target {self.skip_target!r}")
         if self.actor_critic not in ACTOR_CRITICS:
             raise ValueError(f"method {self.name!r}: unknown actor critic {self.actor_critic!r}")
+        if (self.mode == "jump_start") != (self.jump_start is not None) \
+                or (self.jump_start is not None and self.jump_start not in JUMP_STARTS):
+            raise ValueError(f"method {self.name!r}: mode 'jump_start' needs jump_start in "
+                             f"{', '.join(JUMP_STARTS)} (and only it), got {self.jump_start!r}")
+        if self.expert_target and self.mode != "propose":
+            raise ValueError(f"method {self.name!r}: expert_target needs mode 'propose' "
+                             "(where expert(s') is recorded)")
 
     @property
     def uses_expert(self) -> bool:
         """It queries the expert during training (a sweep pairs it with each expert)."""
-        return self.mode in ("expert", "mix")
+        return self.mode in ("expert", "mix", "jump_start", "propose", "add_to_expert")
+
+    @property
+    def records_expert_actions(self) -> bool:
+        """Every transition carries ``expert(s)`` and ``expert(s')`` into the buffer (the
+        losses of IBRL's target and of the residual actor and critic need them)."""
+        return self.mode in ("propose", "add_to_expert")
+
+    @property
+    def residual(self) -> bool:
+        """The agent's action is a correction added to the expert's (residual RL)."""
+        return self.mode == "add_to_expert"
 
     @property
     def uses_skips(self) -> bool:
@@ -81,6 +116,10 @@ _ROWS = (
            beta_kwargs={"floor": 0.0}, imitation=True),
     Method("temporl", "TempoRL", "tab:green", "repeat", skip_target="critic"),
     Method("td3", "TD3", "tab:red", "none"),
+    Method("jsrl", "JSRL", "tab:brown", "jump_start", jump_start="curriculum"),
+    Method("jsrl_random", "JSRL_random", "tab:pink", "jump_start", jump_start="random"),
+    Method("ibrl", "IBRL", "tab:olive", "propose", expert_target=True),
+    Method("residual", "Residual", "tab:cyan", "add_to_expert", needs_expert_at_deployment=True),
 )
 
 #: name -> row, in the order figures and tables list the methods.

@@ -34,7 +34,8 @@ class SkipEnvSettings:
     paper's schedule).  ``random_steps``: real steps of uniform random ``(a, j)`` at the start.
     ``expert_timeout_s``, ``expert_failure_fraction``, ``drop_nonfinite_episodes``: how the
     env meets a slow or failing expert and non-finite values
-    (:class:`~tte.algorithms.skip_env.SkipMDPWrapper`).
+    (:class:`~tte.algorithms.skip_env.SkipMDPWrapper`).  ``residual_scale``: the agent's share
+    of the executed action in ``add_to_expert`` mode.
     """
 
     env: str | Callable[..., gym.Env]
@@ -49,6 +50,7 @@ class SkipEnvSettings:
     expert_timeout_s: float | None = None
     expert_failure_fraction: float = 0.05
     drop_nonfinite_episodes: bool = False
+    residual_scale: float = 0.3
 
     @classmethod
     def for_method(cls, method: Method, env: Any, *, expert: Any, max_skip: int,
@@ -56,7 +58,8 @@ class SkipEnvSettings:
                    beta_kwargs: dict | None = None, env_kwargs: dict | None = None,
                    **faults: Any) -> SkipEnvSettings:
         """The settings of ``method`` (a row of the method table) on ``env``; ``faults``:
-        ``expert_timeout_s``, ``expert_failure_fraction``, ``drop_nonfinite_episodes``."""
+        ``expert_timeout_s``, ``expert_failure_fraction``, ``drop_nonfinite_episodes`` (and
+        ``residual_scale``)."""
         if beta_horizon <= 0:
             raise ValueError(f"beta_horizon must be positive, got {beta_horizon}")
         schedule = beta_schedule or method.beta_schedule
@@ -173,4 +176,5 @@ def make_skip_env(settings: SkipEnvSettings | Any) -> SkipMDPWrapper:
         expert_timeout_s=settings.expert_timeout_s,
         expert_failure_fraction=settings.expert_failure_fraction,
         drop_nonfinite_episodes=settings.drop_nonfinite_episodes,
+        residual_scale=settings.residual_scale,
     )

@@ -9,6 +9,17 @@ Modes:
 - ``none``: TD3, ``j = 1``.
 - ``mix`` (DAgger): ``j = 1``; with probability ``β_t`` the expert's action is executed instead of
   the agent's, and the expert's action is recorded as a label for every visited state.
+- ``jump_start`` (JSRL): ``j = 1``; the expert acts for the first ``h`` real steps of every
+  episode (``set_guide``: a fixed ``h`` or one drawn per episode), then the agent.
+- ``propose`` (IBRL): ``j = 1``; the agent's and the expert's actions are both proposed and
+  ``proposal_scorer(obs, proposals [2, k]) -> index`` (the env runner's target critic)
+  picks the one executed.
+- ``add_to_expert`` (residual RL): ``j = 1``; executes ``clip(expert(s) + residual_scale · a, -1, 1)``.
+
+``propose`` and ``add_to_expert`` record ``expert(s)`` and ``expert(s')`` of every step
+(``SkipTransitions.expert_act`` / ``next_expert_act``): one expert query per real step, as
+the answer at ``s'`` is the proposal at the next step, plus one at the last state of a
+truncated episode (a terminated one needs none: its target does not bootstrap).
 
 A skip stops early on termination or truncation.  The returned reward is the plain
 (undiscounted) sum, so RLlib's episode return stays the true return; everything the learner
@@ -42,11 +53,18 @@ from tte.algorithms.faults import (
     one_line,
     show,
 )
+from tte.algorithms.jsrl import draw_guide_steps
 from tte.algorithms.methods import MODES
+from tte.algorithms.residual import residual_action
+from tte.algorithms.unit_expert import to_unit
 
 #: The ``info`` key of every step's :class:`SkipTransitions`.
 SKIP_INFO_KEY = "tte_skip"
 MAX_DROPS_IN_A_ROW = 100  # dropped episodes without one valid step between: an error
+#: Modes whose every step may be the expert's (j = 1 throughout).
+GUIDED_MODES = ("jump_start", "propose", "add_to_expert")
+#: Modes that record ``expert(s)`` and ``expert(s')`` of every step.
+RECORDING_MODES = ("propose", "add_to_expert")
 
 
 @dataclass(frozen=True)
@@ -76,6 +94,12 @@ class SkipTransitions:
     labels: np.ndarray | None = None
     """DAgger only, ``[n, act_dim]`` float32: the expert's action in each state (NaN where
     the expert was unavailable); None in the other modes."""
+    expert_act: np.ndarray | None = None
+    """``propose`` / ``add_to_expert`` only, ``[n, act_dim]`` float32: ``expert(s)`` in [-1, 1]
+    (NaN where unavailable); None in the other modes."""
+    next_expert_act: np.ndarray | None = None
+    """``propose`` / ``add_to_expert`` only, ``[n, act_dim]``: ``expert(s')`` (NaN where
+    unavailable; zeros after a termination, where no target bootstraps)."""
 
     def __len__(self) -> int:
         return len(self.rew)
@@ -107,6 +131,7 @@ class SkipMDPWrapper(gym.Wrapper):
             the share of failed calls that stops the trial (:class:`GuardedExpert`).
         drop_nonfinite_episodes: end an episode at a non-finite observation or reward
             (counted) instead of raising :class:`NonFiniteEnvError`.
+        residual_scale: the agent's share of the executed action in ``add_to_expert`` mode.
     """
 
     def __init__(
@@ -122,6 +147,7 @@ class SkipMDPWrapper(gym.Wrapper):
         expert_timeout_s: float | None = None,
         expert_failure_fraction: float = 0.05,
         drop_nonfinite_episodes: bool = False,
+        residual_scale: float = 0.3,
     ) -> None:
         if mode not in MODES:
             raise ValueError(f"unknown skip mode {mode!r}; known: {', '.join(MODES)}")
@@ -132,9 +158,9 @@ class SkipMDPWrapper(gym.Wrapper):
         unit = unit_action_env(env)  # the agent acts in [-1, 1]; the expert in the env's own space
         self._rescaled = unit is not env
         super().__init__(unit)
-        if mode in ("none", "mix"):
+        if mode in ("none", "mix", *GUIDED_MODES):
             max_skip = 1
-        if mode in ("expert", "mix") and expert is None:
+        if mode in ("expert", "mix", *GUIDED_MODES) and expert is None:
             raise ValueError(f"mode {mode!r} needs an expert")
         self.mode = mode
         self.max_skip = int(max_skip)
@@ -151,6 +177,11 @@ class SkipMDPWrapper(gym.Wrapper):
         self._drops_in_a_row = 0
         self._episode_steps = 0
         self._rng = np.random.default_rng(seed)
+        self.residual_scale = float(residual_scale)
+        self.guide_steps, self.guide_random = 0, False  # jump_start: h, or H0 to draw from
+        self._episode_guide = 0  # h of the running episode
+        self.proposal_scorer: Callable[[np.ndarray, np.ndarray], int] | None = None
+        self._cached: tuple[bool, np.ndarray | None] = (False, None)  # expert at self._obs
         self.action_space = gym.spaces.Tuple(
             (gym.spaces.Box(-1.0, 1.0, box.shape, np.float32), gym.spaces.Discrete(self.max_skip))
         )
@@ -203,8 +234,46 @@ class SkipMDPWrapper(gym.Wrapper):
         if a is None:
             return None
         if self._rescaled:  # env units -> [-1, 1]
-            a = 2.0 * (a - self._low) / (self._high - self._low) - 1.0
+            return to_unit(a, self._low, self._high)
         return np.clip(a, -1.0, 1.0)
+
+    # -- the guided modes (JSRL, IBRL, residual RL) ----------------------------------
+    def set_guide(self, steps: int, random: bool = False) -> None:
+        """``jump_start``: the expert acts for the first ``steps`` real steps of each episode
+        from the next reset on, or, with ``random``, for ``h ~ U{0, ..., steps - 1}`` drawn
+        per episode."""
+        self.guide_steps, self.guide_random = int(steps), bool(random)
+
+    def _expert_here(self, s: np.ndarray) -> np.ndarray | None:
+        """``expert(s)`` at the current state, asked once (cached from the previous step)."""
+        known, a = self._cached
+        return a if known else self._expert_action(s)
+
+    def _guided_action(self, a0: np.ndarray, s: np.ndarray
+                       ) -> tuple[np.ndarray, bool, np.ndarray | None]:
+        """``(executed action, by the expert, expert(s) or None)`` of a guided mode."""
+        if self.mode == "jump_start":
+            a = self._expert_action(s) if self._episode_steps < self._episode_guide else None
+            return (a0, False, None) if a is None else (a, True, None)
+        e = self._expert_here(s)
+        if e is None:  # unavailable: the agent's own action (not recorded: no expert(s))
+            return a0, False, None
+        if self.mode == "add_to_expert":
+            return residual_action(e, a0, self.residual_scale), True, e
+        if self.proposal_scorer is None:
+            raise RuntimeError("mode 'propose' needs a proposal_scorer (TTEEnvRunner sets it)")
+        chosen = self.proposal_scorer(s, np.stack([a0, e]))
+        return (e, True, e) if chosen == 1 else (a0, False, e)
+
+    def _expert_next(self, s2: np.ndarray, terminated: bool) -> np.ndarray:
+        """``expert(s')``, cached as the next step's ``expert(s)`` (zeros after a
+        termination: nothing bootstraps there; NaN where unavailable)."""
+        if terminated:
+            self._cached = (False, None)
+            return np.zeros(self._low.shape, np.float32)
+        a = self._expert_action(s2)
+        self._cached = (True, a)
+        return a if a is not None else np.full(self._low.shape, np.nan, np.float32)
 
     # -- gymnasium API ------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict | None = None):
@@ -219,6 +288,9 @@ class SkipMDPWrapper(gym.Wrapper):
         self._obs = obs
         self._episode_return = 0.0
         self._episode_steps = 0
+        self._cached = (False, None)
+        self._episode_guide = (draw_guide_steps(self._rng, self.guide_steps) if self.guide_random
+                               else self.guide_steps)
         return obs, info
 
     def _nonfinite(self, obs: Any, reward: float, where: str) -> None:
@@ -253,12 +325,15 @@ class SkipMDPWrapper(gym.Wrapper):
             j = 1  # α_t = 0: this decision may not use the expert
 
         obs_l, act_l, rew_l, next_l, term_l, from_expert, labels = [], [], [], [], [], [], []
+        here_l, there_l = [], []  # expert(s), expert(s') (recording modes)
         s = self._obs
         terminated = truncated = dropped = False
         info: dict = {}
         for k in range(j):
-            a, by_expert = a0, False
-            if self.mode == "mix":
+            a, by_expert, here = a0, False, None
+            if self.mode in GUIDED_MODES:
+                a, by_expert, here = self._guided_action(a0, s)
+            elif self.mode == "mix":
                 label = self._expert_action(s)
                 labels.append(label if label is not None else np.full_like(a0, np.nan))
                 if label is not None and self._rng.random() < self.beta(self.real_steps):
@@ -284,6 +359,10 @@ class SkipMDPWrapper(gym.Wrapper):
             next_l.append(s2)
             term_l.append(bool(terminated))
             from_expert.append(by_expert)
+            if self.mode in RECORDING_MODES:
+                nan = np.full(self._low.shape, np.nan, np.float32)
+                here_l.append(here if here is not None else nan)
+                there_l.append(self._expert_next(s2, bool(terminated)))
             s = s2
             if terminated or truncated:
                 break
@@ -299,6 +378,8 @@ class SkipMDPWrapper(gym.Wrapper):
             term=np.asarray(term_l, bool),
             by_expert=np.asarray(from_expert, bool),
             labels=np.asarray(labels, np.float32) if labels else None,
+            expert_act=np.asarray(here_l, np.float32) if here_l else None,
+            next_expert_act=np.asarray(there_l, np.float32) if there_l else None,
         )
         out_info = {SKIP_INFO_KEY: inner, "tte_fallbacks": self.expert_fallbacks - fallbacks_before}
         if out_info["tte_fallbacks"]:

@@ -27,17 +27,25 @@ LIBRARY = ("algorithms", "envs", "experts", "platform", "sweeps")
 
 
 def test_the_table_has_each_method_of_the_paper_once():
-    assert methods.names() == ("ours", "ours_o", "dagger", "temporl", "td3")
-    assert methods.expert_methods() == {"ours", "ours_o", "dagger"}
+    assert methods.names()[:5] == ("ours", "ours_o", "dagger", "temporl", "td3")
+    assert methods.names()[5:] == ("jsrl", "jsrl_random", "ibrl", "residual")
+    assert methods.expert_methods() == {"ours", "ours_o", "dagger", "jsrl", "jsrl_random", "ibrl",
+                                        "residual"}
     assert methods.beta_axis_methods() == {"ours", "ours_o"}
     assert methods.labels()["ours_o"] == "Ours_O"
     assert len({m.color for m in methods.METHODS.values()}) == len(methods.METHODS)
     assert methods.get("temporl").skip_target == "critic" and methods.get("ours").skip_target == "eq4"
-    assert not any(m.needs_expert_at_deployment for m in methods.METHODS.values())
+    assert [n for n, m in methods.METHODS.items() if m.needs_expert_at_deployment] == ["residual"]
+    assert [n for n, m in methods.METHODS.items() if m.records_expert_actions] == ["ibrl", "residual"]
+    assert methods.get("jsrl_random").jump_start == "random" and methods.get("ibrl").expert_target
     with pytest.raises(methods.UnknownMethod, match="unknown method 'sac'; known: ours"):
         methods.get("sac")
     with pytest.raises(ValueError, match="unknown mode"):
         methods.Method("x", "X", "k", "teleport")
+    with pytest.raises(ValueError, match="needs jump_start in curriculum, random"):
+        methods.Method("x", "X", "k", "jump_start")
+    with pytest.raises(ValueError, match="expert_target needs mode 'propose'"):
+        methods.Method("x", "X", "k", "none", expert_target=True)
 
 
 def test_table2_fields_each_carry_a_docstring():

@@ -32,6 +32,7 @@ from tte.algorithms.networks import Actor
 from tte.algorithms.rllib import compat
 from tte.algorithms.rllib.config import TTEConfig
 from tte.algorithms.rllib.env_runner import TTEEnvRunner
+from tte.algorithms.rllib.guidance import ExpertGuidance
 from tte.algorithms.settings import make_base_env
 from tte.algorithms.skip_env import SKIP_INFO_KEY, SkipMDPWrapper, unit_action_env
 
@@ -82,12 +83,13 @@ class TTE(Algorithm):
         self.buffer = SkipReplayBuffer(
             config.buffer_capacity, obs_space.shape[0], box.shape[0], skips.n, config.gamma,
             with_labels=config.imitation, terminal_subskips=config.terminal_subskips,
-            seed=config.seed)
+            with_expert_actions=config.records_expert_actions, seed=config.seed)
         skip_env = config.skip_env_settings
         self._beta = skip_env.beta()
         self._eval_env = unit_action_env(make_base_env(skip_env.env, skip_env.env_kwargs))
         self._eval_seed = 10_000 + 1000 * int(config.seed or 0)
         self._drop_nonfinite = skip_env.drop_nonfinite_episodes
+        self._guidance = ExpertGuidance(config, self._eval_env, self._eval_seed)  # JSRL, IBRL, residual
         self.real_steps = 0
         self.episodes = 0
         self.expert_fallbacks = 0
@@ -109,6 +111,7 @@ class TTE(Algorithm):
     def training_step(self) -> None:
         cfg = self.config
         self.env_runner_group.foreach_env_runner(partial(_set_real_steps, self.real_steps))
+        self._guidance.sync(self)
         target = self.real_steps + cfg.steps_per_iteration
         self._evaluations: list[dict] = []
         it = {"steps": 0, "expert_steps": 0, "decisions": 0, "returns": []}
@@ -220,14 +223,15 @@ class TTE(Algorithm):
         return pi
 
     def _evaluate(self) -> None:
-        returns = evaluate_policy(self.actor(), self._eval_env, self.config.eval_episodes,
-                                  self._eval_seed, self._drop_nonfinite)
+        returns = evaluate_policy(self._guidance.deployed_policy(self.actor()), self._eval_env,
+                                  self.config.eval_episodes, self._eval_seed, self._drop_nonfinite)
         kept = returns[~np.isnan(returns)]  # a dropped episode (drop_nonfinite_episodes) is NaN
         self._last_eval = {"eval_return_mean": float(kept.mean()) if kept.size else math.nan,
                            "eval_return_min": float(kept.min()) if kept.size else math.nan,
                            "eval_return_max": float(kept.max()) if kept.size else math.nan,
                            "eval_at_steps": self.real_steps}
         self._evaluations.append(dict(self._last_eval))
+        self._guidance.after_evaluation(self, self.actor())
         interval = self.config.eval_interval  # on a fixed grid: 0, K, 2K, ... real steps
         self._next_eval = (self.real_steps // interval + 1) * interval
 
@@ -249,6 +253,7 @@ class TTE(Algorithm):
             "dropped_episodes": self.dropped_episodes,
             **{("skip_loss" if k == "skip_critic_loss" else k): v for k, v in self._losses.items()},
             "episodes": self.episodes,
+            **self._guidance.metrics(),
         }
         return result
 
@@ -267,6 +272,7 @@ class TTE(Algorithm):
             "last_eval": dict(self._last_eval),
             "losses": dict(self._losses),
             "torch_rng": torch.get_rng_state(),
+            "guidance": self._guidance.get_state(),
         }
         return state
 
@@ -286,3 +292,4 @@ class TTE(Algorithm):
         self._last_eval = dict(s["last_eval"])
         self._losses = dict(s["losses"])
         torch.set_rng_state(s["torch_rng"])
+        self._guidance.set_state(s.get("guidance"))

@@ -59,7 +59,7 @@ def build_config(
         beta_horizon=beta_horizon, learning_starts=hp.learning_starts,
         beta_schedule=beta_schedule, beta_kwargs=beta_kwargs, env_kwargs=env_kwargs,
         expert_timeout_s=hp.expert_timeout_s, expert_failure_fraction=hp.expert_failure_fraction,
-        drop_nonfinite_episodes=hp.drop_nonfinite_episodes)
+        drop_nonfinite_episodes=hp.drop_nonfinite_episodes, residual_scale=hp.residual_scale)
     actor_critic = actor_critic_of(row, hp.actor_critic, skip_env.max_skip)
     skip_target = hp.skip_target or row.skip_target
     if actor_critic == "skip" and skip_target != "eq4":
@@ -67,6 +67,9 @@ def build_config(
                          f"'separate' (the 1-step critic it bootstraps on)")
     learner = {k: getattr(hp, k) for k in LEARNER_SETTINGS if hasattr(hp, k)}
     learner |= {"skip_target": skip_target, "actor_critic": actor_critic, "imitation": row.imitation}
+    learner |= {"jump_start": row.jump_start, "expert_target": row.expert_target,
+                "evaluate_with_expert": row.needs_expert_at_deployment,
+                "residual_scale": hp.residual_scale if row.residual else None}
     return (
         TTE.get_default_config()
         .environment(SKIP_ENV, env_config=skip_env.as_env_config())
@@ -77,7 +80,8 @@ def build_config(
         .rl_module(model_config={"hidden": tuple(hp.hidden),
                                  "exploration_noise": hp.exploration_noise,
                                  "skip_epsilon": hp.skip_epsilon,
-                                 "actor_critic": actor_critic})
+                                 "actor_critic": actor_critic,
+                                 "zero_actor_output": row.residual})
         .debugging(seed=seed)
         .training(gamma=hp.gamma, train_batch_size_per_learner=hp.batch_size, **learner)
     )

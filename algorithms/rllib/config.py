@@ -31,7 +31,12 @@ LEARNER_SETTINGS = ("tau", "actor_lr", "critic_lr", "adam_betas", "policy_delay"
                     "skip_target", "actor_critic", "terminal_subskips", "imitation",
                     "steps_per_iteration", "eval_interval",
                     "eval_episodes", "torch_num_threads", "fused_adam", "bf16_autocast",
-                    "compile_losses")
+                    "compile_losses", "jsrl_stages", "jsrl_window", "jsrl_tolerance",
+                    "jsrl_expert_episodes", "residual_scale", "jump_start", "expert_target",
+                    "evaluate_with_expert")
+#: Settings of :data:`LEARNER_SETTINGS` that come from the method's row, not Table 2.
+METHOD_SETTINGS = ("skip_target", "actor_critic", "imitation", "jump_start", "expert_target",
+                   "evaluate_with_expert", "residual_scale")
 
 
 class TTEConfig(AlgorithmConfig):
@@ -44,11 +49,15 @@ class TTEConfig(AlgorithmConfig):
         self.lr = None
         self.train_batch_size_per_learner = TABLE2.batch_size
         for key in LEARNER_SETTINGS:
-            if key not in ("skip_target", "actor_critic", "imitation"):
+            if key not in METHOD_SETTINGS:
                 setattr(self, key, getattr(TABLE2, key))
         self.skip_target = "eq4"  # the method's: "eq4" (the paper) or "critic" (TempoRL's)
         self.actor_critic = "separate"  # the method's: "skip" (the paper) or "separate"
         self.imitation = False  # DAgger: regress the actor on expert labels
+        self.jump_start = None  # JSRL: "curriculum" or "random" (the row's jump_start)
+        self.expert_target = False  # IBRL: the critic's target also bootstraps on expert(s')
+        self.evaluate_with_expert = False  # the row's needs_expert_at_deployment
+        self.residual_scale = None  # residual RL: the agent's share of the action; None: not
         # RLlib plumbing: one CPU per trial, the skip env's own lean EnvRunner
         self.env_runner_cls = TTEEnvRunner
         self.num_env_runners = 0
@@ -56,6 +65,11 @@ class TTEConfig(AlgorithmConfig):
         self.min_sample_timesteps_per_iteration = 0
         self.min_time_s_per_iteration = 0
         self.min_train_timesteps_per_iteration = 0
+
+    @property
+    def records_expert_actions(self) -> bool:
+        """The buffer keeps ``expert(s)`` and ``expert(s')`` per row (IBRL, residual RL)."""
+        return bool(self.expert_target) or self.residual_scale is not None
 
     def training(self, **kwargs: Any) -> TTEConfig:
         """RLlib's ``training(...)``, plus the learner's own :data:`LEARNER_SETTINGS`."""

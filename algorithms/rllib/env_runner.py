@@ -11,7 +11,9 @@ episode returns and lengths).
 
 Weights: the algorithm's ``sync_weights`` reaches ``set_state`` as with any EnvRunner; when the
 runner lives in the learner's process the algorithm may instead call :meth:`share_module`
-so that acting always uses the learner's current actor (no copies).
+so that acting always uses the learner's current actor (no copies).  In ``propose`` mode
+(IBRL) the skip env asks the runner's module which proposal to execute
+(``SkipMDPWrapper.proposal_scorer``): that needs the shared module, whose target critic it is.
 """
 
 from __future__ import annotations
@@ -60,6 +62,7 @@ class TTEEnvRunner(EnvRunner, Checkpointable):
         if self.env is not None:
             self.env.close()
         self.env: SkipMDPWrapper = make_skip_env(self.config.env_config)
+        self.env.proposal_scorer = lambda obs, proposals: self.module.choose_proposal(obs, proposals)
         self._obs, self._first_reset, self._episode_len = None, True, 0
 
     def make_module(self) -> None:

@@ -13,6 +13,8 @@ With ``actor_critic="separate"`` (TempoRL's layout):
 - actor ``π``: ``-Q1(s, π(s))`` every ``policy_delay`` steps, then Polyak targets (τ).
 
 For DAgger imitation the actor instead regresses ``MSE(π(s), expert(s))`` every step.
+IBRL and residual RL swap in their own 1-step critic (and actor) losses
+(:func:`~tte.algorithms.losses.expert_method_losses`).
 
 A non-finite loss raises :class:`~tte.algorithms.faults.NonFiniteLossError` before its
 gradients are applied: the trial stops instead of training on NaN weights.
@@ -30,6 +32,7 @@ from tte.algorithms.losses import (
     actor_loss,
     compile_loss,
     critic_loss,
+    expert_method_losses,
     imitation_loss,
     polyak_update,
     skip_actor_loss,
@@ -52,6 +55,7 @@ class TTETorchLearner(TorchLearner):
         self._loss_fns = {"critic": critic_loss, "skip": skip_loss, "actor": actor_loss,
                           "imitation": imitation_loss, "twin_skip": twin_skip_loss,
                           "skip_actor": skip_actor_loss}
+        self._loss_fns |= expert_method_losses(self.config.expert_target, self.config.residual_scale)
         if self.config.compile_losses:  # forward + backward graphs fused by inductor (C++ on CPU)
             self._loss_fns = {k: compile_loss(f) for k, f in self._loss_fns.items()}
 

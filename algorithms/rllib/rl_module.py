@@ -7,7 +7,9 @@ critic Q̄ for both, no Q).
 Action space ``Tuple(Box(-1, 1, (d,)), Discrete(J))``; the module returns ``(a, j - 1)``.
 Exploration: Gaussian noise on ``a`` (σ = 0.1, Table 2) and ε-greedy over
 ``argmax_j Q̄(s, a, j)`` (ε = 0.1).  The uniform warm-up and the β gate live in the skip env,
-which knows the real step count.
+which knows the real step count.  ``model_config["zero_actor_output"]`` (residual RL): the
+actor's output layer starts at zero.  :meth:`TTETorchRLModule.choose_proposal` is IBRL's
+choice between the agent's and the expert's action.
 """
 
 from __future__ import annotations
@@ -19,7 +21,9 @@ from ray.rllib.core.rl_module.apis import InferenceOnlyAPI, TargetNetworkAPI
 from ray.rllib.core.rl_module.torch import TorchRLModule
 
 from tte.algorithms.defaults import TABLE2
+from tte.algorithms.ibrl import choose_proposal, proposal_values
 from tte.algorithms.networks import Actor, SkipCritic, TwinCritic, TwinSkipCritic
+from tte.algorithms.residual import zero_output_layer
 
 
 class TTETorchRLModule(TorchRLModule, TargetNetworkAPI, InferenceOnlyAPI):
@@ -35,6 +39,8 @@ class TTETorchRLModule(TorchRLModule, TargetNetworkAPI, InferenceOnlyAPI):
         self.skip_epsilon = float(cfg.get("skip_epsilon", TABLE2.skip_epsilon))
         self.actor_critic = str(cfg.get("actor_critic", "separate"))
         self.pi = Actor(obs_dim, act_dim, hidden)
+        if cfg.get("zero_actor_output", False):
+            zero_output_layer(self.pi)
         if self.actor_critic == "skip":
             self.skip_q = TwinSkipCritic(obs_dim, act_dim, self.max_skip, hidden)
             self.q = None
@@ -89,6 +95,14 @@ class TTETorchRLModule(TorchRLModule, TargetNetworkAPI, InferenceOnlyAPI):
                 explore = torch.rand(j.shape) < self.skip_epsilon
                 j = torch.where(explore, torch.randint(0, self.max_skip, j.shape), j)
             return {Columns.ACTIONS: (a, j)}
+
+    def choose_proposal(self, obs, proposals) -> int:
+        """IBRL: the index of ``proposals [P, k]`` (agent's first) at ``obs [d]`` with the
+        largest ``min_k Q~_k``; needs the target critic (the learner's module, shared)."""
+        if getattr(self, "target_q", None) is None:
+            raise RuntimeError("choosing between proposals needs the target critic: run the "
+                               "env runner in the learner's process (num_env_runners=0)")
+        return choose_proposal(proposal_values(self.target_q, obs, proposals))
 
     def _forward_train(self, batch: dict, **kwargs) -> dict:
         return {}  # every forward pass of training is in the Learner's loss

@@ -16,8 +16,11 @@ import numpy as np
 
 
 def to_unit(action: np.ndarray, low: np.ndarray, high: np.ndarray) -> np.ndarray:
-    """``action`` (env units, ``[..., k]``) as ``[-1, 1]`` units, clipped to the box."""
-    a = 2.0 * (np.asarray(action, np.float32) - low) / (high - low) - 1.0
+    """``action`` (env units, ``[..., k]``) as ``[-1, 1]`` units, clipped to the box (only
+    clipped where the box already is ``[-1, 1]``: the answer stays bit-exact)."""
+    a = np.asarray(action, np.float32)
+    if not (np.all(low == -1.0) and np.all(high == 1.0)):
+        a = 2.0 * (a - low) / (high - low) - 1.0
     return np.clip(a, -1.0, 1.0).astype(np.float32)
 
 

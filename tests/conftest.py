@@ -81,9 +81,9 @@ SMALL = dict(hidden=(64, 64), batch_size=64, learning_starts=200,
 
 def small_config(method="ours", seed=0, **kw):
     """``build_config`` on PointReach with small nets; ``kw`` override ``SMALL``."""
-    from tte.algorithms import build_config
+    from tte.algorithms import build_config, methods
 
-    expert = PointReachExpert() if method in ("ours", "ours_o", "dagger") else None
+    expert = PointReachExpert() if methods.get(method).uses_expert else None
     return build_config(method, make_point_reach, expert, seed=seed, beta_horizon=4000, max_skip=3,
                         **(SMALL | kw))
 

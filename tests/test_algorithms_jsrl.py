@@ -1,0 +1,140 @@
+"""JSRL: the horizon curriculum's advancement rule, the random horizon, the jump-start env
+mode, H0, and the method through the real learner."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from tte.algorithms.defaults import check_overrides
+from tte.algorithms.evaluation import evaluate_policy
+from tte.algorithms.jsrl import (
+    ExpertFirst,
+    JumpStartCurriculum,
+    draw_guide_steps,
+    mean_episode_length,
+)
+from tte.algorithms.skip_env import SkipMDPWrapper
+from tte.algorithms.unit_expert import UnitExpert
+
+from conftest import ChainEnv, ConstantExpert, PointReachExpert, make_point_reach, small_config
+
+
+def test_the_curriculum_steps_down_linspace_and_advances_within_tolerance_of_the_best():
+    c = JumpStartCurriculum(20.0, stages=10, window=5, tolerance=0.05)
+    assert c.horizons.tolist() == [20, 18, 16, 13, 11, 9, 7, 4, 2, 0]
+    assert c.record(100.0) and c.guide_steps == 18  # the first mean is the best so far
+    assert not c.record(90.0)  # mean 90 < 0.95 · 100
+    assert c.record(100.0) and c.guide_steps == 16  # mean of [90, 100] = 95 >= 95
+    for r in (50.0, 50.0, 50.0, 50.0, 50.0):  # a full window far below the best
+        assert not c.record(r)
+    assert not c.record(100.0)  # last 5: [50, 50, 50, 50, 100], mean 60
+    assert not c.record(float("nan")) and c.returns == [50.0] * 4 + [100.0]
+    for _ in range(3):
+        c.record(100.0)
+    assert c.guide_steps == 16 and c.returns == [50.0, 100.0, 100.0, 100.0, 100.0]
+    assert c.record(100.0) and c.guide_steps == 13  # mean 100 >= 95: the window of 5 rules
+    while not c.done:
+        assert c.record(100.0)
+    assert c.guide_steps == 0 and c.stage == 9 and not c.record(100.0)  # stays at h = 0
+
+
+def test_the_rule_is_as_strict_for_negative_returns():
+    c = JumpStartCurriculum(10.0, stages=2, window=1, tolerance=0.05)
+    c.best = -10.0
+    assert not c.record(-10.6)  # below -10 - 0.05 · 10 = -10.5
+    assert c.record(-10.4) and c.done and c.guide_steps == 0
+
+
+def test_the_curriculum_checkpoints_and_rejects_bad_settings():
+    c = JumpStartCurriculum(7.0, stages=3, window=2)
+    c.record(1.0)
+    again = JumpStartCurriculum(0.0, stages=3, window=2)
+    again.set_state(c.get_state())
+    assert (again.stage, again.guide_steps, again.best) == (1, 4, 1.0)
+    with pytest.raises(ValueError, match="bad curriculum"):
+        JumpStartCurriculum(10.0, stages=1)
+    with pytest.raises(ValueError, match="H0 must be >= 0"):
+        JumpStartCurriculum(float("nan"))
+    for bad, message in (({"jsrl_stages": 1}, "jsrl_stages must be >= 2"),
+                         ({"jsrl_tolerance": 1.0}, r"jsrl_tolerance must be in \[0, 1\)"),
+                         ({"jsrl_window": 0}, "jsrl_window must be positive"),
+                         ({"jsrl_expert_episodes": 0}, "jsrl_expert_episodes must be positive")):
+        with pytest.raises(ValueError, match=message):
+            check_overrides(bad)
+
+
+def test_the_random_horizon_is_drawn_uniformly_in_range():
+    rng = np.random.default_rng(0)
+    draws = np.array([draw_guide_steps(rng, 5) for _ in range(2000)])
+    assert set(draws.tolist()) == {0, 1, 2, 3, 4}
+    assert abs(draws.mean() - 2.0) < 0.15
+    assert draw_guide_steps(rng, 1) == 0 and draw_guide_steps(rng, 0) == 0
+
+
+def _episode(env: SkipMDPWrapper, agent_action: float = -0.5) -> list[bool]:
+    env.reset()  # unseeded, as the env runner resets after its first episode
+    by_expert, done = [], False
+    while not done:
+        _, _, term, trunc, info = env.step((np.array([agent_action], np.float32), 0))
+        by_expert += info["tte_skip"].by_expert.tolist()
+        done = term or trunc
+    return by_expert
+
+
+def test_the_expert_acts_for_the_first_h_steps_then_the_agent():
+    base = ChainEnv(length=10)
+    env = SkipMDPWrapper(base, expert=ConstantExpert(0.5), mode="jump_start", seed=0)
+    assert env.max_skip == 1
+    env.set_guide(3)
+    assert _episode(env) == [True] * 3 + [False] * 7
+    assert base.actions == [0.5] * 3 + [-0.5] * 7
+    env.set_guide(0)
+    assert not any(_episode(env))
+
+
+def test_the_random_variant_redraws_h_per_episode_in_range():
+    env = SkipMDPWrapper(ChainEnv(length=10), expert=ConstantExpert(0.5), mode="jump_start", seed=1)
+    env.set_guide(6, random=True)
+    counts = []
+    for _ in range(200):
+        flags = _episode(env)
+        h = sum(flags)
+        assert flags == [True] * h + [False] * (10 - h)  # the expert first, then the agent
+        counts.append(h)
+    assert set(counts) == set(range(6))
+
+
+def test_h0_is_the_experts_mean_episode_length_and_the_combined_policy_hands_over():
+    assert mean_episode_length(ConstantExpert(0.5), ChainEnv(length=7), 3, seed=0) == 7.0
+    assert mean_episode_length(PointReachExpert(), make_point_reach(), 2, seed=0) == 20.0
+    base = ChainEnv(length=6)
+    agent = torch.nn.Linear(1, 1)
+    torch.nn.init.zeros_(agent.weight)
+    torch.nn.init.constant_(agent.bias, -0.25)
+    policy = ExpertFirst(agent, UnitExpert(ConstantExpert(0.75), np.array([-1.0]), np.array([1.0])), 2)
+    evaluate_policy(policy, base, episodes=2)
+    assert base.actions == [0.75, 0.75, -0.25, -0.25, -0.25, -0.25] * 2  # reset each episode
+
+
+def test_jsrl_runs_through_the_learner_and_its_curriculum_advances(ray_local):
+    """PointReach (20 steps): H0 = 20; the combined policy at h = 20 is the expert, the best
+    mean at first, so the first evaluation already advances the curriculum."""
+    algo = small_config("jsrl", seed=0, steps_per_iteration=1000).build_algo()
+    r = algo.train()["tte"]
+    assert r["expert_horizon"] == 20.0 and r["guide_stage"] >= 1
+    assert r["next_guide_steps"] < 20 and np.isfinite(r["combined_return_mean"])
+    assert 0.5 < r["expert_fraction"] < 1.0  # the expert's first h steps of every episode
+    state = algo.get_state()["tte"]["guidance"]
+    algo.stop()
+    assert state["curriculum"]["stage"] == r["guide_stage"]
+
+
+def test_jsrl_random_runs_through_the_learner(ray_local):
+    algo = small_config("jsrl_random", seed=0, steps_per_iteration=1000).build_algo()
+    r = algo.train()["tte"]
+    algo.stop()
+    assert r["expert_horizon"] == 20.0 and "guide_stage" not in r
+    assert 0.3 < r["expert_fraction"] < 0.65  # E[h] / 20 = 9.5 / 20
+    assert np.isfinite(r["eval_return_mean"])

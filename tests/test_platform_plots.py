@@ -129,7 +129,7 @@ def test_speedup_is_the_ratio_of_sustained_medians_or_a_bound():
 # ------------------------------------------------------------------ figures from a store
 
 
-def _log_sweep(uri: str, name: str = "tiny", first_seed: int = 0) -> None:
+def _log_sweep(uri: str, name: str = "tiny", first_seed: int = 0, curves: dict | None = None) -> None:
     from mlflow.entities import Metric, Param
 
     from tte.platform.track import store
@@ -142,7 +142,7 @@ def _log_sweep(uri: str, name: str = "tiny", first_seed: int = 0) -> None:
                                 "labels": {"ours/mpc_mismatched": "Ours_M"}, "threshold": 500,
                                 "method_labels": {"ours": "Ours", "td3": "TD3"}})})
     c.log_batch(parent.info.run_id, params=[Param("scale", "smoke")])
-    curves = {  # (method, expert): per seed eval values at 1000, 2000, 3000
+    curves = curves or {  # (method, expert): per seed eval values at 1000, 2000, 3000
         ("ours", "mpc"): [[100, 500, 500], [200, 400, 500], [300, 500, 500]],
         ("ours", "mpc_mismatched"): [[50, 300, 500], [60, 500, 500], [70, 200, 300]],
         ("td3", "none"): [[0, 100, 500], [10, 50, 200], [20, 60, 300]],
@@ -205,6 +205,17 @@ def test_plot_and_summary_from_a_tiny_store(tmp_path):
     assert "498.5 (mpc)" in md and "120.0 (mpc_mismatched)" in md
     # Ours (mpc) AUC per seed: ((v1+v2)/2 + (v2+v3)/2) * 1000 / 2000 / 500 = 0.8, 0.75, 0.9
     assert "| 0.800 |" in md  # their median
+
+
+def test_a_method_that_needs_the_expert_at_deployment_is_flagged_in_tables_and_legends(tmp_path):
+    uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
+    _log_sweep(uri, curves={("residual", "mpc"): [[100, 200, 300]] * 3,
+                            ("td3", "none"): [[0, 100, 200]] * 3})
+    out = tmp_path / "out"
+    plot_sweep("tiny", out_dir=out, tracking_uri=uri)
+    md = (out / "summary.md").read_text()
+    assert "| residual (uses expert at deployment) | 3 |" in md  # the parent names no label
+    assert "| TD3 | 3 |" in md and 'except on lines flagged "uses expert at deployment"' in md
 
 
 def test_load_sweep_of_one_tune_experiment(tmp_path):

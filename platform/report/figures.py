@@ -36,6 +36,7 @@ from tte.platform.report.style import (
     LineKey,
     LineStyle,
     budget_text,
+    deployment_note,
     env_title,
     expert_title,
     line_styles,
@@ -200,7 +201,8 @@ def plot_eval(data: SweepData, out: Path, scores: dict | None, notes: list[str])
     for ax, (pkey, runs) in zip(axes[0], panels.items(), strict=True):
         panel = _Panel(ax)
         for label, rs in lines_of(runs, data.lines, data.labels, data.method_labels).items():
-            panel.line(curves_of(rs, "eval", interval), label, styles[label])
+            panel.line(curves_of(rs, "eval", interval), label + deployment_note(rs[0].get("method")),
+                       styles[label])
         panel.experts(runs, scores, notes)
         panel.finish(f"{panel_title(pkey, data.panels)}\n{budget_of(runs, data.name)}",
                      "evaluation return")
@@ -228,7 +230,8 @@ def plot_train_eval(data: SweepData, out: Path, scores: dict | None, notes: list
                 (row[1], "eval", "evaluation return, policy alone")):
             panel = _Panel(ax)
             for label, rs in groups.items():
-                panel.line(curves_of(rs, attr, interval), label, styles[label])
+                panel.line(curves_of(rs, attr, interval),
+                           label + deployment_note(rs[0].get("method")), styles[label])
             panel.experts(runs, scores, notes if attr == "eval" else [])
             panel.finish(f"{env_title(env)}: {title}\n{budget_of(runs, data.name)}",
                          clip=attr == "eval")

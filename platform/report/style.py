@@ -52,6 +52,18 @@ def env_title(env: str) -> str:
     return env
 
 
+#: The flag of a method whose evaluated policy calls the expert (``needs_expert_at_deployment``):
+#: its returns are not the agent's alone, so no table or legend shows it unflagged.
+DEPLOYMENT_FLAG = "uses expert at deployment"
+
+
+def deployment_note(method: str) -> str:
+    """`` (uses expert at deployment)`` for a method that needs the expert at deployment,
+    else ``""`` (appended to its label in tables and legends)."""
+    row = methods.METHODS.get(method)
+    return f" ({DEPLOYMENT_FLAG})" if row is not None and row.needs_expert_at_deployment else ""
+
+
 def expert_title(expert: str) -> str:
     return EXPERT_TITLES.get(expert, expert)
 

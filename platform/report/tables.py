@@ -20,6 +20,7 @@ from tte.algorithms import methods
 from tte.platform.report import stats
 from tte.platform.report.data import ARCHIVE_ONLY, RunData, SweepData, is_unfinished
 from tte.platform.report.group import sort_key
+from tte.platform.report.style import DEPLOYMENT_FLAG, deployment_note
 from tte.platform.report.summary import (
     LineStats,
     finite_median,
@@ -61,7 +62,7 @@ def _row(line: LineStats, bases: dict[str, LineStats | None], scores: dict | Non
     wall = finite_median([r.wall_s for r in line.runs])
     rate = finite_median([r.steps_done / r.wall_s for r in line.runs if r.wall_s > 0])
     wall_cell = f"{wall / 3600:.2f} ({_fmt(rate, 1)})" if not math.isnan(wall) else "–"
-    return (f"| {line.label} | {line.n} | {line.iqm.cell()} | {line.median.cell()} | {hit} | "
+    return (f"| {line.label}{deployment_note(line.method)} | {line.n} | {line.iqm.cell()} | {line.median.cell()} | {hit} | "
             f"{first} | {_fmt(finite_median(line.aucs), 3)} | {' | '.join(cells)} | "
             f"{score_cell} | {_fmt(done, 0)} | {wall_cell} |")
 
@@ -103,7 +104,9 @@ def summary_markdown(data: SweepData, scores: dict | None, notes: list[str]) -> 
                    f"(`results/{data.name}/trials/{data.scale}/`)")
     lines = [f"# Sweep `{data.name}` [{data.scale}]", "",
              f"{source}. Returns are undiscounted episode returns of the low-level policy "
-             "alone (no expert); steps are real env steps.", ""]
+             f"alone (no expert), except on lines flagged \"{DEPLOYMENT_FLAG}\": those "
+             "methods are evaluated with the expert and are not comparable with the others; "
+             "steps are real env steps.", ""]
     lines += horizon_notes(data.runs)
     labels = methods.labels()
     versus = " | ".join(f"speed-up vs {labels[b]} | P(final > {labels[b]})"

@@ -114,3 +114,22 @@ def test_residual_starts_at_the_expert_and_is_evaluated_with_it(ray_local):
     r = trained.train()["tte"]
     trained.stop()
     assert r["eval_return_mean"] > -4.0 and r["expert_fraction"] == 1.0
+
+
+def test_tte_evaluate_runs_a_residual_trial_with_its_expert():
+    from tte.algorithms.policy import SkipPolicy
+    from tte.platform.report.evaluate import evaluate_policy as evaluate_trial
+    from tte.platform.report.evaluate import with_its_expert
+
+    actor = Actor(2, 1, (8,))
+    zero_output_layer(actor)
+    policy = SkipPolicy(actor)
+    params = {"method": "residual", "name": "r", "overrides": {"residual_scale": 0.5},
+              "params": {"expert": "point_reach"}}
+    deployed = with_its_expert(policy, params, "pointreach")
+    assert deployed.scale == 0.5
+    assert with_its_expert(policy, {"method": "td3"}, "pointreach") is None
+    with_expert = evaluate_trial(policy, "pointreach", 3, 0, deployed)
+    expert = ResidualPolicy(lambda o: torch.zeros(1, 1), deployed.expert, 0.5)  # the expert alone
+    assert with_expert["returns"] == evaluate_trial(policy, "pointreach", 3, 0, expert)["returns"]
+    assert with_expert["returns"] != evaluate_trial(policy, "pointreach", 3, 0)["returns"]

@@ -17,7 +17,9 @@ that ran on the same episodes (e.g. an entry whose checkpoint is gone), and warn
 kept entry whose trial has since written a newer checkpoint.
 
 The agents are read from their checkpoints without RLlib
-(:func:`tte.algorithms.checkpoint.load_policy`).
+(:func:`tte.algorithms.checkpoint.load_policy`).  A method that needs the expert at
+deployment (``needs_expert_at_deployment``: residual RL) is evaluated with its expert, as
+it is deployed, and its entry says so (``uses_expert_at_deployment``).
 """
 
 from __future__ import annotations
@@ -36,18 +38,42 @@ from tte.platform.report.metrics import paired_difference_ci
 from tte.platform.report.trials import find_checkpoints, newest_policy, trial_dirs, trial_params
 
 
-def evaluate_policy(policy: SkipPolicy, env_name: str, episodes: int, seed: int) -> dict[str, Any]:
+def evaluate_policy(policy: SkipPolicy, env_name: str, episodes: int, seed: int,
+                    deployed: Any = None) -> dict[str, Any]:
     """Returns, time-limit count and termination causes of the low-level policy ``policy.pi``
-    alone on seeded episodes."""
+    alone on seeded episodes (or of ``deployed``, the policy with its expert, where given)."""
     import tte.envs
     from tte.algorithms.evaluation import evaluate_episodes
     from tte.algorithms.skip_env import unit_action_env
 
     env = unit_action_env(tte.envs.make(env_name))
-    res = evaluate_episodes(policy.act, env, episodes, seed)
+    res = evaluate_episodes(deployed or policy.act, env, episodes, seed)
     env.close()
     return {**_stats(res.returns, seed), "ran_to_time_limit": res.ran_to_time_limit,
             "terminations": res.terminations}
+
+
+def with_its_expert(policy: SkipPolicy, params: dict[str, Any], env_name: str) -> Any:
+    """The deployed policy of a trial whose method needs the expert at deployment (residual
+    RL: ``clip(expert(s) + scale · π(s))``, its scale from the trial's overrides), else None."""
+    from tte.algorithms import methods
+    from tte.algorithms.defaults import TABLE2
+    from tte.algorithms.residual import ResidualPolicy
+    from tte.algorithms.unit_expert import UnitExpert
+
+    row = methods.METHODS.get(params.get("method"))
+    if row is None or not row.needs_expert_at_deployment:
+        return None
+    import tte.envs
+    from tte.experts import make, names
+
+    expert = params.get("params", {}).get("expert", params.get("expert"))
+    if expert not in names():
+        raise PlotError(f"trial {params.get('name')!r} needs its expert {expert!r} at deployment, "
+                        "which is not registered")
+    box = tte.envs.make(env_name).action_space
+    scale = float((params.get("overrides") or {}).get("residual_scale", TABLE2.residual_scale))
+    return ResidualPolicy(policy.pi, UnitExpert(make(expert), box.low, box.high), scale)
 
 
 def evaluate_expert(expert: str, env_name: str, episodes: int, seed: int) -> dict[str, Any]:
@@ -113,9 +139,12 @@ def evaluate(targets: Sequence[str], episodes: int = 20, seed: int = 10_000, sca
             raise PlotError(f"{d}: cannot tell the env; pass --env")
         policy, ckpt = newest_policy(checkpoints)
         title = params.get("name", d.name)
-        res = evaluate_policy(policy, env_name, episodes, seed)
+        deployed = with_its_expert(policy, params, env_name)
+        res = evaluate_policy(policy, env_name, episodes, seed, deployed)
         _print(title, res)
         out[title] = {"checkpoint": str(ckpt), "env": env_name, **res}
+        if deployed is not None:
+            out[title]["uses_expert_at_deployment"] = True
         expert = params.get("params", {}).get("expert", params.get("expert"))
         if isinstance(expert, str) and expert != "none":
             expert_of[title] = f"expert {expert} on {env_name}"

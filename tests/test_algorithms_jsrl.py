@@ -121,14 +121,24 @@ def test_h0_is_the_experts_mean_episode_length_and_the_combined_policy_hands_ove
 def test_jsrl_runs_through_the_learner_and_its_curriculum_advances(ray_local):
     """PointReach (20 steps): H0 = 20; the combined policy at h = 20 is the expert, the best
     mean at first, so the first evaluation already advances the curriculum."""
-    algo = small_config("jsrl", seed=0, steps_per_iteration=1000).build_algo()
+    from tte.algorithms.rllib.algorithm import _skip_wrappers
+
+    config = small_config("jsrl", seed=0, steps_per_iteration=1000)
+    algo = config.build_algo()
     r = algo.train()["tte"]
     assert r["expert_horizon"] == 20.0 and r["guide_stage"] >= 1
     assert r["next_guide_steps"] < 20 and np.isfinite(r["combined_return_mean"])
     assert 0.5 < r["expert_fraction"] < 1.0  # the expert's first h steps of every episode
-    state = algo.get_state()["tte"]["guidance"]
+    (wrapper,) = _skip_wrappers(algo.env_runner)
+    assert wrapper.guide_steps == r["next_guide_steps"] and not wrapper.guide_random
+    state = algo.get_state()
     algo.stop()
-    assert state["curriculum"]["stage"] == r["guide_stage"]
+    assert state["tte"]["guidance"]["curriculum"]["stage"] == r["guide_stage"]
+    restored = config.build_algo()  # a checkpoint restores the curriculum where it was
+    restored.set_state(state)
+    curriculum = restored._guidance.curriculum
+    assert (curriculum.stage, curriculum.best) == (r["guide_stage"], state["tte"]["guidance"]["curriculum"]["best"])
+    restored.stop()
 
 
 def test_jsrl_random_runs_through_the_learner(ray_local):

@@ -88,6 +88,11 @@ def test_the_env_executes_the_chosen_proposal_and_records_expert_next_with_one_q
         env.step((np.array([0.0], np.float32), 0))
 
 
+def test_ibrl_needs_the_runner_beside_the_learner():
+    with pytest.raises(ValueError, match="needs the learner's target critic"):
+        small_config("ibrl").env_runners(num_env_runners=1).validate()
+
+
 def test_ibrl_learns_point_reach_and_reports_the_hybrid(ray_local):
     """A random policy scores about -14 and the expert about -2: the agent alone must learn."""
     algo = small_config("ibrl", seed=1, steps_per_iteration=1000, eval_interval=1000).build_algo()

@@ -107,6 +107,9 @@ class TTEConfig(AlgorithmConfig):
         if self.env_runner_cls is TTEEnvRunner and self.num_envs_per_env_runner != 1:
             raise ValueError("TTEEnvRunner steps one env: use num_env_runners for more, not "
                              "num_envs_per_env_runner")
+        if self.expert_target and (self.num_env_runners or self.env_runner_cls is not TTEEnvRunner):
+            raise ValueError("IBRL's choice between the agent's and the expert's action needs the "
+                             "learner's target critic: keep num_env_runners=0 and TTEEnvRunner")
         if self.evaluation_interval:
             raise ValueError("RLlib's evaluation_interval is not used: the algorithm evaluates the "
                              "policy alone every eval_interval real env steps")

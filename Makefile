@@ -19,7 +19,7 @@ SWEEP_ARGS = --scale $(SCALE) $(if $(SEEDS),--seeds $(SEEDS)) $(if $(STEPS),--st
              $(foreach o,$(OVERRIDES),--override $(o))
 
 .PHONY: help install test lint sweep report report-check repro repro-cartpole repro-ablation repro-lunarlander repro-wind repro-beta plot skipmap mlflow-ui expert band-configs experts-table \
-        bench bench-expert bench-expert-calls bench-learner bench-services bench-tracking clean
+        bench bench-expert bench-expert-calls bench-guided bench-learner bench-services bench-tracking clean
 
 help:  ## list the targets
 	@grep -E '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | sed -E 's/:.*## /\t/' | expand -t 18
@@ -101,6 +101,9 @@ bench-learner: $(VENV)/.installed-bench  ## learner steps/s vs raw PyTorch and S
 
 bench-expert-calls: $(STAMP)  ## cost of the expert's time budget per call and per trial -> results/bench_expert_calls.json
 	$(PY) benchmarks/bench_expert_calls.py --out results/bench_expert_calls.json
+
+bench-guided: $(STAMP)  ## what the expert's queries cost IBRL, residual RL and JSRL against TD3 -> results/bench_guided.json
+	$(PY) benchmarks/bench_guided.py --out results/bench_guided.json
 
 bench-services: $(STAMP)  ## expert-service queries/s and latency -> results/bench_services.json
 	$(PY) benchmarks/bench_services.py

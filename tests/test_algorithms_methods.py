@@ -118,7 +118,8 @@ def test_pure_parts_import_without_ray():
         sys.meta_path.insert(0, NoRay())
         import tte.algorithms
         for m in ("methods", "defaults", "skip_math", "schedules", "tabular", "losses",
-                  "networks", "skip_env", "settings", "buffer", "evaluation"):
+                  "networks", "skip_env", "settings", "buffer", "evaluation", "jsrl", "ibrl",
+                  "residual", "unit_expert"):
             importlib = __import__("importlib")
             importlib.import_module(f"tte.algorithms.{m}")
         import tte.sweeps, tte.sweeps.definitions

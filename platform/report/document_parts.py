@@ -12,7 +12,7 @@ from tte.platform.report import stats
 from tte.platform.report.claims import Outcome, held_out_means
 from tte.platform.report.evidence import Evidence
 from tte.platform.report.figures import paper_budget
-from tte.platform.report.style import env_title, expert_title, steps_label
+from tte.platform.report.style import deployment_note, env_title, expert_title, steps_label
 from tte.platform.report.summary import LineStats, finite_median, reached_cell
 from tte.sweeps.spec import LEARNER_OPTIONS
 
@@ -96,7 +96,7 @@ def lines_table(ev: Evidence, lines: Sequence[LineStats], expert: str) -> list[s
                    for r in ln.runs]
             diffs = None if any(g is None for g in got) else [g[0] for g in got]
         name = f"{ln.label} ({env_title(ln.env)})" if several else ln.label
-        out.append(f"| {name} | {ln.n} | "
+        out.append(f"| {name}{deployment_note(ln.method)} | {ln.n} | "
                    f"{_per_seed(held_out_means(ev, ln))} | {_per_seed(diffs, '{:+.0f}')} | "
                    f"{reached_cell(ln.sustained, steps_label)} | "
                    f"{reached_cell(ln.first, steps_label)} | {finite_median(ln.aucs):.3f} | "

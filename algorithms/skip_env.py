@@ -90,7 +90,8 @@ class SkipTransitions:
     term: np.ndarray
     """``[n]`` bool: the step terminated the episode (not a truncation)."""
     by_expert: np.ndarray
-    """``[n]`` bool: the expert chose that step's action."""
+    """``[n]`` bool: the expert chose that step's action (residual RL: the expert's answer is part
+    of it)."""
     labels: np.ndarray | None = None
     """DAgger only, ``[n, act_dim]`` float32: the expert's action in each state (NaN where
     the expert was unavailable); None in the other modes."""

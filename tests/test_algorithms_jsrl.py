@@ -141,10 +141,12 @@ def test_jsrl_runs_through_the_learner_and_its_curriculum_advances(ray_local):
     restored.stop()
 
 
-def test_jsrl_random_runs_through_the_learner(ray_local):
-    algo = small_config("jsrl_random", seed=0, steps_per_iteration=1000).build_algo()
-    r = algo.train()["tte"]
+def test_jsrl_random_learns_point_reach(ray_local):
+    """A random policy scores about -14: the agent alone must learn from the mixed episodes."""
+    algo = small_config("jsrl_random", seed=0, steps_per_iteration=1000, eval_interval=1000).build_algo()
+    for _ in range(2):
+        r = algo.train()["tte"]
     algo.stop()
     assert r["expert_horizon"] == 20.0 and "guide_stage" not in r
     assert 0.3 < r["expert_fraction"] < 0.65  # E[h] / 20 = 9.5 / 20
-    assert np.isfinite(r["eval_return_mean"])
+    assert r["eval_return_mean"] > -4.0, f"JSRL (random h) did not learn: {r['eval_return_mean']:.2f}"

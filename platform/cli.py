@@ -2,6 +2,7 @@
 
     tte sweep cartpole --scale smoke [--seeds 3] [--steps 5000] [--resume] [--dry-run]
     tte sweep cartpole --scale paper --seeds 3 --resume-or-start   # re-run to continue
+    tte sweep cartpole --scale paper --pack-seeds 5   # 5 seeds trained together per trial
     tte plot cartpole                    # results/cartpole/*.png + summary.md from MLflow
     tte mlflow-ui [--sweep cartpole]     # http://127.0.0.1:5000 on the SQLite store
     tte list                             # sweeps, scales and their grids
@@ -56,6 +57,10 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--scale", default="smoke", help="paper | smoke (default smoke)")
     s.add_argument("--seeds", type=_positive_int, help="number of seeds (overrides the scale)")
     s.add_argument("--steps", type=_positive_int, help="real env steps per trial")
+    s.add_argument("--pack-seeds", type=_positive_int, metavar="K",
+                   help="train K seeds of each configuration together in one trial (a seed "
+                        "pack; each seed is still its own MLflow run and archive record); "
+                        "default: the scale's seeds_per_trial, else 1")
     s.add_argument("--methods", help="comma-separated methods replacing the grid's")
     s.add_argument("--experts", help="comma-separated experts replacing the grid's")
     s.add_argument("--betas", help="comma-separated beta schedules replacing the grid's")
@@ -125,7 +130,8 @@ def sweep_spec(args: argparse.Namespace) -> Any:
 
     import tte.sweeps as sweeps
 
-    spec = sweeps.load(args.name, args.scale, seeds=args.seeds, steps=args.steps)
+    spec = sweeps.load(args.name, args.scale, seeds=args.seeds, steps=args.steps,
+                       seeds_per_trial=getattr(args, "pack_seeds", None))
     axes = {"methods": args.methods, "experts": args.experts, "beta_schedules": args.betas,
             "envs": args.envs}
     chosen: dict[str, Any] = {axis: _csv(text) for axis, text in axes.items() if text}
@@ -160,14 +166,14 @@ def resume_command(args: argparse.Namespace) -> str:
     as a ``make sweep`` line (not for a dry run, which make has no flag for) and a ``tte``
     line, e.g. ``make sweep EXP=lunarlander SCALE=paper METHODS=td3 RESUME=1 (or tte sweep
     lunarlander --scale paper --methods td3 --resume)``."""
-    grid = [("seeds", "SEEDS"), ("steps", "STEPS"), ("methods", "METHODS"), ("experts", "EXPERTS"),
-            ("betas", "BETAS"), ("envs", "ENVS")]
+    grid = [("seeds", "SEEDS"), ("steps", "STEPS"), ("pack_seeds", "PACK"),
+            ("methods", "METHODS"), ("experts", "EXPERTS"), ("betas", "BETAS"), ("envs", "ENVS")]
     tte = ["tte", "sweep", args.name, "--scale", args.scale]
     make = ["make", "sweep", f"EXP={args.name}", f"SCALE={args.scale}"]
     for flag, var in grid:
-        value = getattr(args, flag)
+        value = getattr(args, flag, None)
         if value is not None:
-            tte += [f"--{flag}", str(value)]
+            tte += [f"--{flag.replace('_', '-')}", str(value)]
             make.append(f"{var}={value}")
     for item in args.override:
         tte += ["--override", item]

@@ -23,6 +23,7 @@ Both return the path of the Tune experiment; ``tte plot <name>`` draws it.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -32,16 +33,20 @@ from tte.sweeps.spec import PlotSpec, SweepError, SweepSpec, TrialPoint, custom
 
 
 def run(name: str | SweepSpec, scale: str = "smoke", seeds: int | None = None,
-        steps: int | None = None, resume: bool = False, **runner_kwargs: Any) -> Path:
+        steps: int | None = None, resume: bool = False, seeds_per_trial: int | None = None,
+        **runner_kwargs: Any) -> Path:
     """Run (or with ``resume=True`` continue) a named sweep or a :class:`SweepSpec`.
 
-    ``seeds`` (a count) and ``steps`` (real env steps per trial) override the scale.
+    ``seeds`` (a count), ``steps`` (real env steps per trial) and ``seeds_per_trial``
+    (seeds trained together in one trial, :mod:`tte.sweeps.packs`) override the scale.
     ``runner_kwargs`` go to :func:`tte.platform.run.runner.run_sweep` (``max_concurrent``,
     ``dashboard``, ``trainable``, ...).  Returns the Tune experiment directory.
     """
     spec = name if isinstance(name, SweepSpec) else load(name, scale, seeds=seeds, steps=steps)
     if isinstance(name, SweepSpec):
         spec = spec.with_overrides(seeds=seeds, steps=steps)
+    if seeds_per_trial is not None:
+        spec = replace(spec, seeds_per_trial=seeds_per_trial)  # replace() validates it
     from tte.platform.run.runner import run_sweep
 
     return run_sweep(spec, resume=resume, **runner_kwargs)

@@ -21,7 +21,7 @@ _TOP_KEYS = {"name", "description", "grid", "seeds", "threshold", "scales", "bet
              "plot", "service", "max_failures", "max_skip", "beta_horizon"}
 _GRID_KEYS = {"method", "expert", "env", "beta_schedule"}
 _SCALE_KEYS = {"steps", "seeds", "eval_interval", "eval_episodes", "steps_per_iteration",
-               "checkpoint_every", "max_skip", "overrides", "beta_horizon"}
+               "checkpoint_every", "max_skip", "overrides", "beta_horizon", "seeds_per_trial"}
 _SERVICE_KEYS = {"experts", "replicas", "num_cpus"}
 _PLOT_KEYS = {"panels", "lines", "labels"}
 
@@ -98,10 +98,11 @@ def scales(name: str) -> list[str]:
 
 
 def load(name: str, scale: str = "smoke", seeds: int | None = None,
-         steps: int | None = None) -> SweepSpec:
+         steps: int | None = None, seeds_per_trial: int | None = None) -> SweepSpec:
     """The :class:`SweepSpec` of a built-in sweep (or a YAML path) at ``scale``.
 
-    ``seeds`` (a count) and ``steps`` (real env steps) override the scale's values.
+    ``seeds`` (a count), ``steps`` (real env steps) and ``seeds_per_trial`` (the seed
+    packs, :mod:`tte.sweeps.packs`) override the scale's values.
     Raises :class:`SweepError` with one line on any problem.
     """
     raw = read_definition(name)
@@ -109,7 +110,8 @@ def load(name: str, scale: str = "smoke", seeds: int | None = None,
     if scale not in raw["scales"]:
         raise SweepError(f"sweep {path.stem!r} has no scale {scale!r}; known: "
                          f"{', '.join(raw['scales'])}")
-    for label, value in (("seeds", seeds), ("steps", steps)):
+    for label, value in (("seeds", seeds), ("steps", steps),
+                         ("seeds_per_trial", seeds_per_trial)):
         if value is not None and (not is_int(value) or value <= 0):
             raise SweepError(f"{label} must be a positive integer, got {value!r}")
     body = raw["scales"][scale]
@@ -130,6 +132,8 @@ def load(name: str, scale: str = "smoke", seeds: int | None = None,
         eval_episodes=body.get("eval_episodes", TABLE2.eval_episodes),
         steps_per_iteration=body.get("steps_per_iteration", TABLE2.steps_per_iteration),
         checkpoint_every=body.get("checkpoint_every", 10),
+        seeds_per_trial=seeds_per_trial if seeds_per_trial is not None
+        else body.get("seeds_per_trial", 1),
         max_skip=body.get("max_skip", raw.get("max_skip")),
         beta_horizon=body.get("beta_horizon", raw.get("beta_horizon")),
         overrides=body.get("overrides", {}) or {},

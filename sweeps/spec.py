@@ -21,6 +21,9 @@ from tte.algorithms.defaults import TABLE2
 from tte.algorithms.schedules import SCHEDULES
 from tte.algorithms.settings import actor_critic_of, beta_floor_of, default_max_skip
 
+#: the param a member of a seed pack adds to its single-seed params (:mod:`tte.sweeps.packs`)
+PACK_PARAM = "seeds_per_trial"
+
 # Experts that are expensive to build/query: served once per cluster (platform services).
 SERVICE_EXPERTS: tuple[str, ...] = ("mpc", "mpc_mismatched")
 
@@ -60,6 +63,7 @@ class TrialPoint:
     max_skip: int | None = None
     overrides: dict[str, Any] = field(default_factory=dict)
     beta_horizon: int | None = None  # T of the β schedule (None: steps)
+    seeds_per_trial: int = 1  # the sweep's seed packs (:mod:`tte.sweeps.packs`); 1: none
 
     @property
     def horizon(self) -> int:
@@ -102,6 +106,8 @@ class TrialPoint:
             out["max_skip"] = str(self.max_skip)
         for k, v in sorted(self.overrides.items()):
             out[f"override.{k}"] = str(v)
+        if self.seeds_per_trial > 1:  # a member of a seed pack: its single-seed params + K
+            out[PACK_PARAM] = str(self.seeds_per_trial)
         return out | self.learner_options()
 
     def learner_options(self) -> dict[str, str]:  # keys: LEARNER_OPTIONS
@@ -169,6 +175,7 @@ class SweepSpec:
     description: str = ""
     plot: PlotSpec = field(default_factory=PlotSpec)
     skip: tuple[str, ...] = ()  # trial names that finished earlier (the archive): not run
+    seeds_per_trial: int = 1  # seeds trained together in one trial (tte.sweeps.packs)
 
     def __post_init__(self) -> None:
         validate(self)
@@ -209,7 +216,8 @@ class SweepSpec:
                                 eval_episodes=self.eval_episodes,
                                 steps_per_iteration=self.steps_per_iteration,
                                 max_skip=self.max_skip, overrides=dict(self.overrides),
-                                beta_horizon=self.beta_horizon)
+                                beta_horizon=self.beta_horizon,
+                                seeds_per_trial=getattr(self, "seeds_per_trial", 1))
                             if p.name not in seen:
                                 seen.add(p.name)
                                 out.append(p)
@@ -241,6 +249,11 @@ class SweepSpec:
             axes.append(f"beta={','.join(str(b) for b in self.beta_schedules)}")
         skipped = len(self.points(include_skipped=True)) - len(pts)
         done = f" ({skipped} finished earlier, not run again)" if skipped else ""
+        k = getattr(self, "seeds_per_trial", 1)
+        if k > 1:
+            from tte.sweeps.packs import packs
+
+            done += f" in {len(packs(self))} packs of up to {k} seeds"
         return (f"{self.name} [{self.scale}]: {' '.join(axes)} seeds={len(self.seed_list)} "
                 f"steps={self.steps} -> {len(pts)} trials{done}")
 
@@ -299,7 +312,7 @@ def validate(spec: SweepSpec) -> None:
         raise SweepError(f"{where}: seeds must be a positive integer (a count) or a list of "
                          f"distinct non-negative integers, got {spec.seeds!r}")
     for name in ("steps", "eval_interval", "eval_episodes", "steps_per_iteration",
-                 "checkpoint_every", "service_replicas"):
+                 "checkpoint_every", "service_replicas", "seeds_per_trial"):
         _check_positive_int(name, getattr(spec, name), where)
     if spec.max_skip is not None:
         _check_positive_int("max_skip", spec.max_skip, where)

@@ -13,7 +13,10 @@ and ``sweep.json`` beside them, how the sweep's plots group its trials (panels, 
 labels, threshold), for a plot drawn from the archive alone.
 
 ``params`` are the trial's MLflow params (:meth:`tte.sweeps.TrialPoint.params`); its
-*setting* is every param but the sweep's name. ``tte plot`` and ``tte sweep`` (as each
+*setting* is every param but the sweep's name and ``seeds_per_trial``: a seed trained in a
+seed pack (:mod:`tte.sweeps.packs`, its record's params say the pack size) is the same
+experiment as that seed trained alone, so either stands for the other, and it is one
+record (one file) whichever ran it last. ``tte plot`` and ``tte sweep`` (as each
 trial ends) write records of the finished trials they track; ``tte plot`` draws the tracked
 trials and the archived ones they do not replace, and ``tte sweep --resume-or-start`` does
 not run again a trial whose setting the archive holds as finished, under this sweep or
@@ -42,13 +45,19 @@ def trials_dir(sweep: str, scale: str, root: Path | None = None) -> Path:
     return (root or archive_root()) / sweep / "trials" / scale
 
 
+#: params that do not make a trial another experiment (the seed pack it trained in)
+NOT_SETTING = ("seeds_per_trial",)
+
+
 def _trial_key(run: RunData) -> tuple:
-    return tuple(sorted(run.params.items()))
+    return tuple(sorted((k, v) for k, v in run.params.items() if k not in NOT_SETTING))
 
 
 def setting_key(params: dict[str, str]) -> tuple:
-    """What makes two trials the same experiment: every param but the sweep's name."""
-    return tuple(sorted((k, v) for k, v in params.items() if k != "sweep"))
+    """What makes two trials the same experiment: every param but the sweep's name and
+    :data:`NOT_SETTING`."""
+    return tuple(sorted((k, v) for k, v in params.items()
+                        if k != "sweep" and k not in NOT_SETTING))
 
 
 def to_record(run: RunData) -> dict[str, Any]:

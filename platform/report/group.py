@@ -25,12 +25,13 @@ def ran_beta_schedule(run: RunData) -> str:
 
 
 #: trial params that may differ between trials that are otherwise the same experiment
-_NOT_THE_SETTING = ("sweep", "seed", "beta_schedule")
+#: (``seeds_per_trial``: a seed trained in a seed pack is the seed trained alone)
+_NOT_THE_SETTING = ("sweep", "seed", "beta_schedule", "seeds_per_trial")
 
 
 def _setting(run: RunData, lines: Sequence[str] = ()) -> tuple:
-    """Every param but the sweep, seed, β schedule and the keys ``lines`` draws apart (with
-    the overrides that set them)."""
+    """Every param but the sweep, seed, β schedule, seed pack and the keys ``lines`` draws
+    apart (with the overrides that set them)."""
     ignored = {*_NOT_THE_SETTING, *lines, *(f"override.{k}" for k in lines)}
     return tuple(sorted((k, v) for k, v in run.params.items() if k not in ignored))
 

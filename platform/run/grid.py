@@ -1,6 +1,12 @@
 """A sweep's grid as Tune sees it: one ``config["tte"]`` per trial (``param_space``), the
 experts the trials get, and the params and tags of the sweep's MLflow parent run.
 
+A trial is a grid point, or with ``seeds_per_trial > 1`` a seed pack
+(:mod:`tte.sweeps.packs`): its config is its first member's, named after the pack, with
+``members`` (each member's seed, trial name and params: those of the single-seed trial
+plus ``seeds_per_trial``), which the trainable trains together and the MLflow callback
+tracks as one run each.
+
 Expensive experts (``spec.service_experts``: the MPCs) reach trials as a
 ``ServiceExpertFactory`` of the shared service (:mod:`tte.platform.run.services`); cheap
 ones are built inside each trial (``tte.experts.ExpertFactory``).
@@ -14,6 +20,7 @@ from typing import Any
 from ray import tune
 
 from tte.algorithms import methods
+from tte.sweeps.packs import Pack, pack_size, packs, seeds_label
 from tte.sweeps.spec import SweepError, SweepSpec, TrialPoint
 
 SERVICE_TIMEOUT_S = 2.0  # an expert call slower than this falls back to j = 1
@@ -59,20 +66,37 @@ def point_config(point: TrialPoint, service_experts: set[str]) -> dict[str, Any]
     }
 
 
+def pack_config(pack: Pack, service_experts: set[str]) -> dict[str, Any]:
+    """The ``config["tte"]`` of one trial: :func:`point_config` of a grid point, or of a seed
+    pack's first member with the pack's name, seeds label and ``members``."""
+    config = point_config(pack.lead, service_experts)
+    if not pack.packed:
+        return config
+    label = seeds_label(pack.seeds)
+    return {**config, "name": pack.name, "params": {**config["params"], "seed": label},
+            "members": [{"seed": m.seed, "name": m.name, "params": m.params()}
+                        for m in pack.members]}
+
+
+def trial_names(spec: SweepSpec) -> list[str]:
+    """The names of ``spec``'s Tune trials (grid points, or seed packs), in start order."""
+    return [pack.name for pack in packs(spec)]
+
+
 def param_space(spec: SweepSpec, order: list[str] | None = None) -> dict[str, Any]:
-    """Tune's grid: one ``point_config`` per trial, in ``order`` (trial names) if given.
+    """Tune's grid: one :func:`pack_config` per trial, in ``order`` (trial names) if given.
 
     A restore must pass the original order: Tune matches its placeholders for the objects
     (expert factories) to grid entries by position.
     """
     services = set(spec.service_expert_names())
-    points = spec.points()
+    trials = packs(spec)
     if order is not None:
-        by_name = {p.name: p for p in points}
+        by_name = {t.name: t for t in trials}
         if sorted(by_name) != sorted(order):
             raise SweepError("the saved trial list does not match the saved sweep's grid")
-        points = [by_name[name] for name in order]
-    return {"tte": tune.grid_search([point_config(p, services) for p in points])}
+        trials = [by_name[name] for name in order]
+    return {"tte": tune.grid_search([pack_config(t, services) for t in trials])}
 
 
 def trial_name(trial: Any) -> str:
@@ -95,10 +119,14 @@ def progress_reporter(spec: SweepSpec) -> tune.CLIReporter:
 
 
 def parent_params(spec: SweepSpec) -> dict[str, str]:
-    """The MLflow params of the sweep's parent run."""
-    return {"sweep": spec.name, "scale": spec.scale, "steps": str(spec.steps),
-            "seeds": str(len(spec.seed_list)), "trials": str(len(spec.points())),
-            "methods": ",".join(spec.methods), "eval_interval": str(spec.eval_interval)}
+    """The MLflow params of the sweep's parent run (``trials``: the grid points; with seed
+    packs also ``seeds_per_trial`` and ``packs``, the Tune trials)."""
+    out = {"sweep": spec.name, "scale": spec.scale, "steps": str(spec.steps),
+           "seeds": str(len(spec.seed_list)), "trials": str(len(spec.points())),
+           "methods": ",".join(spec.methods), "eval_interval": str(spec.eval_interval)}
+    if pack_size(spec) > 1:
+        out |= {"seeds_per_trial": str(pack_size(spec)), "packs": str(len(packs(spec)))}
+    return out
 
 
 def parent_tags(spec: SweepSpec) -> dict[str, str]:

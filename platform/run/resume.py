@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from tte.platform.locations import SPEC_FILE, SPEC_JSON, experiments, latest_experiment, sweep_root
+from tte.sweeps.packs import pack_size, packs
 from tte.sweeps.spec import SweepError, SweepSpec
 
 #: what else two runs of one grid must share to be the same run (``--resume-or-start``)
@@ -30,7 +31,7 @@ def save_spec(spec: SweepSpec, exp_dir: Path, summary: dict[str, Any] | None = N
     exp_dir.mkdir(parents=True, exist_ok=True)
     (exp_dir / SPEC_FILE).write_bytes(cloudpickle.dumps(spec))
     summary = {"describe": spec.describe(), **(summary or {}),
-               "trial_names": [p.name for p in spec.points()]}
+               "trial_names": [pack.name for pack in packs(spec)]}
     (exp_dir / SPEC_JSON).write_text(json.dumps(summary, indent=1))
 
 
@@ -47,14 +48,14 @@ def saved_trial_order(exp_dir: Path) -> list[str] | None:
 
 
 def same_grid(a: SweepSpec, b: SweepSpec) -> bool:
-    """Same grid and the same trial settings (real-step budget, evaluation, overrides: what
-    ``--resume-or-start`` continues); the trials each left out as finished earlier may
-    differ."""
+    """Same grid and the same trial settings (real-step budget, evaluation, overrides, seed
+    packs: what ``--resume-or-start`` continues); the trials each left out as finished
+    earlier may differ."""
     def names(spec: Any) -> set[str]:
         return {p.name for p in spec.points(include_skipped=True)}
 
-    return names(a) == names(b) and all(getattr(a, k, None) == getattr(b, k, None)
-                                        for k in TRIAL_SETTINGS)
+    return names(a) == names(b) and pack_size(a) == pack_size(b) and all(
+        getattr(a, k, None) == getattr(b, k, None) for k in TRIAL_SETTINGS)
 
 
 def same_grid_experiment(spec: SweepSpec) -> Path | None:

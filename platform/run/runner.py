@@ -16,7 +16,9 @@ every ``spec.checkpoint_every`` iterations and at the end, is retried up to
 sweep and scale (:func:`tte.platform.run.resume.experiment_to_resume`; Ctrl-C leaves
 one): finished trials stay finished, the others continue from their last checkpoint,
 errored ones are resumed too. Each trial's archive record
-(:mod:`tte.platform.report.archive`) is written as it finishes.
+(:mod:`tte.platform.report.archive`) is written as it finishes.  With seed packs
+(``spec.seeds_per_trial > 1``, :mod:`tte.sweeps.packs`) a Tune trial trains several seeds
+and each member is tracked, archived and counted in the outcome as its own trial.
 
 A trial's MLflow run holds its points up to its last checkpoint (all of them once it
 finishes), so a trial resumed from a checkpoint never leaves there what the abandoned
@@ -58,7 +60,7 @@ from tte.platform.run.resume import (
 from tte.platform.run.services import service_metrics
 from tte.platform.run.trainables import FAULT_FILE, TTETrainable
 from tte.platform.track.callback import MLflowTrackingCallback
-from tte.platform.track.store import default_tracking_uri
+from tte.platform.track.store import MEMBER_FAILED, MEMBERS_KEY, PACK_KEY, default_tracking_uri
 from tte.sweeps.spec import SweepError, SweepSpec
 
 
@@ -226,19 +228,18 @@ def _restore(exp_dir: Path, trainable: Any, spec: SweepSpec) -> Any:
 
 def _report(spec: SweepSpec, exp_dir: Path, grid: Any, wall_s: float, callback: Any,
             resume_hint: str | None = None) -> None:
-    """Print a one-paragraph outcome; how to resume if not everything finished."""
+    """Print a one-paragraph outcome, counting a seed pack's members as the trials they
+    stand for; how to resume if not everything finished."""
     states: dict[str, int] = {}
-    for r in grid:
-        state = "ERROR" if r.error else ("TERMINATED" if _finished(r, spec) else "UNFINISHED")
+    outcomes = [o for r in grid for o in _outcomes(r, spec)]
+    for name, state, error in outcomes:
         states[state] = states.get(state, 0) + 1
-        if r.error:
-            name = ((r.config or {}).get("tte") or {}).get("name") or Path(r.path).name
-            print(f"[tte] trial {name} failed: {one_line(r.error)}", file=sys.stderr,
-                  flush=True)
+        if error:
+            print(f"[tte] trial {name} failed: {error}", file=sys.stderr, flush=True)
     line = ", ".join(f"{n} {s.lower()}" for s, n in sorted(states.items()))
     print(f"[tte] sweep {spec.name} [{spec.scale}]: {line} in {wall_s:.0f}s ({exp_dir})",
           flush=True)
-    if states.get("TERMINATED", 0) != len(grid):
+    if states.get("TERMINATED", 0) != len(outcomes):
         if callback is not None:
             callback.mark_interrupted()
         hint = resume_hint or (f"make sweep EXP={spec.name} SCALE={spec.scale} RESUME=1 "
@@ -247,9 +248,33 @@ def _report(spec: SweepSpec, exp_dir: Path, grid: Any, wall_s: float, callback: 
         raise SweepInterrupted(f"sweep {spec.name} did not finish: {line}", exp_dir)
 
 
-def _finished(result: Any, spec: SweepSpec) -> bool:
+def _outcomes(result: Any, spec: SweepSpec) -> list[tuple[str, str, str | None]]:
+    """``(trial name, TERMINATED | UNFINISHED | ERROR, one-line error)`` of a Tune trial's
+    result, or of each member of a seed pack's (a member that failed while the pack went
+    on is an ERROR of its own)."""
+    tte = (result.config or {}).get("tte") or {}
+    error = one_line(result.error) if result.error else None
     metrics = result.metrics or {}
-    steps = (metrics.get("tte") or {}).get("real_env_steps", metrics.get("tte/real_env_steps"))
+    if not tte.get(MEMBERS_KEY):
+        name = tte.get("name") or Path(result.path).name
+        state = "ERROR" if error else ("TERMINATED" if _finished(metrics.get("tte") or {},
+                                                                 metrics, spec) else "UNFINISHED")
+        return [(name, state, error)]
+    reported = {m.get("seed"): m for m in metrics.get(PACK_KEY) or []}
+    out = []
+    for member in tte[MEMBERS_KEY]:
+        mine = reported.get(member["seed"], {})
+        own = mine.get("error") if mine.get("status") == MEMBER_FAILED else None
+        if error or own:
+            out.append((member["name"], "ERROR", own or error))
+        else:
+            done = _finished(mine, {}, spec)
+            out.append((member["name"], "TERMINATED" if done else "UNFINISHED", None))
+    return out
+
+
+def _finished(tte: dict, metrics: dict, spec: SweepSpec) -> bool:
+    steps = tte.get("real_env_steps", metrics.get("tte/real_env_steps"))
     return steps is not None and steps >= spec.steps
 
 

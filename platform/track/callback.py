@@ -12,6 +12,12 @@ re-reports the steps after it, and what the abandoned attempt reported there is 
 unlogged, so the run's history holds each real-step point once and in order.  A failed
 trial's run is marked FAILED with its one-line error as the tag ``tte.error``.
 
+A seed pack's trial (``config["tte"]["members"]``) is tracked as its members, one child run
+each (:mod:`tte.platform.track.members`): each with the single-seed trial's name and params
+(plus ``seeds_per_trial``), its own dict of ``result["tte_pack"]`` as its metrics, its own
+held results; a member that fails is marked FAILED with its error once its failing result
+is logged, while the others go on.
+
 Compared with Ray's ``MLflowLoggerCallback`` (every config key as a param, every result
 key as its own ``log_metric`` call, steps on ``timesteps_total`` or iterations), see
 ``benchmarks/bench_tracking.py``.
@@ -29,7 +35,7 @@ from ray.tune import Callback
 
 from tte.algorithms.faults import one_line
 from tte.platform import provenance
-from tte.platform.track import aggregate
+from tte.platform.track import aggregate, members
 from tte.platform.track.results import finite, flatten, result_metrics
 from tte.platform.track.store import (
     ATTEMPT_KEY,
@@ -105,6 +111,8 @@ class MLflowTrackingCallback(Callback):
         self.checkpointed_only = checkpointed_only
         self._pending: dict[str, list[tuple[dict, dict]]] = {}  # trial id -> held results
         self._behind: dict[str, tuple[Any, float]] = {}  # trial id -> (attempt, store's step)
+        self._ended: set[str] = set()  # pack members whose run ended while the pack goes on
+        self._errors: dict[str, str] = {}  # pack member -> its last reported error
         self._aggregate = aggregate.MethodAggregate.from_tags(self.parent_tags)
         self.batch_calls = 0
 
@@ -188,24 +196,39 @@ class MLflowTrackingCallback(Callback):
         return run_id
 
     # ------------------------------------------------------------------ Tune hooks
+    def _tracked(self, trial: Any) -> list[Any]:
+        """What is tracked of ``trial``: itself, or a pack's members whose run goes on."""
+        ended = getattr(self, "_ended", set())
+        return [t for t in members.tracked_trials(trial) if str(t.trial_id) not in ended]
+
     def on_trial_start(self, iteration: int, trials: list, trial: Any, **info: Any) -> None:
-        self.child_run_id(trial)
+        for tracked in self._tracked(trial):
+            self.child_run_id(tracked)
 
     def on_trial_result(self, iteration: int, trials: list, trial: Any, result: dict,
                         **info: Any) -> None:
-        if getattr(self, "checkpointed_only", False):
-            self._held(trial).append((flatten(result), self._services(trial)))
-        else:
-            self.log_result(trial, result)
+        for tracked in self._tracked(trial):
+            mine = members.member_result(result, tracked)
+            if mine is None:
+                continue
+            flat = flatten(mine)
+            if (error := members.failed(flat)) is not None:  # for on_trial_error if unlogged
+                self._errors = {**getattr(self, "_errors", {}), str(tracked.trial_id): error}
+            if getattr(self, "checkpointed_only", False):
+                self._held(tracked).append((flat, self._services(tracked)))
+            else:
+                self._log(tracked, flat, self._services(tracked))
 
     def on_checkpoint(self, iteration: int, trials: list, trial: Any, checkpoint: Any,
                       **info: Any) -> None:
         # Tune saves after processing the result it checkpoints and trains on only after
         # the save: every result held now is in this checkpoint
-        self._flush(trial)
+        for tracked in self._tracked(trial):
+            self._flush(tracked)
 
     def on_trial_recover(self, iteration: int, trials: list, trial: Any, **info: Any) -> None:
-        self._held(trial).clear()  # retried from its checkpoint: reported again
+        for tracked in self._tracked(trial):
+            self._held(tracked).clear()  # retried from its checkpoint: reported again
 
     def _held(self, trial: Any) -> list[tuple[dict, dict]]:
         return self._pending.setdefault(str(trial.trial_id), [])
@@ -240,6 +263,17 @@ class MLflowTrackingCallback(Callback):
         return self._log(trial, flatten(result), self._services(trial))
 
     def _log(self, trial: Any, flat: dict[str, Any], services: dict[str, float]) -> int:
+        """Log one flattened result; a pack member's result that says it failed ends its run
+        (FAILED, its error as ``tte.error``) after logging its last values."""
+        ended = getattr(self, "_ended", set())
+        if str(trial.trial_id) in ended:
+            return 0
+        logged = self._log_metrics(trial, flat, services)
+        if (error := members.failed(flat)) is not None:
+            self._end_failed(trial, error)
+        return logged
+
+    def _log_metrics(self, trial: Any, flat: dict[str, Any], services: dict[str, float]) -> int:
         from mlflow.entities import Metric
 
         run_id = self.child_run_id(trial)
@@ -291,18 +325,28 @@ class MLflowTrackingCallback(Callback):
         return out
 
     def on_trial_complete(self, iteration: int, trials: list, trial: Any, **info: Any) -> None:
-        self._flush(trial)
-        self._end(trial, "FINISHED")
+        for tracked in self._tracked(trial):
+            self._flush(tracked)
+        for tracked in self._tracked(trial):  # a member that failed in the flush has ended
+            self._end(tracked, "FINISHED")
 
     def on_trial_error(self, iteration: int, trials: list, trial: Any, **info: Any) -> None:
-        self._held(trial).clear()  # after its last checkpoint: a resume reports them again
         try:
             error = one_line(trial.get_pickled_error() or trial.get_error())
         except Exception:  # noqa: BLE001 - the status matters, the text is a bonus
             error = None
-        if error:
-            self.mlflow.set_tag(self.child_run_id(trial), TAG_ERROR, error[:5000])
+        for tracked in self._tracked(trial):
+            self._held(tracked).clear()  # after its last checkpoint: a resume reports them again
+            mine = getattr(self, "_errors", {}).get(str(tracked.trial_id)) or error
+            if mine:
+                self.mlflow.set_tag(self.child_run_id(tracked), TAG_ERROR, mine[:5000])
+            self._end(tracked, "FAILED")
+
+    def _end_failed(self, trial: Any, error: str) -> None:
+        """End a pack member's run as FAILED with ``error``; the pack goes on without it."""
+        self.mlflow.set_tag(self.child_run_id(trial), TAG_ERROR, error[:5000])
         self._end(trial, "FAILED")
+        self._ended = getattr(self, "_ended", set()) | {str(trial.trial_id)}
 
     def _end(self, trial: Any, status: str) -> None:
         self.mlflow.set_terminated(self.child_run_id(trial), status=status)

@@ -22,6 +22,11 @@ TAG_ROLE, TAG_EXPERIMENT_DIR, TAG_TRIAL_ID = "tte.role", "tte.experiment_dir", "
 TAG_ACTIVE_SINCE = "tte.active_since"  # ms since the epoch of the parent's last (re)start
 TAG_ERROR = "tte.error"  # a failed trial's one-line error
 PARENT_TAG = "mlflow.parentRunId"
+# a seed pack's trial (docs/interfaces.md): result[PACK_KEY] holds one dict per member,
+# each with MEMBER_STATUS (MEMBER_RUNNING or MEMBER_FAILED), its error and its seed
+PACK_KEY, MEMBERS_KEY = "tte_pack", "members"  # the result's and config["tte"]'s key
+MEMBER_RUNNING, MEMBER_FAILED = "running", "failed"
+MEMBER_KEYS = ("seed", "status", "error")  # what a member's dict adds to a trial's tte dict
 
 
 def default_tracking_uri() -> str:

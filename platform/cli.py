@@ -213,6 +213,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         run_sweep,
     )
     from tte.platform.run.trainables import SyntheticTrainable
+    from tte.platform.run.tune_compat import every_trial_terminated
 
     if args.resume and args.resume_or_start:
         raise sweeps.SweepError("--resume and --resume-or-start exclude each other: --resume "
@@ -220,7 +221,13 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     existing = None
     if args.resume or args.resume_or_start:  # --resume: else the most recently active run
         existing = experiment_to_resume(spec, any_grid=args.resume, required=args.resume)
-    if args.resume_or_start and existing is None \
+    if args.resume_or_start and existing is not None and every_trial_terminated(existing):
+        # e.g. a seed pack whose member failed while the others finished: a restore would
+        # run nothing, so the trials the archive lacks run again in a new run
+        print(f"[tte] {existing.name} ran every trial to its end: starting a new run for the "
+              f"{len(spec.points())} trial(s) the archive does not hold as finished", flush=True)
+        existing = None
+    elif args.resume_or_start and existing is None \
             and latest_experiment(spec.name, spec.scale) is not None:
         print(f"[tte] no run of {spec.name} [{spec.scale}] has this grid and budget: "
               "starting a new run", flush=True)

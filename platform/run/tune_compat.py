@@ -52,6 +52,22 @@ def set_saved_max_concurrent(exp_dir: Path, n: int) -> bool:
     return True
 
 
+def every_trial_terminated(exp_dir: Path) -> bool:
+    """Whether every trial of Tune experiment ``exp_dir`` ended TERMINATED in its saved state
+    (a restore has nothing to continue); False if the state is missing or unreadable."""
+    # checked against Ray 2.61: experiment_state-<date>.json (the newest by name) holds
+    # "trial_data", one [trial state JSON, runtime JSON] pair per trial; the state's "status"
+    import json
+
+    files = sorted(Path(exp_dir).glob("experiment_state-*.json"))
+    try:
+        trials = json.loads(files[-1].read_text())["trial_data"] if files else []
+        return bool(trials) and all(json.loads(state)["status"] == "TERMINATED"
+                                    for state, _ in trials)
+    except (OSError, ValueError, KeyError, TypeError):
+        return False
+
+
 def restored_callbacks(tuner: Any) -> list | None:
     """The callbacks list a restored Tuner will run with (what ``tuner.pkl`` saved): the
     list itself, so that appending to it adds a callback; None for a tuner without local

@@ -251,6 +251,9 @@ class MLflowTrackingCallback(Callback):
             step, last = finite(flat.get(STEP_KEY)), self._last_step.get(tid)
             attempt = flat.get(ATTEMPT_KEY)
             if step is not None and last is not None and step <= last:
+                if (error := members.failed(flat)) is not None:  # failed where it stood
+                    self._end_failed(trial, error)
+                    break
                 behind[tid] = (attempt, last)  # re-reports a point the store holds
                 continue
             if tid in behind and behind[tid][0] == attempt:
@@ -265,11 +268,16 @@ class MLflowTrackingCallback(Callback):
     def _log(self, trial: Any, flat: dict[str, Any], services: dict[str, float]) -> int:
         """Log one flattened result; a pack member's result that says it failed ends its run
         (FAILED, its error as ``tte.error``) after logging its last values."""
-        ended = getattr(self, "_ended", set())
-        if str(trial.trial_id) in ended:
+        tid = str(trial.trial_id)
+        if tid in getattr(self, "_ended", set()):
             return 0
-        logged = self._log_metrics(trial, flat, services)
-        if (error := members.failed(flat)) is not None:
+        error = members.failed(flat)
+        step, last = finite(flat.get(STEP_KEY)), self._last_step.get(tid)
+        if error is not None and step is not None and last is not None and step <= last:
+            logged = 0  # failed where its last logged result stood: nothing new to log
+        else:
+            logged = self._log_metrics(trial, flat, services)
+        if error is not None:
             self._end_failed(trial, error)
         return logged
 

@@ -221,8 +221,9 @@ class SyntheticTrainable(tune.Trainable):
     ``synthetic_fail_at`` (an iteration) with ``synthetic_fail_marker`` (a file path: the
     trial fails once at that iteration, then the marker exists and it does not again);
     in a pack, ``synthetic_fail_seed`` (a member's seed) fails that member at iteration
-    ``synthetic_fail_seed_at`` (default 2): it keeps its last values and the pack goes on
-    (the trial raises when every member has failed).
+    ``synthetic_fail_seed_at`` (default 2; with ``synthetic_fail_marker`` once, as above):
+    it keeps its last values and the pack goes on (the trial raises when every member has
+    failed).
     """
 
     def setup(self, config: dict[str, Any]) -> None:
@@ -245,8 +246,11 @@ class SyntheticTrainable(tune.Trainable):
             if seed.error is not None:
                 continue
             if self.member_seeds is not None and seed.seed == o.get("synthetic_fail_seed") \
-                    and self.iteration + 1 >= int(o.get("synthetic_fail_seed_at", 2)):
+                    and self.iteration + 1 >= int(o.get("synthetic_fail_seed_at", 2)) \
+                    and not (marker and Path(marker).exists()):
                 seed.error = f"RuntimeError: synthetic failure of seed {seed.seed}"
+                if marker:
+                    Path(marker).write_text(str(seed.steps))
                 continue
             seed.advance(p)
         if self.member_seeds is None:

@@ -1,0 +1,305 @@
+"""Seed packs (``--pack-seeds K``): the grid groups each configuration's seeds into packs of
+K consecutive seeds, and every member is tracked (its own MLflow run) and archived (its
+own record) as the single-seed trial it stands for; a failing member ends alone; a
+``--resume-or-start`` runs only the members the archive lacks.  The Tune → MLflow →
+archive path runs with the synthetic trainable (``--dry-run``), which reports packs as
+the learner does (docs/interfaces.md)."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from dataclasses import replace
+from pathlib import Path
+
+import pytest
+
+import tte.sweeps as sweeps
+from tte.platform.run.grid import param_space, point_config
+from tte.platform.track import read
+from tte.platform.track.callback import MLflowTrackingCallback
+from tte.platform.track.store import client
+from tte.sweeps import SweepError
+from tte.sweeps.packs import packs, seeds_label
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def _configs(spec) -> list[dict]:
+    return param_space(spec)["tte"]["grid_search"]
+
+
+# ------------------------------------------------------------------------------- the grid
+
+def test_packs_cut_each_configurations_seeds_into_consecutive_groups():
+    spec = sweeps.load("cartpole", "smoke", seeds=5, seeds_per_trial=2)
+    single = sweeps.load("cartpole", "smoke", seeds=5)
+    ours = [c for c in _configs(spec) if c["params"]["method"] == "ours"
+            and c["params"]["expert"] == "mpc"]
+    assert [c["name"] for c in ours] == ["ours-mpc-cartpole-s0-s1", "ours-mpc-cartpole-s2-s3",
+                                         "ours-mpc-cartpole-s4"]  # the last pack is smaller
+    assert [[m["seed"] for m in c["members"]] for c in ours] == [[0, 1], [2, 3], [4]]
+    by_name = {p.name: p for p in single.points()}
+    for config in _configs(spec):
+        for m in config["members"]:  # a member is the single-seed trial, plus the pack size
+            assert m["params"] == {**by_name[m["name"]].params(), "seeds_per_trial": "2"}
+            assert config["seed"] == config["members"][0]["seed"]
+    members = sorted(m["name"] for c in _configs(spec) for m in c["members"])
+    assert members == sorted(by_name)  # every grid point in exactly one pack
+    assert len(_configs(spec)) == 18 and "30 trials in 18 packs of up to 2 seeds" in spec.describe()
+
+
+def test_one_seed_per_trial_is_the_grid_without_packs():
+    spec = sweeps.load("cartpole", "smoke", seeds=3)
+    assert spec.seeds_per_trial == 1
+    assert sweeps.load("cartpole", "smoke", seeds=3, seeds_per_trial=1) == spec
+    services = set(spec.service_expert_names())
+    expected = [point_config(p, services) for p in spec.points()]
+    got = _configs(spec)
+    assert [c["name"] for c in got] == [c["name"] for c in expected]
+    assert [c["params"] for c in got] == [c["params"] for c in expected]
+    assert not any("members" in c or "seeds_per_trial" in c["params"] for c in got)
+
+
+def test_pack_names_say_their_seeds():
+    assert seeds_label([3]) == "s3"
+    assert seeds_label([0, 1, 2]) == "s0-s2"
+    assert seeds_label([0, 5, 7]) == "s0+s5+s7"
+    spec = sweeps.custom("listed", env="cartpole", methods=["td3"], seeds=[0, 5, 7, 8],
+                         steps=100, seeds_per_trial=3)
+    assert [p.name for p in packs(spec)] == ["td3-cartpole-s0+s5+s7", "td3-cartpole-s8"]
+
+
+def test_finished_members_leave_their_pack_and_the_other_packs_keep_theirs():
+    spec = sweeps.custom("left", env="cartpole", methods=["td3"], seeds=6, steps=100,
+                         seeds_per_trial=3)
+    done = replace(spec, skip=("td3-cartpole-s0", "td3-cartpole-s1", "td3-cartpole-s2",
+                               "td3-cartpole-s4"))
+    assert [(p.name, p.seeds) for p in packs(done)] == [("td3-cartpole-s3+s5", [3, 5])]
+
+
+@pytest.mark.parametrize("bad", [0, -2, 2.5, "3", True])
+def test_a_bad_pack_size_is_one_clear_error(bad, tmp_path):
+    with pytest.raises(SweepError, match="seeds_per_trial must be a positive integer"):
+        sweeps.custom("bad", env="cartpole", methods=["td3"], seeds=2, steps=100,
+                      seeds_per_trial=bad)
+    path = tmp_path / "bad.yaml"
+    path.write_text("grid: {method: [td3], env: [cartpole]}\n"
+                    f"scales: {{smoke: {{steps: 100, seeds_per_trial: {json.dumps(bad)}}}}}\n")
+    with pytest.raises(SweepError, match="seeds_per_trial must be a positive integer"):
+        sweeps.load(str(path), "smoke")
+
+
+def test_pack_seeds_on_the_command_line(tmp_path):
+    """Bad ``--pack-seeds``: one line on stderr, exit 2, Ray never started; a good one
+    reaches the spec and the resume hint, as a ``make`` variable too."""
+    script = ("import contextlib, io, json, sys\n"
+              "from tte.platform.cli import main\n"
+              "out = []\n"
+              "for k in ['0', '-1', '2.5', 'two']:\n"
+              "    err = io.StringIO()\n"
+              "    with contextlib.redirect_stderr(err):\n"
+              "        rc = main(['sweep', 'cartpole', '--pack-seeds', k])\n"
+              "    ray = sys.modules.get('ray')\n"
+              "    out.append([rc, err.getvalue(), bool(ray and ray.is_initialized())])\n"
+              "print(json.dumps(out))\n")
+    res = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
+                         cwd=tmp_path, check=True, timeout=120)
+    for (rc, err, ray_started), k in zip(json.loads(res.stdout), ["0", "-1", "2.5", "two"],
+                                         strict=True):
+        assert rc == 2 and not ray_started
+        assert err == f"tte: error: argument --pack-seeds: must be a positive integer, got '{k}'\n"
+
+    from tte.platform.cli import build_parser, resume_command, sweep_spec
+
+    args = build_parser().parse_args(["sweep", "cartpole", "--scale", "paper", "--pack-seeds", "5"])
+    assert sweep_spec(args).seeds_per_trial == 5
+    make, tte = resume_command(args).removesuffix(")").split(" (or ")
+    assert "PACK=5" in make.split() and "--pack-seeds 5" in tte
+    make_n = subprocess.run(["make", "-n", *make.split()[1:]], cwd=REPO, capture_output=True,
+                            text=True, check=True).stdout
+    assert "--pack-seeds 5" in make_n and "--resume" in make_n
+
+
+# ------------------------------------------------------- tracking: one run per member
+
+class _PackTrial:
+    """What the callback sees of a Tune trial of a pack of seeds 0 and 1."""
+
+    trial_id = "p1"
+    config = {"tte": {"name": "td3-x-s0-s1", "params": {"seed": "s0-s1"}, "members": [
+        {"seed": s, "name": f"td3-x-s{s}", "params": {"seed": str(s), "seeds_per_trial": "2"}}
+        for s in (0, 1)]}}
+
+    def __str__(self) -> str:
+        return "td3-x-s0-s1"
+
+
+def _pack_result(steps: int, restored_at: int, failed_seed: int | None = None) -> dict:
+    def member(seed: int) -> dict:
+        failed = seed == failed_seed
+        at = min(steps, 500) if failed else steps  # the failed member stopped at 500
+        return {"seed": seed, "status": "failed" if failed else "running",
+                "error": "ValueError: boom" if failed else None, "real_env_steps": at,
+                "eval_return_mean": at / 10.0 + seed, "eval_at_steps": at,
+                "attempt": float(restored_at), "restored_at_steps": restored_at}
+
+    pack = [member(0), member(1)]
+    return {"tte": dict(pack[0]), "tte_pack": pack}
+
+
+def test_each_member_is_its_own_run_logged_only_once_checkpointed(tmp_path):
+    """The callback's hooks in Tune's order for a pack: results, a checkpoint, more, a crash
+    (retried from the checkpoint), member 1 failing at 500, the end."""
+    uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
+    cb = MLflowTrackingCallback("packs", "/exp/packs", tracking_uri=uri, checkpointed_only=True)
+    cb.setup()
+    trial = _PackTrial()
+    cb.on_trial_start(0, [trial], trial)
+    for steps in (250, 500):
+        cb.on_trial_result(0, [trial], trial, _pack_result(steps, 0))
+    cb.on_checkpoint(0, [trial], trial, checkpoint=None)
+    cb.on_trial_result(0, [trial], trial, _pack_result(750, 0))
+    cb.on_trial_recover(0, [trial], trial)  # crashed: retried from 500
+    for steps in (750, 1000):
+        cb.on_trial_result(0, [trial], trial, _pack_result(steps, 500, failed_seed=1))
+    (parent,) = read.parent_runs("packs", uri)
+    runs = {r.info.run_name: r for r in read.child_runs(parent.info.run_id,
+                                                        parent.info.experiment_id, uri)}
+    assert sorted(runs) == ["td3-x-s0", "td3-x-s1"]  # no run for the pack itself
+    assert all(r.info.status == "RUNNING" for r in runs.values())  # 750 not checkpointed
+    cb.on_trial_complete(0, [trial], trial)
+    c = client(uri)
+    runs = {r.info.run_name: c.get_run(r.info.run_id) for r in runs.values()}
+    assert runs["td3-x-s0"].data.params == {"seed": "0", "seeds_per_trial": "2"}
+    assert runs["td3-x-s0"].info.status == "FINISHED"
+    assert runs["td3-x-s1"].info.status == "FAILED"
+    assert runs["td3-x-s1"].data.tags["tte.error"] == "ValueError: boom"
+    for name, seed, steps in (("td3-x-s0", 0, [250, 500, 750, 1000]), ("td3-x-s1", 1, [250, 500])):
+        run_id = runs[name].info.run_id
+        assert read.metric_curve(run_id, "tte/real_env_steps", uri)[0] == steps
+        assert read.metric_curve(run_id, "tte/eval_return_mean", uri) == (
+            steps, [s / 10.0 + seed for s in steps])  # its own dict, not the pack's "tte"
+        stored = [m.step for m in c.get_metric_history(run_id, "tte/real_env_steps")]
+        assert sorted(stored) == steps  # each point once: nothing from the abandoned attempt
+        assert not any(k.startswith(("tte/seed", "tte/status", "tte_member"))
+                       for k in runs[name].data.metrics)
+
+
+# ------------------------------------------------ the whole path, with the dry-run learner
+
+DEFINITION = """
+grid: {method: [td3], env: [cartpole]}
+seeds: 3
+scales:
+  smoke: {steps: 1000, eval_interval: 250, steps_per_iteration: 250, checkpoint_every: 2,
+          overrides: {synthetic_fail_seed: 1, synthetic_fail_seed_at: 3,
+                      synthetic_fail_marker: %s}}
+"""
+
+
+@pytest.fixture
+def dry_runs(tmp_path, monkeypatch, ray_local):
+    """``tte sweep <def> --dry-run`` in this process, with its own runs dir, store and
+    archive; ``fail=True``: seed 1 of a pack fails in its third iteration (once)."""
+    from tte.platform import cli
+
+    monkeypatch.setenv("TTE_RUNS_DIR", str(tmp_path / "runs"))
+    monkeypatch.setenv("TTE_ARCHIVE_DIR", str(tmp_path / "archive"))
+    monkeypatch.setenv("MLFLOW_TRACKING_URI", f"sqlite:///{tmp_path / 'mlflow.db'}")
+    marker = tmp_path / "failed-once"
+    path = tmp_path / "packed.yaml"
+    path.write_text(DEFINITION % json.dumps(str(marker)))
+
+    def run(*flags: str, fail: bool = False) -> int:
+        if fail:
+            marker.unlink(missing_ok=True)
+        else:
+            marker.write_text("no failure")
+        return cli.main(["sweep", str(path), "--dry-run", "--no-dashboard", *flags])
+
+    run.uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
+    run.exp_root = tmp_path / "runs" / "ray_results" / "packed-dry-run"
+    return run
+
+
+def _children(uri: str) -> dict:
+    parent = read.parent_runs("packed-dry-run", uri)[0]
+    return {r.info.run_name: r for r in read.child_runs(parent.info.run_id,
+                                                        parent.info.experiment_id, uri)}
+
+
+def _tune_trials(exp_root: Path) -> list[list[str]]:
+    """Each experiment's Tune trial names, oldest experiment first."""
+    return [sorted(d.name.rsplit("_", 2)[0] for d in exp.iterdir() if d.is_dir())
+            for exp in sorted(exp_root.iterdir())]
+
+
+@pytest.mark.slow
+def test_a_pack_fans_out_to_runs_and_records_like_single_seed_trials(dry_runs, capsys):
+    """Seeds 0-1 as one pack and seed 2 alone, against the same sweep unpacked: the same
+    trials, params (plus the pack size), curves and records; a failing member's run is
+    FAILED while the others finish; ``--resume-or-start`` runs only the failed member."""
+    from tte.platform.report import archive
+
+    assert dry_runs("--seeds", "1") == 0  # seed 0 alone: the reference
+    single = _children(dry_runs.uri)["td3-cartpole-s0"]
+    (reference,) = archive.load("packed-dry-run", "smoke")
+    ref_file = archive.record_path(reference, "packed-dry-run", "smoke")
+
+    assert dry_runs("--pack-seeds", "2", fail=True) == 1  # a member failed: not all finished
+    out = capsys.readouterr()
+    assert "trial td3-cartpole-s1 failed: RuntimeError: synthetic failure of seed 1" in out.err
+    assert "1 error, 2 terminated" in out.out
+    assert _tune_trials(dry_runs.exp_root)[-1] == ["td3-cartpole-s0-s1", "td3-cartpole-s2"]
+    runs = _children(dry_runs.uri)
+    assert sorted(runs) == ["td3-cartpole-s0", "td3-cartpole-s1", "td3-cartpole-s2"]
+    assert {n: r.info.status for n, r in runs.items()} == {
+        "td3-cartpole-s0": "FINISHED", "td3-cartpole-s1": "FAILED", "td3-cartpole-s2": "FINISHED"}
+    assert runs["td3-cartpole-s1"].data.tags["tte.error"] == "RuntimeError: synthetic failure of seed 1"
+    packed = runs["td3-cartpole-s0"]
+    assert packed.data.params == {**single.data.params, "seeds_per_trial": "2"}
+    for key in ("tte/eval_return_mean", "tte/real_env_steps", "tte/train_return_mean"):
+        assert read.metric_curve(packed.info.run_id, key, dry_runs.uri) == \
+            read.metric_curve(single.info.run_id, key, dry_runs.uri)
+    assert set(packed.data.metrics) == set(single.data.metrics)
+    assert read.metric_curve(runs["td3-cartpole-s1"].info.run_id, "tte/real_env_steps",
+                             dry_runs.uri)[0] == [250, 500]  # failed in iteration 3
+    assert read.metric_curve(runs["td3-cartpole-s2"].info.run_id, "tte/eval_return_mean",
+                             dry_runs.uri)[1] != read.metric_curve(
+        packed.info.run_id, "tte/eval_return_mean", dry_runs.uri)[1]  # its own seed's curve
+
+    records = {r.name: r for r in archive.load("packed-dry-run", "smoke")}
+    assert sorted(records) == ["td3-cartpole-s0", "td3-cartpole-s2"]  # the failed one: none
+    s0 = records["td3-cartpole-s0"]
+    assert (s0.eval, s0.train) == (reference.eval, reference.train)
+    assert s0.params["seeds_per_trial"] == "2"
+    assert archive.record_path(s0, "packed-dry-run", "smoke") == ref_file  # one experiment
+    record = json.loads(ref_file.read_text())
+    assert set(record) == set(archive.to_record(reference))  # the single-seed format
+    assert record["params"] == {**reference.params, "seeds_per_trial": "2"}
+
+    assert dry_runs("--pack-seeds", "2", "--resume-or-start") == 0  # the fault is gone
+    out = capsys.readouterr().out
+    assert "ran every trial to its end: starting a new run for the 1 trial(s)" in out
+    assert _tune_trials(dry_runs.exp_root)[-1] == ["td3-cartpole-s1"]
+    assert sorted(r.name for r in archive.load("packed-dry-run", "smoke")) == [
+        "td3-cartpole-s0", "td3-cartpole-s1", "td3-cartpole-s2"]
+
+
+@pytest.mark.slow
+def test_resume_or_start_runs_only_the_members_the_archive_lacks(dry_runs, capsys):
+    """Seeds 0-2 finished as one pack; five seeds in packs of two then run seed 3 (its pack
+    lost seed 2) and seed 4, and a pack all archived (0-1) not at all; packed seeds count
+    as finished for an unpacked sweep too."""
+    from tte.platform.report import archive
+
+    assert dry_runs("--pack-seeds", "3") == 0
+    assert _tune_trials(dry_runs.exp_root) == [["td3-cartpole-s0-s2"]]
+    assert dry_runs("--seeds", "5", "--pack-seeds", "2", "--resume-or-start") == 0
+    assert "(3 finished earlier, not run again) in 2 packs" in capsys.readouterr().out
+    assert _tune_trials(dry_runs.exp_root)[-1] == ["td3-cartpole-s3", "td3-cartpole-s4"]
+    assert len(archive.load("packed-dry-run", "smoke")) == 5
+    assert dry_runs("--seeds", "5", "--resume-or-start") == 0  # unpacked: all done
+    assert "all 5 trials of packed-dry-run [smoke] finished earlier" in capsys.readouterr().out

@@ -43,6 +43,16 @@ def _positive_int(text: str) -> int:
     return value
 
 
+def _positive_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a positive number, got {text!r}") from None
+    if not value > 0 or value == float("inf"):
+        raise argparse.ArgumentTypeError(f"must be a positive number, got {text!r}")
+    return value
+
+
 def _csv(text: str) -> list[str]:
     """``"a, b,"`` -> ``["a", "b"]``."""
     return [item.strip() for item in text.split(",") if item.strip()]
@@ -61,6 +71,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="train K seeds of each configuration together in one trial (a seed "
                         "pack; each seed is still its own MLflow run and archive record); "
                         "default: the scale's seeds_per_trial, else 1")
+    s.add_argument("--gpus-per-trial", type=_positive_float, metavar="G",
+                   help="GPUs Tune gives each trial (fractions share one); the learner then "
+                        "updates on the GPU (build_config(device='cuda'))")
     s.add_argument("--methods", help="comma-separated methods replacing the grid's")
     s.add_argument("--experts", help="comma-separated experts replacing the grid's")
     s.add_argument("--betas", help="comma-separated beta schedules replacing the grid's")
@@ -137,6 +150,8 @@ def sweep_spec(args: argparse.Namespace) -> Any:
     chosen: dict[str, Any] = {axis: _csv(text) for axis, text in axes.items() if text}
     if args.override:
         chosen["overrides"] = {**spec.overrides, **dict(map(_override, args.override))}
+    if getattr(args, "gpus_per_trial", None):
+        chosen["gpus_per_trial"] = args.gpus_per_trial
     return replace(spec, **chosen) if chosen else spec  # replace() validates again
 
 
@@ -166,7 +181,7 @@ def resume_command(args: argparse.Namespace) -> str:
     as a ``make sweep`` line (not for a dry run, which make has no flag for) and a ``tte``
     line, e.g. ``make sweep EXP=lunarlander SCALE=paper METHODS=td3 RESUME=1 (or tte sweep
     lunarlander --scale paper --methods td3 --resume)``."""
-    grid = [("seeds", "SEEDS"), ("steps", "STEPS"), ("pack_seeds", "PACK"),
+    grid = [("seeds", "SEEDS"), ("steps", "STEPS"), ("pack_seeds", "PACK"), ("gpus_per_trial", "GPUS"),
             ("methods", "METHODS"), ("experts", "EXPERTS"), ("betas", "BETAS"), ("envs", "ENVS")]
     tte = ["tte", "sweep", args.name, "--scale", args.scale]
     make = ["make", "sweep", f"EXP={args.name}", f"SCALE={args.scale}"]
@@ -305,6 +320,7 @@ def cmd_mlflow_ui(args: argparse.Namespace) -> int:
 
 def cmd_list(args: argparse.Namespace) -> int:
     import tte.sweeps as sweeps
+    from tte.sweeps.packs import describe
 
     for name in sweeps.names():
         first = True
@@ -313,7 +329,7 @@ def cmd_list(args: argparse.Namespace) -> int:
             if first:
                 print(f"{name}: {spec.description}")
                 first = False
-            print(f"  {spec.describe()}")
+            print(f"  {describe(spec)}")
     return 0
 
 

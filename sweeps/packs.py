@@ -23,7 +23,7 @@ from typing import Any
 
 from tte.sweeps.spec import PACK_PARAM, SweepSpec, TrialPoint
 
-__all__ = ["PACK_PARAM", "Pack", "pack_size", "packs", "seeds_label"]
+__all__ = ["PACK_PARAM", "Pack", "describe", "pack_size", "packs", "seeds_label"]
 
 
 def pack_size(spec: Any) -> int:
@@ -91,3 +91,10 @@ def packs(spec: SweepSpec) -> list[Pack]:
             if left:
                 out.append(Pack(left, packed=True))
     return sorted(out, key=lambda pack: rank[pack.lead.name])
+
+
+def describe(spec: SweepSpec) -> str:
+    """:meth:`SweepSpec.describe`, and with seed packs how many Tune trials they make."""
+    k = pack_size(spec)
+    text = spec.describe()
+    return f"{text} in {len(packs(spec))} packs of up to {k} seeds" if k > 1 else text

@@ -176,6 +176,7 @@ class SweepSpec:
     plot: PlotSpec = field(default_factory=PlotSpec)
     skip: tuple[str, ...] = ()  # trial names that finished earlier (the archive): not run
     seeds_per_trial: int = 1  # seeds trained together in one trial (tte.sweeps.packs)
+    gpus_per_trial: float = 0.0  # GPUs Tune gives each trial (> 0: the learner on "cuda")
 
     def __post_init__(self) -> None:
         validate(self)
@@ -249,11 +250,6 @@ class SweepSpec:
             axes.append(f"beta={','.join(str(b) for b in self.beta_schedules)}")
         skipped = len(self.points(include_skipped=True)) - len(pts)
         done = f" ({skipped} finished earlier, not run again)" if skipped else ""
-        k = getattr(self, "seeds_per_trial", 1)
-        if k > 1:
-            from tte.sweeps.packs import packs
-
-            done += f" in {len(packs(self))} packs of up to {k} seeds"
         return (f"{self.name} [{self.scale}]: {' '.join(axes)} seeds={len(self.seed_list)} "
                 f"steps={self.steps} -> {len(pts)} trials{done}")
 
@@ -323,8 +319,10 @@ def validate(spec: SweepSpec) -> None:
     if not is_int(spec.max_failures) or spec.max_failures < -1:
         raise SweepError(f"{where}: max_failures must be an integer >= -1, got "
                          f"{spec.max_failures!r}")
-    if not isinstance(spec.service_num_cpus, int | float) or spec.service_num_cpus < 0:
-        raise SweepError(f"{where}: service_num_cpus must be a number >= 0")
+    for name in ("service_num_cpus", "gpus_per_trial"):
+        value = getattr(spec, name)
+        if isinstance(value, bool) or not isinstance(value, int | float) or not value >= 0:
+            raise SweepError(f"{where}: {name} must be a number >= 0, got {value!r}")
     if not isinstance(spec.overrides, dict):
         raise SweepError(f"{where}: overrides must be a dict, got {spec.overrides!r}")
     if spec.threshold is not None and not (isinstance(spec.threshold, int | float)

@@ -21,7 +21,7 @@ from tte.platform.track import read
 from tte.platform.track.callback import MLflowTrackingCallback
 from tte.platform.track.store import client
 from tte.sweeps import SweepError
-from tte.sweeps.packs import packs, seeds_label
+from tte.sweeps.packs import describe, packs, seeds_label
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -47,7 +47,7 @@ def test_packs_cut_each_configurations_seeds_into_consecutive_groups():
             assert config["seed"] == config["members"][0]["seed"]
     members = sorted(m["name"] for c in _configs(spec) for m in c["members"])
     assert members == sorted(by_name)  # every grid point in exactly one pack
-    assert len(_configs(spec)) == 18 and "30 trials in 18 packs of up to 2 seeds" in spec.describe()
+    assert len(_configs(spec)) == 18 and "30 trials in 18 packs of up to 2 seeds" in describe(spec)
 
 
 def test_one_seed_per_trial_is_the_grid_without_packs():

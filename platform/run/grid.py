@@ -20,7 +20,7 @@ from typing import Any
 from ray import tune
 
 from tte.algorithms import methods
-from tte.sweeps.packs import Pack, pack_size, packs, seeds_label
+from tte.sweeps.packs import Pack, describe, pack_size, packs, seeds_label
 from tte.sweeps.spec import SweepError, SweepSpec, TrialPoint
 
 SERVICE_TIMEOUT_S = 2.0  # an expert call slower than this falls back to j = 1
@@ -96,7 +96,10 @@ def param_space(spec: SweepSpec, order: list[str] | None = None) -> dict[str, An
         if sorted(by_name) != sorted(order):
             raise SweepError("the saved trial list does not match the saved sweep's grid")
         trials = [by_name[name] for name in order]
-    return {"tte": tune.grid_search([pack_config(t, services) for t in trials])}
+    configs = [pack_config(t, services) for t in trials]
+    if getattr(spec, "gpus_per_trial", 0) > 0:  # Tune gives each trial a GPU: learn on it
+        configs = [{**c, "device": "cuda"} for c in configs]
+    return {"tte": tune.grid_search(configs)}
 
 
 def trial_name(trial: Any) -> str:
@@ -134,4 +137,4 @@ def parent_tags(spec: SweepSpec) -> dict[str, str]:
     plot = {"panels": spec.plot.panels, "lines": spec.plot.lines, "labels": spec.plot.labels,
             "threshold": spec.threshold, "method_labels": methods.labels()}
     return {"tte.sweep": spec.name, "tte.scale": spec.scale, "tte.plot": json.dumps(plot),
-            "description": spec.description or spec.describe()}
+            "description": spec.description or describe(spec)}

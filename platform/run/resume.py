@@ -15,7 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from tte.platform.locations import SPEC_FILE, SPEC_JSON, experiments, latest_experiment, sweep_root
-from tte.sweeps.packs import pack_size, packs
+from tte.sweeps.packs import describe, pack_size, packs
 from tte.sweeps.spec import SweepError, SweepSpec
 
 #: what else two runs of one grid must share to be the same run (``--resume-or-start``)
@@ -30,7 +30,7 @@ def save_spec(spec: SweepSpec, exp_dir: Path, summary: dict[str, Any] | None = N
 
     exp_dir.mkdir(parents=True, exist_ok=True)
     (exp_dir / SPEC_FILE).write_bytes(cloudpickle.dumps(spec))
-    summary = {"describe": spec.describe(), **(summary or {}),
+    summary = {"describe": describe(spec), **(summary or {}),
                "trial_names": [pack.name for pack in packs(spec)]}
     (exp_dir / SPEC_JSON).write_text(json.dumps(summary, indent=1))
 

@@ -61,6 +61,7 @@ from tte.platform.run.services import service_metrics
 from tte.platform.run.trainables import FAULT_FILE, TTETrainable
 from tte.platform.track.callback import MLflowTrackingCallback
 from tte.platform.track.store import MEMBER_FAILED, MEMBERS_KEY, PACK_KEY, default_tracking_uri
+from tte.sweeps import packs
 from tte.sweeps.spec import SweepError, SweepSpec
 
 
@@ -126,7 +127,7 @@ def run_sweep(spec: SweepSpec, resume: bool = False, trainable: type | None = No
             exp_dir = sweep_root(spec.name) / f"{spec.scale}-{time.strftime('%Y%m%d-%H%M%S')}"
     if trainable is TTETrainable:  # a bad setting or env fails here, not in every trial
         check_inputs(spec)
-    print(f"[tte] {spec.describe()}", flush=True)
+    print(f"[tte] {packs.describe(spec)}", flush=True)
     print(f"[tte] Tune experiment: {exp_dir}", flush=True)
 
     os.environ["RAY_AIR_NEW_OUTPUT"] = "0"  # the new output engine ignores CLIReporter
@@ -151,9 +152,13 @@ def run_sweep(spec: SweepSpec, resume: bool = False, trainable: type | None = No
     callback = None
     tracking_uri = tracking_uri or default_tracking_uri()
     try:
+        gpus = getattr(spec, "gpus_per_trial", 0)
+        if started and gpus > ray.cluster_resources().get("GPU", 0):  # else Tune waits forever
+            raise SweepError(f"--gpus-per-trial {gpus:g}: this machine's Ray has "
+                             f"{ray.cluster_resources().get('GPU', 0):g} GPU(s)")
         if services:
             start_services(spec)
-        resources = tune.with_resources(trainable, {"cpu": 1})
+        resources = tune.with_resources(trainable, {"cpu": 1, **({"gpu": gpus} if gpus else {})})
         if restoring:
             for fault in exp_dir.glob(f"*/{FAULT_FILE}"):  # faults of the last run: run again
                 fault.unlink()
@@ -200,17 +205,36 @@ def run_sweep(spec: SweepSpec, resume: bool = False, trainable: type | None = No
 
 def check_inputs(spec: SweepSpec) -> None:
     """What the trials need from ``spec`` beyond its grid's own checks, before Ray starts:
-    valid learner overrides, and envs that build with the spaces the skip MDP needs;
+    valid learner overrides, a learner that takes what seed packs and GPUs pass it
+    (``member_seeds``, ``device``), and envs that build with the spaces the skip MDP needs;
     :class:`SweepError` (one line) otherwise."""
     try:
         check_overrides(spec.overrides)
     except ValueError as exc:
         raise SweepError(f"sweep {spec.name!r}: override {exc}") from None
+    needs = [(keyword, option) for keyword, option, used in (
+        ("member_seeds", "seed packs (--pack-seeds)", packs.pack_size(spec) > 1),
+        ("device", "--gpus-per-trial", getattr(spec, "gpus_per_trial", 0) > 0)) if used]
+    for keyword, option in needs:
+        if not learner_takes(keyword):
+            raise SweepError(f"sweep {spec.name!r}: {option} needs build_config(..., "
+                             f"{keyword}=...), which this learner does not take")
     for env in {id(e): e for e in spec.envs}.values():
         try:
             check_env(env)
         except ValueError as exc:
             raise SweepError(f"sweep {spec.name!r}: {exc}") from None
+
+
+def learner_takes(keyword: str) -> bool:
+    """Whether :func:`tte.algorithms.build_config` takes ``keyword`` (a parameter of its own
+    or a learner setting of :mod:`tte.algorithms.defaults`)."""
+    import inspect
+
+    from tte.algorithms import build_config
+    from tte.algorithms.defaults import TABLE2
+
+    return keyword in inspect.signature(build_config).parameters or hasattr(TABLE2, keyword)
 
 
 def _restore(exp_dir: Path, trainable: Any, spec: SweepSpec) -> Any:

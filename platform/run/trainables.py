@@ -72,6 +72,8 @@ class TTETrainable(tune.Trainable):
         self.member_seeds = member_seeds(p)
         if self.member_seeds is not None:  # a seed pack: one Algorithm trains every member
             kwargs["member_seeds"] = self.member_seeds
+        if p.get("device"):  # a trial with a GPU (--gpus-per-trial)
+            kwargs["device"] = p["device"]
         algo_config = build_config(p["method"], p["env"], expert=p["expert"], **kwargs)
         try:  # share the trial's storage: no stray ~/ray_results/<date> directories
             self.algo = algo_config.algo_class(config=algo_config, storage=self._storage)

@@ -303,3 +303,52 @@ def test_resume_or_start_runs_only_the_members_the_archive_lacks(dry_runs, capsy
     assert len(archive.load("packed-dry-run", "smoke")) == 5
     assert dry_runs("--seeds", "5", "--resume-or-start") == 0  # unpacked: all done
     assert "all 5 trials of packed-dry-run [smoke] finished earlier" in capsys.readouterr().out
+
+
+# ----------------------------------------------------------- what refuses or reads a pack
+
+def test_a_learner_without_packs_or_gpus_is_refused_before_ray_starts(monkeypatch):
+    from tte.platform.run import runner
+
+    spec = sweeps.custom("packed", env="cartpole", methods=["td3"], seeds=2, steps=100,
+                         seeds_per_trial=2, gpus_per_trial=0.5)
+    monkeypatch.setattr(runner, "learner_takes", lambda keyword: keyword != "member_seeds")
+    with pytest.raises(SweepError, match=r"seed packs \(--pack-seeds\) needs build_config"):
+        runner.check_inputs(spec)
+    monkeypatch.setattr(runner, "learner_takes", lambda keyword: keyword != "device")
+    with pytest.raises(SweepError, match="--gpus-per-trial needs build_config"):
+        runner.check_inputs(spec)
+    monkeypatch.setattr(runner, "learner_takes", lambda keyword: True)
+    runner.check_inputs(spec)
+    monkeypatch.undo()
+    assert not runner.learner_takes("no_such_keyword") and runner.learner_takes("batch_size")
+
+
+def test_gpus_per_trial_reaches_each_trials_config():
+    spec = sweeps.custom("gpu", env="cartpole", methods=["td3"], seeds=2, steps=100)
+    assert not any("device" in c for c in _configs(spec))
+    gpu = replace(spec, gpus_per_trial=1.0)
+    assert [c["device"] for c in _configs(gpu)] == ["cuda", "cuda"]
+    with pytest.raises(SweepError, match="gpus_per_trial must be a number >= 0"):
+        replace(spec, gpus_per_trial=-1)
+    from tte.platform.cli import UsageError, build_parser
+
+    with pytest.raises(UsageError, match="must be a positive number, got '0'"):
+        build_parser().parse_args(["sweep", "cartpole", "--gpus-per-trial", "0"])
+
+
+def test_evaluate_reads_each_member_of_a_pack(monkeypatch, tmp_path):
+    from tte.platform.report import trials
+    from tte.platform.report.data import PlotError
+
+    config = {"name": "td3-cartpole-s0-s1", "members": [
+        {"seed": 0, "name": "td3-cartpole-s0"}, {"seed": 1, "name": "td3-cartpole-s1"}]}
+    assert trials.agents(config, "dir") == [("td3-cartpole-s0", 0), ("td3-cartpole-s1", 1)]
+    assert trials.agents({"name": "td3-cartpole-s0"}, "dir") == [("td3-cartpole-s0", None)]
+    ckpt = tmp_path / "checkpoint_000001"
+    monkeypatch.setattr(trials, "load_policy", lambda checkpoint, member=0: (checkpoint, member))
+    assert trials.newest_policy([ckpt], member=1) == ((ckpt, 1), ckpt)
+    monkeypatch.setattr(trials, "load_policy", lambda checkpoint: checkpoint)
+    with pytest.raises(PlotError, match="holds a seed pack"):
+        trials.newest_policy([ckpt], member=1)
+    assert trials.newest_policy([ckpt]) == (ckpt, ckpt)

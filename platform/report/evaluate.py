@@ -17,7 +17,8 @@ that ran on the same episodes (e.g. an entry whose checkpoint is gone), and warn
 kept entry whose trial has since written a newer checkpoint.
 
 The agents are read from their checkpoints without RLlib
-(:func:`tte.algorithms.checkpoint.load_policy`).
+(:func:`tte.algorithms.checkpoint.load_policy`); a seed pack's trial gives one entry per
+member, under the member's own trial name, as if it had trained alone.
 """
 
 from __future__ import annotations
@@ -33,7 +34,13 @@ from tte.algorithms.policy import SkipPolicy
 from tte.platform.locations import results_dir
 from tte.platform.report.data import PlotError
 from tte.platform.report.metrics import paired_difference_ci
-from tte.platform.report.trials import find_checkpoints, newest_policy, trial_dirs, trial_params
+from tte.platform.report.trials import (
+    agents,
+    find_checkpoints,
+    newest_policy,
+    trial_dirs,
+    trial_params,
+)
 
 
 def evaluate_policy(policy: SkipPolicy, env_name: str, episodes: int, seed: int) -> dict[str, Any]:
@@ -111,16 +118,16 @@ def evaluate(targets: Sequence[str], episodes: int = 20, seed: int = 10_000, sca
         env_name = env or params.get("env")
         if not env_name:
             raise PlotError(f"{d}: cannot tell the env; pass --env")
-        policy, ckpt = newest_policy(checkpoints)
-        title = params.get("name", d.name)
-        res = evaluate_policy(policy, env_name, episodes, seed)
-        _print(title, res)
-        out[title] = {"checkpoint": str(ckpt), "env": env_name, **res}
         expert = params.get("params", {}).get("expert", params.get("expert"))
-        if isinstance(expert, str) and expert != "none":
-            expert_of[title] = f"expert {expert} on {env_name}"
-            if (expert, env_name) not in experts:
-                experts.append((expert, env_name))
+        for title, member in agents(params, d.name):  # a seed pack: each member by its name
+            policy, ckpt = newest_policy(checkpoints, member)
+            res = evaluate_policy(policy, env_name, episodes, seed)
+            _print(title, res)
+            out[title] = {"checkpoint": str(ckpt), "env": env_name, **res}
+            if isinstance(expert, str) and expert != "none":
+                expert_of[title] = f"expert {expert} on {env_name}"
+                if (expert, env_name) not in experts:
+                    experts.append((expert, env_name))
     if not out:
         raise PlotError(f"no trial of {', '.join(map(str, targets))} has a checkpoint yet")
     from tte.experts import names as registered

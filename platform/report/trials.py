@@ -1,12 +1,14 @@
 """Trained agents on disk: Tune trial dirs and their checkpoints, read without RLlib.
 
 A target is a sweep name (its most recently active experiment, :mod:`tte.platform.locations`),
-a trial dir (its newest readable ``checkpoint_*``) or a checkpoint dir.  The agent of a
+a trial dir (its newest readable ``checkpoint_*``) or a checkpoint dir.  A seed pack's
+trial holds one agent per member (:func:`agents`).  The agent of a
 checkpoint is read by :func:`tte.algorithms.checkpoint.load_policy`.
 """
 
 from __future__ import annotations
 
+import inspect
 import json
 from collections.abc import Sequence
 from pathlib import Path
@@ -56,13 +58,31 @@ def trial_params(checkpoint: Path) -> dict[str, Any]:
     return {}
 
 
-def newest_policy(checkpoints: Sequence[Path]) -> tuple[SkipPolicy, Path]:
+def agents(params: dict[str, Any], default: str) -> list[tuple[str, int | None]]:
+    """``[(title, member)]``: the agents a trial's checkpoint holds: one, titled by the
+    trial's name (``default`` if unknown), ``member`` None; or for a seed pack's trial
+    (``params["members"]``), each member by its own trial name and its index in the pack."""
+    members = params.get("members")
+    if members:
+        return [(str(m["name"]), i) for i, m in enumerate(members)]
+    return [(str(params.get("name", default)), None)]
+
+
+def newest_policy(checkpoints: Sequence[Path], member: int | None = None
+                  ) -> tuple[SkipPolicy, Path]:
     """The trained policy of the newest readable checkpoint (a running sweep may be writing
-    or rotating the newest one) and that checkpoint."""
+    or rotating the newest one) and that checkpoint; of a seed pack's ``member`` (its index)
+    if given, through ``load_policy(checkpoint, member=...)``."""
+    if member is not None and "member" not in inspect.signature(load_policy).parameters:
+        raise PlotError(f"{checkpoints[0].parent} holds a seed pack: reading its members needs "
+                        "tte.algorithms.checkpoint.load_policy(..., member=i), which this "
+                        "checkout does not have")
     errors = []
     for ckpt in checkpoints:
         try:
-            return load_policy(ckpt), ckpt
+            if member is None:
+                return load_policy(ckpt), ckpt
+            return load_policy(ckpt, member=member), ckpt
         except CheckpointError as exc:  # fall back to the previous checkpoint
             errors.append(f"{ckpt.name}: {exc}")
     raise PlotError(f"no readable checkpoint: {'; '.join(errors)}")

@@ -305,6 +305,36 @@ def test_resume_or_start_runs_only_the_members_the_archive_lacks(dry_runs, capsy
     assert "all 5 trials of packed-dry-run [smoke] finished earlier" in capsys.readouterr().out
 
 
+@pytest.mark.slow
+def test_a_pack_retried_from_its_checkpoint_leaves_each_member_one_history(
+        tmp_path, ray_local, monkeypatch):
+    """Checkpoints every 2 iterations of 250 steps; the pack crashes in iteration 3 and Tune
+    retries it from step 500: each member's run holds each point once, in order."""
+    from tte.platform.run.trainables import SyntheticTrainable
+
+    uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
+    monkeypatch.setenv("TTE_RUNS_DIR", str(tmp_path / "runs"))
+    spec = sweeps.custom("retried", env="cartpole", methods=["td3"], seeds=2, steps=1000,
+                         eval_interval=250, steps_per_iteration=250, checkpoint_every=2,
+                         seeds_per_trial=2, overrides={
+                             "synthetic_fail_at": 3,
+                             "synthetic_fail_marker": str(tmp_path / "crashed")})
+    sweeps.run(spec, trainable=SyntheticTrainable, dashboard=False, tracking_uri=uri)
+    assert (tmp_path / "crashed").read_text() == "500"  # it did crash, after step 500
+    (parent,) = read.parent_runs("retried", uri)
+    runs = read.child_runs(parent.info.run_id, parent.info.experiment_id, uri)
+    assert sorted(r.info.run_name for r in runs) == ["td3-cartpole-s0", "td3-cartpole-s1"]
+    c = client(uri)
+    for run in runs:
+        assert run.info.status == "FINISHED"
+        points = sorted(c.get_metric_history(run.info.run_id, "tte/real_env_steps"),
+                        key=lambda m: (m.timestamp, m.step))
+        assert [m.step for m in points] == [250, 500, 750, 1000]
+        restored = {m.step: m.value for m in
+                    c.get_metric_history(run.info.run_id, "tte/restored_at_steps")}
+        assert restored == {250: 0, 500: 0, 750: 500, 1000: 500}
+
+
 # ----------------------------------------------------------- what refuses or reads a pack
 
 def test_a_learner_without_packs_or_gpus_is_refused_before_ray_starts(monkeypatch):

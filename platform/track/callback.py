@@ -111,7 +111,7 @@ class MLflowTrackingCallback(Callback):
         self.checkpointed_only = checkpointed_only
         self._pending: dict[str, list[tuple[dict, dict]]] = {}  # trial id -> held results
         self._behind: dict[str, tuple[Any, float]] = {}  # trial id -> (attempt, store's step)
-        self._ended: set[str] = set()  # pack members whose run ended while the pack goes on
+        self._ended: set[str] = set()  # pack members that failed while the pack went on
         self._errors: dict[str, str] = {}  # pack member -> its last reported error
         self._aggregate = aggregate.MethodAggregate.from_tags(self.parent_tags)
         self.batch_calls = 0
@@ -361,7 +361,7 @@ class MLflowTrackingCallback(Callback):
 
     def on_experiment_end(self, trials: list, **info: Any) -> None:
         done = all(t.status in ("TERMINATED", "ERROR") for t in trials)
-        failed = any(t.status == "ERROR" for t in trials)
+        failed = any(t.status == "ERROR" for t in trials) or bool(getattr(self, "_ended", ()))
         if done and self.parent_run_id:
             self.mlflow.set_terminated(self.parent_run_id, "FAILED" if failed else "FINISHED")
 

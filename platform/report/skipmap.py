@@ -29,7 +29,13 @@ import numpy as np
 from tte.algorithms.policy import SkipPolicy
 from tte.platform.locations import results_dir
 from tte.platform.report.data import PlotError
-from tte.platform.report.trials import find_checkpoints, newest_policy, trial_dirs, trial_params
+from tte.platform.report.trials import (
+    agents,
+    find_checkpoints,
+    newest_policy,
+    trial_dirs,
+    trial_params,
+)
 
 #: env name prefix -> (obs indices drawn, axis names); LunarLander: position x, y.
 AXES: dict[str, tuple[tuple[int, int], tuple[str, str]]] = {
@@ -215,17 +221,19 @@ def skipmap(targets: Sequence[str], out_dir: str | None = None, episodes: int = 
                 raise PlotError(f"{d}: cannot tell the env and the expert; pass --env and --expert")
             print(f"[skipmap] {d.name}: no expert, skipped", flush=True)
             continue
-        policy, ckpt = newest_policy(checkpoints)
-        title = params.get("name", d.name)
-        print(f"[skipmap] {title}: {episodes} episodes with expert {expert_name!r}", flush=True)
-        trajs = rollout(policy, env_name, tte.experts.make(expert_name), episodes, seed)
-        drawn = axes_for(env_name)[0]
-        info = {"checkpoint": str(ckpt), "env": env_name, "expert": expert_name,
-                "steps": params.get("params", {}).get("steps"),
-                "seed": params.get("params", {}).get("seed"),
-                **skip_stats(trajs, index=drawn[0]),
-                "trajectories": [to_json(t, drawn) for t in trajs]}
-        trials[title] = (info, [from_json(e) for e in info["trajectories"]])
+        members = params.get("members") or []
+        for title, member in agents(params, d.name):  # a seed pack: each member by its name
+            policy, ckpt = newest_policy(checkpoints, member)
+            print(f"[skipmap] {title}: {episodes} episodes with expert {expert_name!r}",
+                  flush=True)
+            trajs = rollout(policy, env_name, tte.experts.make(expert_name), episodes, seed)
+            drawn = axes_for(env_name)[0]
+            own = members[member]["params"] if member is not None else params.get("params", {})
+            info = {"checkpoint": str(ckpt), "env": env_name, "expert": expert_name,
+                    "steps": own.get("steps"), "seed": own.get("seed"),
+                    **skip_stats(trajs, index=drawn[0]),
+                    "trajectories": [to_json(t, drawn) for t in trajs]}
+            trials[title] = (info, [from_json(e) for e in info["trajectories"]])
     if not trials:
         raise PlotError(f"no trial with an expert in {', '.join(targets)}")
     scales = {trial_params(find_checkpoints(d)[0]).get("params", {}).get("scale") for d, _ in dirs}

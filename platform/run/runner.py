@@ -115,8 +115,9 @@ def run_sweep(spec: SweepSpec, resume: bool = False, trainable: type | None = No
         exp_dir = resume_dir or experiment_to_resume(spec, required=True)
         saved = load_saved_spec(exp_dir)
         if [p.name for p in saved.points(include_skipped=True)] \
-                != [p.name for p in spec.points(include_skipped=True)] or saved.steps != spec.steps:
-            print(f"[tte] resuming {exp_dir.name} with its own grid ({saved.describe()})",
+                != [p.name for p in spec.points(include_skipped=True)] or saved.steps != spec.steps \
+                or packs.pack_size(saved) != packs.pack_size(spec):
+            print(f"[tte] resuming {exp_dir.name} with its own grid ({packs.describe(saved)})",
                   flush=True)
         spec = saved
     else:

@@ -382,3 +382,52 @@ def test_evaluate_reads_each_member_of_a_pack(monkeypatch, tmp_path):
     with pytest.raises(PlotError, match="holds a seed pack"):
         trials.newest_policy([ckpt], member=1)
     assert trials.newest_policy([ckpt]) == (ckpt, ckpt)
+
+
+def test_the_learner_trainable_passes_the_members_and_follows_the_slowest(monkeypatch):
+    """``TTETrainable`` with a stand-in learner: ``member_seeds`` reaches ``build_config``;
+    ``result["tte"]`` is the running member with the fewest steps; done once every running
+    member has run its budget (a failed member no longer counts)."""
+    import tte.algorithms
+    from tte.platform.run.trainables import TTETrainable
+
+    calls: list[dict] = []
+    results = iter([
+        [(0, "running", 500), (1, "running", 250)],
+        [(0, "running", 1000), (1, "failed", 250)],
+    ])
+
+    class FakeAlgo:
+        real_steps = [1000, 250]
+
+        def train(self):
+            pack = [{"seed": s, "status": st, "error": None if st == "running" else "boom",
+                     "real_env_steps": n} for s, st, n in next(results)]
+            return {"tte": dict(pack[0]), "tte_pack": pack}
+
+        def stop(self):
+            pass
+
+    class FakeConfig:
+        @staticmethod
+        def algo_class(config, storage):
+            return FakeAlgo()
+
+    def build_config(method, env, expert=None, **kwargs):
+        calls.append(kwargs)
+        return FakeConfig()
+
+    monkeypatch.setattr(tte.algorithms, "build_config", build_config, raising=False)
+    spec = sweeps.custom("fake", env="cartpole", methods=["td3"], seeds=2, steps=1000,
+                         seeds_per_trial=2)
+    (config,) = _configs(spec)
+    trainable = TTETrainable(config={"tte": config})
+    assert calls[0]["member_seeds"] == [0, 1] and calls[0]["seed"] == 0
+    first = trainable.step()
+    assert first["tte"]["seed"] == 1 and not first["done"]  # the slowest running member
+    assert all("attempt" in m and "restored_at_steps" in m for m in first["tte_pack"])
+    second = trainable.step()
+    assert second["tte"]["seed"] == 0 and second["done"]  # seed 1 failed: seed 0 is done
+    single = TTETrainable(config={"tte": point_config(
+        replace(spec, seeds_per_trial=1).points()[0], set())})
+    assert "member_seeds" not in calls[-1] and single.member_seeds is None

@@ -2,6 +2,7 @@
 
     tte sweep cartpole --scale smoke [--seeds 3] [--steps 5000] [--resume] [--dry-run]
     tte sweep cartpole --scale paper --seeds 3 --resume-or-start   # re-run to continue
+    tte sweep cartpole --scale paper --pack-seeds 5   # 5 seeds trained together per trial
     tte plot cartpole                    # results/cartpole/*.png + summary.md from MLflow
     tte mlflow-ui [--sweep cartpole]     # http://127.0.0.1:5000 on the SQLite store
     tte list                             # sweeps, scales and their grids
@@ -42,6 +43,16 @@ def _positive_int(text: str) -> int:
     return value
 
 
+def _positive_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a positive number, got {text!r}") from None
+    if not value > 0 or value == float("inf"):
+        raise argparse.ArgumentTypeError(f"must be a positive number, got {text!r}")
+    return value
+
+
 def _csv(text: str) -> list[str]:
     """``"a, b,"`` -> ``["a", "b"]``."""
     return [item.strip() for item in text.split(",") if item.strip()]
@@ -56,6 +67,13 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--scale", default="smoke", help="paper | smoke (default smoke)")
     s.add_argument("--seeds", type=_positive_int, help="number of seeds (overrides the scale)")
     s.add_argument("--steps", type=_positive_int, help="real env steps per trial")
+    s.add_argument("--pack-seeds", type=_positive_int, metavar="K",
+                   help="train K seeds of each configuration together in one trial (a seed "
+                        "pack; each seed is still its own MLflow run and archive record); "
+                        "default: the scale's seeds_per_trial, else 1")
+    s.add_argument("--gpus-per-trial", type=_positive_float, metavar="G",
+                   help="GPUs Tune gives each trial (fractions share one); the learner then "
+                        "updates on the GPU (build_config(device='cuda'))")
     s.add_argument("--methods", help="comma-separated methods replacing the grid's")
     s.add_argument("--experts", help="comma-separated experts replacing the grid's")
     s.add_argument("--betas", help="comma-separated beta schedules replacing the grid's")
@@ -125,12 +143,15 @@ def sweep_spec(args: argparse.Namespace) -> Any:
 
     import tte.sweeps as sweeps
 
-    spec = sweeps.load(args.name, args.scale, seeds=args.seeds, steps=args.steps)
+    spec = sweeps.load(args.name, args.scale, seeds=args.seeds, steps=args.steps,
+                       seeds_per_trial=getattr(args, "pack_seeds", None))
     axes = {"methods": args.methods, "experts": args.experts, "beta_schedules": args.betas,
             "envs": args.envs}
     chosen: dict[str, Any] = {axis: _csv(text) for axis, text in axes.items() if text}
     if args.override:
         chosen["overrides"] = {**spec.overrides, **dict(map(_override, args.override))}
+    if getattr(args, "gpus_per_trial", None):
+        chosen["gpus_per_trial"] = args.gpus_per_trial
     return replace(spec, **chosen) if chosen else spec  # replace() validates again
 
 
@@ -160,14 +181,14 @@ def resume_command(args: argparse.Namespace) -> str:
     as a ``make sweep`` line (not for a dry run, which make has no flag for) and a ``tte``
     line, e.g. ``make sweep EXP=lunarlander SCALE=paper METHODS=td3 RESUME=1 (or tte sweep
     lunarlander --scale paper --methods td3 --resume)``."""
-    grid = [("seeds", "SEEDS"), ("steps", "STEPS"), ("methods", "METHODS"), ("experts", "EXPERTS"),
-            ("betas", "BETAS"), ("envs", "ENVS")]
+    grid = [("seeds", "SEEDS"), ("steps", "STEPS"), ("pack_seeds", "PACK"), ("gpus_per_trial", "GPUS"),
+            ("methods", "METHODS"), ("experts", "EXPERTS"), ("betas", "BETAS"), ("envs", "ENVS")]
     tte = ["tte", "sweep", args.name, "--scale", args.scale]
     make = ["make", "sweep", f"EXP={args.name}", f"SCALE={args.scale}"]
     for flag, var in grid:
-        value = getattr(args, flag)
+        value = getattr(args, flag, None)
         if value is not None:
-            tte += [f"--{flag}", str(value)]
+            tte += [f"--{flag.replace('_', '-')}", str(value)]
             make.append(f"{var}={value}")
     for item in args.override:
         tte += ["--override", item]
@@ -207,6 +228,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         run_sweep,
     )
     from tte.platform.run.trainables import SyntheticTrainable
+    from tte.platform.run.tune_compat import every_trial_terminated
 
     if args.resume and args.resume_or_start:
         raise sweeps.SweepError("--resume and --resume-or-start exclude each other: --resume "
@@ -214,7 +236,13 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     existing = None
     if args.resume or args.resume_or_start:  # --resume: else the most recently active run
         existing = experiment_to_resume(spec, any_grid=args.resume, required=args.resume)
-    if args.resume_or_start and existing is None \
+    if args.resume_or_start and existing is not None and every_trial_terminated(existing):
+        # e.g. a seed pack whose member failed while the others finished: a restore would
+        # run nothing, so the trials the archive lacks run again in a new run
+        print(f"[tte] {existing.name} ran every trial to its end: starting a new run for the "
+              f"{len(spec.points())} trial(s) the archive does not hold as finished", flush=True)
+        existing = None
+    elif args.resume_or_start and existing is None \
             and latest_experiment(spec.name, spec.scale) is not None:
         print(f"[tte] no run of {spec.name} [{spec.scale}] has this grid and budget: "
               "starting a new run", flush=True)
@@ -292,6 +320,7 @@ def cmd_mlflow_ui(args: argparse.Namespace) -> int:
 
 def cmd_list(args: argparse.Namespace) -> int:
     import tte.sweeps as sweeps
+    from tte.sweeps.packs import describe
 
     for name in sweeps.names():
         first = True
@@ -300,7 +329,7 @@ def cmd_list(args: argparse.Namespace) -> int:
             if first:
                 print(f"{name}: {spec.description}")
                 first = False
-            print(f"  {spec.describe()}")
+            print(f"  {describe(spec)}")
     return 0
 
 

@@ -17,9 +17,10 @@ that ran on the same episodes (e.g. an entry whose checkpoint is gone), and warn
 kept entry whose trial has since written a newer checkpoint.
 
 The agents are read from their checkpoints without RLlib
-(:func:`tte.algorithms.checkpoint.load_policy`).  A method that needs the expert at
-deployment (``needs_expert_at_deployment``: residual RL) is evaluated with its expert, as
-it is deployed, and its entry says so (``uses_expert_at_deployment``).
+(:func:`tte.algorithms.checkpoint.load_policy`); a seed pack's trial gives one entry per
+member, under the member's own trial name, as if it had trained alone.  A method that needs
+the expert at deployment (``needs_expert_at_deployment``: residual RL) is evaluated with its
+expert, as it is deployed, and its entry says so (``uses_expert_at_deployment``).
 """
 
 from __future__ import annotations
@@ -35,7 +36,13 @@ from tte.algorithms.policy import SkipPolicy
 from tte.platform.locations import results_dir
 from tte.platform.report.data import PlotError
 from tte.platform.report.metrics import paired_difference_ci
-from tte.platform.report.trials import find_checkpoints, newest_policy, trial_dirs, trial_params
+from tte.platform.report.trials import (
+    agents,
+    find_checkpoints,
+    newest_policy,
+    trial_dirs,
+    trial_params,
+)
 
 
 def evaluate_policy(policy: SkipPolicy, env_name: str, episodes: int, seed: int,
@@ -137,19 +144,19 @@ def evaluate(targets: Sequence[str], episodes: int = 20, seed: int = 10_000, sca
         env_name = env or params.get("env")
         if not env_name:
             raise PlotError(f"{d}: cannot tell the env; pass --env")
-        policy, ckpt = newest_policy(checkpoints)
-        title = params.get("name", d.name)
-        deployed = with_its_expert(policy, params, env_name)
-        res = evaluate_policy(policy, env_name, episodes, seed, deployed)
-        _print(title, res)
-        out[title] = {"checkpoint": str(ckpt), "env": env_name, **res}
-        if deployed is not None:
-            out[title]["uses_expert_at_deployment"] = True
         expert = params.get("params", {}).get("expert", params.get("expert"))
-        if isinstance(expert, str) and expert != "none":
-            expert_of[title] = f"expert {expert} on {env_name}"
-            if (expert, env_name) not in experts:
-                experts.append((expert, env_name))
+        for title, member in agents(params, d.name):  # a seed pack: each member by its name
+            policy, ckpt = newest_policy(checkpoints, member)
+            deployed = with_its_expert(policy, params, env_name)
+            res = evaluate_policy(policy, env_name, episodes, seed, deployed)
+            _print(title, res)
+            out[title] = {"checkpoint": str(ckpt), "env": env_name, **res}
+            if deployed is not None:
+                out[title]["uses_expert_at_deployment"] = True
+            if isinstance(expert, str) and expert != "none":
+                expert_of[title] = f"expert {expert} on {env_name}"
+                if (expert, env_name) not in experts:
+                    experts.append((expert, env_name))
     if not out:
         raise PlotError(f"no trial of {', '.join(map(str, targets))} has a checkpoint yet")
     from tte.experts import names as registered

@@ -16,7 +16,9 @@ every ``spec.checkpoint_every`` iterations and at the end, is retried up to
 sweep and scale (:func:`tte.platform.run.resume.experiment_to_resume`; Ctrl-C leaves
 one): finished trials stay finished, the others continue from their last checkpoint,
 errored ones are resumed too. Each trial's archive record
-(:mod:`tte.platform.report.archive`) is written as it finishes.
+(:mod:`tte.platform.report.archive`) is written as it finishes.  With seed packs
+(``spec.seeds_per_trial > 1``, :mod:`tte.sweeps.packs`) a Tune trial trains several seeds
+and each member is tracked, archived and counted in the outcome as its own trial.
 
 A trial's MLflow run holds its points up to its last checkpoint (all of them once it
 finishes), so a trial resumed from a checkpoint never leaves there what the abandoned
@@ -58,7 +60,8 @@ from tte.platform.run.resume import (
 from tte.platform.run.services import service_metrics
 from tte.platform.run.trainables import FAULT_FILE, TTETrainable
 from tte.platform.track.callback import MLflowTrackingCallback
-from tte.platform.track.store import default_tracking_uri
+from tte.platform.track.store import MEMBER_FAILED, MEMBERS_KEY, PACK_KEY, default_tracking_uri
+from tte.sweeps import packs
 from tte.sweeps.spec import SweepError, SweepSpec
 
 
@@ -112,8 +115,9 @@ def run_sweep(spec: SweepSpec, resume: bool = False, trainable: type | None = No
         exp_dir = resume_dir or experiment_to_resume(spec, required=True)
         saved = load_saved_spec(exp_dir)
         if [p.name for p in saved.points(include_skipped=True)] \
-                != [p.name for p in spec.points(include_skipped=True)] or saved.steps != spec.steps:
-            print(f"[tte] resuming {exp_dir.name} with its own grid ({saved.describe()})",
+                != [p.name for p in spec.points(include_skipped=True)] or saved.steps != spec.steps \
+                or packs.pack_size(saved) != packs.pack_size(spec):
+            print(f"[tte] resuming {exp_dir.name} with its own grid ({packs.describe(saved)})",
                   flush=True)
         spec = saved
     else:
@@ -124,7 +128,7 @@ def run_sweep(spec: SweepSpec, resume: bool = False, trainable: type | None = No
             exp_dir = sweep_root(spec.name) / f"{spec.scale}-{time.strftime('%Y%m%d-%H%M%S')}"
     if trainable is TTETrainable:  # a bad setting or env fails here, not in every trial
         check_inputs(spec)
-    print(f"[tte] {spec.describe()}", flush=True)
+    print(f"[tte] {packs.describe(spec)}", flush=True)
     print(f"[tte] Tune experiment: {exp_dir}", flush=True)
 
     os.environ["RAY_AIR_NEW_OUTPUT"] = "0"  # the new output engine ignores CLIReporter
@@ -149,9 +153,13 @@ def run_sweep(spec: SweepSpec, resume: bool = False, trainable: type | None = No
     callback = None
     tracking_uri = tracking_uri or default_tracking_uri()
     try:
+        gpus = getattr(spec, "gpus_per_trial", 0)
+        if started and gpus > ray.cluster_resources().get("GPU", 0):  # else Tune waits forever
+            raise SweepError(f"--gpus-per-trial {gpus:g}: this machine's Ray has "
+                             f"{ray.cluster_resources().get('GPU', 0):g} GPU(s)")
         if services:
             start_services(spec)
-        resources = tune.with_resources(trainable, {"cpu": 1})
+        resources = tune.with_resources(trainable, {"cpu": 1, **({"gpu": gpus} if gpus else {})})
         if restoring:
             for fault in exp_dir.glob(f"*/{FAULT_FILE}"):  # faults of the last run: run again
                 fault.unlink()
@@ -198,17 +206,36 @@ def run_sweep(spec: SweepSpec, resume: bool = False, trainable: type | None = No
 
 def check_inputs(spec: SweepSpec) -> None:
     """What the trials need from ``spec`` beyond its grid's own checks, before Ray starts:
-    valid learner overrides, and envs that build with the spaces the skip MDP needs;
+    valid learner overrides, a learner that takes what seed packs and GPUs pass it
+    (``member_seeds``, ``device``), and envs that build with the spaces the skip MDP needs;
     :class:`SweepError` (one line) otherwise."""
     try:
         check_overrides(spec.overrides)
     except ValueError as exc:
         raise SweepError(f"sweep {spec.name!r}: override {exc}") from None
+    needs = [(keyword, option) for keyword, option, used in (
+        ("member_seeds", "seed packs (--pack-seeds)", packs.pack_size(spec) > 1),
+        ("device", "--gpus-per-trial", getattr(spec, "gpus_per_trial", 0) > 0)) if used]
+    for keyword, option in needs:
+        if not learner_takes(keyword):
+            raise SweepError(f"sweep {spec.name!r}: {option} needs build_config(..., "
+                             f"{keyword}=...), which this learner does not take")
     for env in {id(e): e for e in spec.envs}.values():
         try:
             check_env(env)
         except ValueError as exc:
             raise SweepError(f"sweep {spec.name!r}: {exc}") from None
+
+
+def learner_takes(keyword: str) -> bool:
+    """Whether :func:`tte.algorithms.build_config` takes ``keyword`` (a parameter of its own
+    or a learner setting of :mod:`tte.algorithms.defaults`)."""
+    import inspect
+
+    from tte.algorithms import build_config
+    from tte.algorithms.defaults import TABLE2
+
+    return keyword in inspect.signature(build_config).parameters or hasattr(TABLE2, keyword)
 
 
 def _restore(exp_dir: Path, trainable: Any, spec: SweepSpec) -> Any:
@@ -226,19 +253,18 @@ def _restore(exp_dir: Path, trainable: Any, spec: SweepSpec) -> Any:
 
 def _report(spec: SweepSpec, exp_dir: Path, grid: Any, wall_s: float, callback: Any,
             resume_hint: str | None = None) -> None:
-    """Print a one-paragraph outcome; how to resume if not everything finished."""
+    """Print a one-paragraph outcome, counting a seed pack's members as the trials they
+    stand for; how to resume if not everything finished."""
     states: dict[str, int] = {}
-    for r in grid:
-        state = "ERROR" if r.error else ("TERMINATED" if _finished(r, spec) else "UNFINISHED")
+    outcomes = [o for r in grid for o in _outcomes(r, spec)]
+    for name, state, error in outcomes:
         states[state] = states.get(state, 0) + 1
-        if r.error:
-            name = ((r.config or {}).get("tte") or {}).get("name") or Path(r.path).name
-            print(f"[tte] trial {name} failed: {one_line(r.error)}", file=sys.stderr,
-                  flush=True)
+        if error:
+            print(f"[tte] trial {name} failed: {error}", file=sys.stderr, flush=True)
     line = ", ".join(f"{n} {s.lower()}" for s, n in sorted(states.items()))
     print(f"[tte] sweep {spec.name} [{spec.scale}]: {line} in {wall_s:.0f}s ({exp_dir})",
           flush=True)
-    if states.get("TERMINATED", 0) != len(grid):
+    if states.get("TERMINATED", 0) != len(outcomes):
         if callback is not None:
             callback.mark_interrupted()
         hint = resume_hint or (f"make sweep EXP={spec.name} SCALE={spec.scale} RESUME=1 "
@@ -247,9 +273,33 @@ def _report(spec: SweepSpec, exp_dir: Path, grid: Any, wall_s: float, callback: 
         raise SweepInterrupted(f"sweep {spec.name} did not finish: {line}", exp_dir)
 
 
-def _finished(result: Any, spec: SweepSpec) -> bool:
+def _outcomes(result: Any, spec: SweepSpec) -> list[tuple[str, str, str | None]]:
+    """``(trial name, TERMINATED | UNFINISHED | ERROR, one-line error)`` of a Tune trial's
+    result, or of each member of a seed pack's (a member that failed while the pack went
+    on is an ERROR of its own)."""
+    tte = (result.config or {}).get("tte") or {}
+    error = one_line(result.error) if result.error else None
     metrics = result.metrics or {}
-    steps = (metrics.get("tte") or {}).get("real_env_steps", metrics.get("tte/real_env_steps"))
+    if not tte.get(MEMBERS_KEY):
+        name = tte.get("name") or Path(result.path).name
+        state = "ERROR" if error else ("TERMINATED" if _finished(metrics.get("tte") or {},
+                                                                 metrics, spec) else "UNFINISHED")
+        return [(name, state, error)]
+    reported = {m.get("seed"): m for m in metrics.get(PACK_KEY) or []}
+    out = []
+    for member in tte[MEMBERS_KEY]:
+        mine = reported.get(member["seed"], {})
+        own = mine.get("error") if mine.get("status") == MEMBER_FAILED else None
+        if error or own:
+            out.append((member["name"], "ERROR", own or error))
+        else:
+            done = _finished(mine, {}, spec)
+            out.append((member["name"], "TERMINATED" if done else "UNFINISHED", None))
+    return out
+
+
+def _finished(tte: dict, metrics: dict, spec: SweepSpec) -> bool:
+    steps = tte.get("real_env_steps", metrics.get("tte/real_env_steps"))
     return steps is not None and steps >= spec.steps
 
 

@@ -1,0 +1,253 @@
+"""One gradient update of every member of a :class:`~tte.algorithms.population.Population` at once.
+
+The maths is the single-seed learner's (:mod:`tte.algorithms.losses`, stepped as
+``tte.algorithms.rllib.learner.TTETorchLearner`` steps it): every loss of one update is
+computed from the same weights, each loss's gradients reach only its own network, then the
+optimizers step and, on the actor's (delayed) steps, the targets follow by Polyak averaging.
+
+- ``actor_critic="skip"``: twin skip critic by eq. (4) with TD3's clipped double-Q; actor
+  ``-Q̄_1(s, π(s), 1)`` every ``policy_delay`` updates.
+- ``actor_critic="separate"``: TD3 twin critic; skip critic by eq. (4) or TempoRL's target
+  (``skip_target="critic"``); actor ``-Q_1(s, π(s))`` every ``policy_delay`` updates.
+- ``imitation`` (DAgger): the actor regresses the expert's labels every update.
+
+Batches are ``{column: Tensor [K, B, ...]}`` (member ``k``'s minibatch at index ``k``; the
+columns of :meth:`tte.algorithms.buffer.SkipReplayBuffer.sample`).  Each member's losses are
+summed into one scalar per loss, so a backward pass never mixes members; Adam runs over each
+member's own slices of the stacked weights (with its own step count), so it is exactly the
+single-seed optimizer per member.  Target smoothing noise comes from the member's generator.
+A member out of the round's ``mask`` (or no longer ``Population.active``) draws no noise, takes
+no step and keeps its optimizer state: it is frozen.
+
+Pure torch (no Ray).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields
+from typing import Any
+
+import torch
+import torch.nn.functional as F
+
+from tte.algorithms.faults import NonFiniteLossError
+from tte.algorithms.population import Population, critic_input
+from tte.algorithms.skip_math import (
+    skip_target_critic,
+    skip_target_eq4,
+    smoothed_target_action,
+    td3_target,
+)
+
+
+class MemberLossError(NonFiniteLossError):
+    """A member's loss became non-finite; ``member`` is its index in the population."""
+
+    def __init__(self, message: str, member: int) -> None:
+        super().__init__(message)
+        self.member = member
+
+
+@dataclass(frozen=True)
+class UpdateSettings:
+    """The learner's settings an update needs (Table 2 names; see ``defaults.py``)."""
+
+    gamma: float = 0.99
+    tau: float = 0.005
+    actor_lr: float = 3e-4
+    critic_lr: float = 3e-4
+    adam_betas: tuple[float, float] = (0.9, 0.999)
+    policy_delay: int = 2
+    target_noise: float = 0.2
+    noise_clip: float = 0.5
+    skip_target: str = "eq4"
+    actor_critic: str = "separate"
+    imitation: bool = False
+    fused_adam: bool = True
+
+    @classmethod
+    def of(cls, config: Any) -> UpdateSettings:
+        """The settings of an object with these attributes (a ``TTEConfig``)."""
+        return cls(**{f.name: getattr(config, f.name) for f in fields(cls)})
+
+
+# -- the losses, one scalar per member ------------------------------------------------
+def _mse(pred: torch.Tensor, y: torch.Tensor, k: int) -> torch.Tensor:
+    """Member ``k``'s ``F.mse_loss`` (the single-seed reduction, per member)."""
+    return F.mse_loss(pred[k], y[k])
+
+
+def target_noise(pop: Population, members: list[int], batch_size: int, scale: float) -> torch.Tensor:
+    """``[K, B, act_dim]``: ``scale · N(0, 1)`` from each member's generator (0 for others)."""
+    z = torch.zeros((pop.size, batch_size, pop.act_dim))
+    for k in members:
+        z[k] = torch.randn((batch_size, pop.act_dim), generator=pop.generators[k])
+    return z * scale
+
+
+def target_action(pop: Population, next_obs: torch.Tensor, members: list[int],
+                  s: UpdateSettings) -> torch.Tensor:
+    """``[K, B, act_dim]``: ``π~(s') + clip(N(0, σ²), -c, c)``, clipped to [-1, 1]."""
+    a2 = pop.targets["pi"](next_obs)
+    return smoothed_target_action(a2, target_noise(pop, members, a2.shape[1], s.target_noise),
+                                  s.noise_clip)
+
+
+def critic_losses(pop: Population, b: dict, members: list[int], s: UpdateSettings) -> dict[int, torch.Tensor]:
+    """TD3 twin-critic loss of each member (``losses.critic_loss``)."""
+    with torch.no_grad():
+        a2 = target_action(pop, b["new_obs"], members, s)
+        q_next = pop.targets["q"](critic_input(b["new_obs"], a2)).squeeze(-1)  # [K, 2, B]
+        y = td3_target(b["rewards"], b["terminateds"], q_next[:, 0], q_next[:, 1], s.gamma)
+    q = pop.nets["q"](critic_input(b["obs"], b["actions"])).squeeze(-1)
+    return {k: _mse(q[:, 0], y, k) + _mse(q[:, 1], y, k) for k in members}
+
+
+def skip_losses(pop: Population, b: dict, members: list[int], s: UpdateSettings) -> dict[int, torch.Tensor]:
+    """Single skip critic's loss of each member: eq. (4) or TempoRL's (``losses.skip_loss``)."""
+    with torch.no_grad():
+        next_obs = b["skip_next_obs"]
+        a2 = target_action(pop, next_obs, members, s)
+        if s.skip_target == "eq4":
+            y = skip_target_eq4(b["skip_ret"], b["skip_discount"], b["skip_term"],
+                                pop.targets["skip_q"](critic_input(next_obs, a2)))
+        else:
+            q_next = pop.targets["q"](critic_input(next_obs, a2)).squeeze(-1)
+            y = skip_target_critic(b["skip_ret"], b["skip_discount"], b["skip_term"],
+                                   torch.minimum(q_next[:, 0], q_next[:, 1]))
+    qbar = pop.nets["skip_q"](critic_input(b["skip_obs"], b["skip_act"]))  # [K, B, J]
+    pred = qbar.gather(2, (b["skip_len"].long() - 1).unsqueeze(-1)).squeeze(-1)
+    return {k: _mse(pred, y, k) for k in members}
+
+
+def twin_skip_losses(pop: Population, b: dict, members: list[int], s: UpdateSettings) -> dict[int, torch.Tensor]:
+    """Twin skip critic's loss of each member, eq. (4) with clipped double-Q
+    (``losses.twin_skip_loss``)."""
+    with torch.no_grad():
+        next_obs = b["skip_next_obs"]
+        a2 = target_action(pop, next_obs, members, s)
+        next_q = pop.targets["skip_q"](critic_input(next_obs, a2)).min(dim=1).values  # [K, B, J]
+        y = skip_target_eq4(b["skip_ret"], b["skip_discount"], b["skip_term"], next_q)
+    qbar = pop.nets["skip_q"](critic_input(b["skip_obs"], b["skip_act"]))  # [K, 2, B, J]
+    K, n, B, _ = qbar.shape
+    col = (b["skip_len"].long() - 1).view(K, 1, B, 1).expand(K, n, B, 1)
+    pred = qbar.gather(3, col).squeeze(-1)  # [K, 2, B]
+    return {k: _mse(pred[:, 0], y, k) + _mse(pred[:, 1], y, k) for k in members}
+
+
+def actor_losses(pop: Population, b: dict, members: list[int]) -> dict[int, torch.Tensor]:
+    """``-E[Q_1(s, π(s))]`` per member; through ``Q̄_1(s, π(s), 1)`` in the ``"skip"`` layout
+    (``losses.actor_loss`` / ``losses.skip_actor_loss``)."""
+    obs = b["obs"]
+    x = critic_input(obs, pop.nets["pi"](obs))
+    if "q" in pop.nets:
+        v = pop.nets["q"].first(x).squeeze(-1)  # [K, B]
+        return {k: -v[k].mean() for k in members}
+    v = pop.nets["skip_q"].first(x)  # [K, B, J]
+    return {k: -v[k][:, 0].mean() for k in members}
+
+
+def imitation_losses(pop: Population, b: dict, members: list[int]) -> dict[int, torch.Tensor]:
+    """DAgger's ``MSE(π(s), expert(s))`` per member (``losses.imitation_loss``)."""
+    pred = pop.nets["pi"](b["obs"])
+    return {k: _mse(pred, b["expert_actions"], k) for k in members}
+
+
+# -- the update ----------------------------------------------------------------------
+#: which stacked net each loss trains
+LOSS_NET = {"actor": "pi", "critic": "q", "skip_critic": "skip_q"}
+
+
+class PopulationLearner:
+    """Adam over every member's slices, and :meth:`update`: one gradient step of all members."""
+
+    def __init__(self, pop: Population, settings: UpdateSettings) -> None:
+        self.pop, self.s = pop, settings
+        K = pop.size
+        self.views = {n: [net.member_views(k) for k in range(K)] for n, net in pop.nets.items()}
+        self.target_views = {n: [net.member_views(k) for k in range(K)] for n, net in pop.targets.items()}
+        groups = {"actor": settings.actor_lr}
+        if not settings.imitation:
+            groups |= {g: settings.critic_lr for g in ("critic", "skip_critic") if LOSS_NET[g] in pop.nets}
+        self.optimizers = {
+            g: torch.optim.Adam([v for k in range(K) for v in self.views[LOSS_NET[g]][k]], lr=lr,
+                                betas=settings.adam_betas, fused=settings.fused_adam)
+            for g, lr in groups.items()}
+        #: gradient updates each member has taken (its policy-delay phase)
+        self.num_updates = [0] * K
+
+    def _losses(self, b: dict, members: list[int], actor_members: list[int]) -> dict[str, dict[int, torch.Tensor]]:
+        pop, s = self.pop, self.s
+        if s.imitation:
+            return {"actor": imitation_losses(pop, b, members)}
+        out: dict[str, dict[int, torch.Tensor]] = {}
+        if s.actor_critic == "skip":
+            out["skip_critic"] = twin_skip_losses(pop, b, members, s)
+        else:
+            out["critic"] = critic_losses(pop, b, members, s)
+            if "skip_q" in pop.nets and "skip_obs" in b:
+                out["skip_critic"] = skip_losses(pop, b, members, s)
+        if actor_members:
+            out["actor"] = actor_losses(pop, b, actor_members)
+        return out
+
+    def update(self, batch: dict[str, torch.Tensor], mask: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
+        """One gradient update of every active member in ``mask`` (``[K]`` bool; default all)
+        on its own minibatch ``batch[col][k]``.
+
+        Returns each loss per member, ``{name: [K]}`` (NaN where a member did not take it).
+        Raises :class:`MemberLossError` naming the first member whose loss is non-finite,
+        before any gradient is applied (no member steps in that call).
+        """
+        pop, s = self.pop, self.s
+        take = pop.active if mask is None else pop.active & mask
+        members = [k for k in range(pop.size) if take[k]]
+        if not members:
+            return {}
+        steps = {k: self.num_updates[k] + 1 for k in members}
+        actor_members = [k for k in members if s.imitation or steps[k] % s.policy_delay == 0]
+        losses = self._losses(batch, members, actor_members)
+        for k in members:
+            total = sum(per[k] for per in losses.values() if k in per)
+            if not torch.isfinite(total):
+                self._raise_nonfinite(k, {n: per[k] for n, per in losses.items() if k in per}, steps[k])
+        for opt in self.optimizers.values():
+            opt.zero_grad(set_to_none=True)
+        for name, per in losses.items():
+            net = LOSS_NET[name]
+            grads = torch.autograd.grad(sum(per.values()), pop.nets[net].parameters())
+            for k in per:
+                for view, g in zip(self.views[net][k], grads, strict=True):
+                    view.grad = g[k]
+        for name in losses:
+            self.optimizers[name].step()
+        with torch.no_grad():  # TD3: the targets follow on the delayed (actor) steps
+            for k in actor_members:
+                for net, targets in self.target_views.items():
+                    for tp, p in zip(targets[k], self.views[net][k], strict=True):
+                        tp.lerp_(p, s.tau)
+        for k in members:
+            self.num_updates[k] = steps[k]
+        nan = torch.full((pop.size,), float("nan"))
+        return {name: nan.index_put((torch.tensor(list(per)),), torch.stack([v.detach() for v in per.values()]))
+                for name, per in losses.items()}
+
+    def _raise_nonfinite(self, k: int, losses: dict[str, torch.Tensor], step: int) -> None:
+        name, value = next(((n, v.detach()) for n, v in losses.items() if not torch.isfinite(v)),
+                           ("total", sum(v.detach() for v in losses.values())))
+        raise MemberLossError(f"member {k} (seed {self.pop.seeds[k]}): "
+                              f"{'skip' if name == 'skip_critic' else name}_loss is {float(value)} "
+                              f"at gradient update {step}", member=k)
+
+    # -- checkpoint ----------------------------------------------------------------
+    def get_state(self) -> dict[str, Any]:
+        """The population's state plus the optimizers' and the update counts."""
+        return {"population": self.pop.get_state(),
+                "optimizers": {g: opt.state_dict() for g, opt in self.optimizers.items()},
+                "num_updates": list(self.num_updates)}
+
+    def set_state(self, state: dict[str, Any]) -> None:
+        self.pop.set_state(state["population"])
+        for g, opt in self.optimizers.items():
+            opt.load_state_dict(state["optimizers"][g])
+        self.num_updates = list(state["num_updates"])

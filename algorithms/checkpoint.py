@@ -33,6 +33,8 @@ from tte.algorithms.policy import SkipPolicy
 
 #: Where an Algorithm checkpoint keeps the learner's module (checked against Ray 2.61).
 MODULE_PATH = Path("learner_group") / "learner" / "rl_module" / "default_policy"
+#: Where a pack's checkpoint keeps member ``k``'s module state (same files as MODULE_PATH).
+PACK_PATH = Path("pack")
 
 #: The globals a module-state pickle may name: the dict and what numpy arrays are made of.
 _ALLOWED = {
@@ -64,9 +66,40 @@ def is_checkpoint(path: str | Path) -> bool:
     return (Path(path) / MODULE_PATH).is_dir()
 
 
-def read_module_state(checkpoint: str | Path) -> dict[str, np.ndarray]:
-    """The learner module's state dict (name -> array) of an Algorithm checkpoint."""
-    module_dir = Path(checkpoint) / MODULE_PATH
+def member_dir(checkpoint: str | Path, member: int) -> Path:
+    """Member ``member``'s module directory in a pack's checkpoint."""
+    return Path(checkpoint) / PACK_PATH / f"member_{int(member)}"
+
+
+def pack_size(checkpoint: str | Path) -> int:
+    """How many members a pack's checkpoint holds (0: a single-seed checkpoint)."""
+    pack = Path(checkpoint) / PACK_PATH
+    return len(list(pack.glob("member_*"))) if pack.is_dir() else 0
+
+
+def write_member_states(checkpoint: str | Path, states: list[dict]) -> None:
+    """Writes each member's module state dict (name -> tensor) in the layout of
+    :data:`MODULE_PATH` (``metadata.json`` + ``module_state.pkl`` of numpy arrays)."""
+    from collections import OrderedDict
+
+    for k, state in enumerate(states):
+        d = member_dir(checkpoint, k)
+        d.mkdir(parents=True, exist_ok=True)
+        (d / "metadata.json").write_text(json.dumps({"state_file": "module_state", "member": k}))
+        arrays = OrderedDict((name, t.detach().cpu().numpy()) for name, t in state.items())
+        with (d / "module_state.pkl").open("wb") as f:
+            pickle.dump(arrays, f)
+
+
+def read_module_state(checkpoint: str | Path, member: int | None = None) -> dict[str, np.ndarray]:
+    """The learner module's state dict (name -> array) of an Algorithm checkpoint (of pack
+    member ``member``)."""
+    if member is None and pack_size(checkpoint):
+        raise CheckpointError(f"{checkpoint}: a pack of {pack_size(checkpoint)} members: pass "
+                              "member=0..K-1")
+    module_dir = Path(checkpoint) / MODULE_PATH if member is None else member_dir(checkpoint, member)
+    if member is not None and not module_dir.is_dir():
+        raise CheckpointError(f"{checkpoint}: no pack member {member} ({pack_size(checkpoint)} members)")
     try:  # checked against Ray 2.61: metadata.json names the state file without its suffix
         meta = json.loads((module_dir / "metadata.json").read_text())
         state_file = module_dir / f"{meta['state_file']}.pkl"
@@ -100,13 +133,14 @@ def _sub_state(state: dict[str, np.ndarray], prefix: str) -> dict[str, torch.Ten
             if k.startswith(prefix)}
 
 
-def load_policy(checkpoint: str | Path) -> SkipPolicy:
-    """The trained actor and skip critic of an Algorithm checkpoint as a :class:`SkipPolicy`.
+def load_policy(checkpoint: str | Path, member: int | None = None) -> SkipPolicy:
+    """The trained actor and skip critic of an Algorithm checkpoint as a :class:`SkipPolicy`
+    (of a pack's member ``member``, whose state has the single-seed layout).
 
     Raises :class:`CheckpointError` if ``checkpoint`` has no readable module state or its
     weights do not fit the networks of :mod:`tte.algorithms.networks`.
     """
-    state = read_module_state(checkpoint)
+    state = read_module_state(checkpoint, member)
     pi_layers = _layers(state, "pi")
     if not pi_layers:
         raise CheckpointError(f"{checkpoint}: the module state has no actor (pi.net.*)")

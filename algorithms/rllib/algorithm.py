@@ -9,6 +9,12 @@ Sampling uses :class:`~tte.algorithms.rllib.env_runner.TTEEnvRunner` (the defaul
 ``SingleAgentEnvRunner`` also works (``config.env_runners(env_runner_cls=...)``), slower.
 With the runner and the learner in this process (the default, one CPU per trial) the runner
 acts with the learner's own module, so there are no weights to sync.
+
+With ``member_seeds`` of K > 1 seeds (``build_config(..., member_seeds=...)``) the trial is a
+pack (:mod:`tte.algorithms.rllib.pack`): its K members train in lockstep and each
+``train()`` result carries ``result["tte_pack"]``, one dict per member (``seed``, ``status``,
+``error`` and the single-seed ``result["tte"]`` keys), with ``result["tte"]`` the first
+running member's.  RLlib's env runner and learner group stay built but idle.
 """
 
 from __future__ import annotations
@@ -32,10 +38,12 @@ from tte.algorithms.networks import Actor
 from tte.algorithms.rllib import compat
 from tte.algorithms.rllib.config import TTEConfig
 from tte.algorithms.rllib.env_runner import TTEEnvRunner
+from tte.algorithms.rllib.pack import Pack
 from tte.algorithms.settings import make_base_env
 from tte.algorithms.skip_env import SKIP_INFO_KEY, SkipMDPWrapper, unit_action_env
 
 STATE_KEY = "tte"
+PACK_KEY = "tte_pack"
 
 
 def _skip_wrappers(env_runner: Any) -> list[SkipMDPWrapper]:
@@ -79,6 +87,7 @@ class TTE(Algorithm):
         super().setup(config)
         obs_space, act_space = self.env_runner_group.get_spaces()[DEFAULT_MODULE_ID]
         box, skips = act_space[0], act_space[1]
+        self.pack = Pack(config, (obs_space, act_space)) if config.is_pack else None
         self.buffer = SkipReplayBuffer(
             config.buffer_capacity, obs_space.shape[0], box.shape[0], skips.n, config.gamma,
             with_labels=config.imitation, terminal_subskips=config.terminal_subskips,
@@ -107,6 +116,9 @@ class TTE(Algorithm):
 
     # -- one iteration -----------------------------------------------------------
     def training_step(self) -> None:
+        if self.pack is not None:
+            self.pack.train_iteration()
+            return
         cfg = self.config
         self.env_runner_group.foreach_env_runner(partial(_set_real_steps, self.real_steps))
         target = self.real_steps + cfg.steps_per_iteration
@@ -234,6 +246,13 @@ class TTE(Algorithm):
     # -- results -------------------------------------------------------------------
     def step(self) -> dict:
         result = super().step()
+        if self.pack is not None:
+            members = self.pack.results()
+            result[PACK_KEY] = members
+            first = next((m for m in members if m["status"] == "running"), members[0])
+            result[STATE_KEY] = {k: v for k, v in first.items() if k not in ("seed", "status", "error")}
+            self.real_steps = first["real_env_steps"]
+            return result
         learner = result.get(LEARNER_RESULTS, {}).get(DEFAULT_MODULE_ID, {})
         for key in self._losses:
             if key in learner:
@@ -255,6 +274,8 @@ class TTE(Algorithm):
     # -- checkpoints: buffer, counters and RNG go with RLlib's own state -------------
     def get_state(self, *args: Any, **kwargs: Any) -> dict:
         state = super().get_state(*args, **kwargs)
+        if self.pack is not None:
+            state[PACK_KEY] = self.pack.get_state()
         state[STATE_KEY] = {
             "buffer": self.buffer.get_state(),
             "real_steps": self.real_steps,
@@ -272,6 +293,8 @@ class TTE(Algorithm):
 
     def set_state(self, state: dict) -> None:
         super().set_state(state)
+        if self.pack is not None and PACK_KEY in state:
+            self.pack.set_state(state[PACK_KEY])
         s = state.get(STATE_KEY)
         if s is None:
             return
@@ -286,3 +309,13 @@ class TTE(Algorithm):
         self._last_eval = dict(s["last_eval"])
         self._losses = dict(s["losses"])
         torch.set_rng_state(s["torch_rng"])
+
+    def save_to_path(self, path: Any = None, **kwargs: Any) -> str:
+        """RLlib's checkpoint, plus each pack member's module state where
+        :func:`tte.algorithms.checkpoint.load_policy` reads it (``member=k``)."""
+        out = super().save_to_path(path, **kwargs)
+        if self.pack is not None:
+            from tte.algorithms.checkpoint import write_member_states
+
+            write_member_states(out, [self.pack.member_state_dict(k) for k in range(len(self.pack.seeds))])
+        return out

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import fields, replace
 from typing import Any
 
@@ -27,6 +27,7 @@ def build_config(
     beta_kwargs: dict | None = None,
     max_skip: int | None = None,
     env_kwargs: dict | None = None,
+    member_seeds: Sequence[int] | None = None,
     **settings: Any,
 ) -> TTEConfig:
     """A ready ``TTEConfig`` for ``method`` on ``env`` with ``expert`` (see docs/interfaces.md).
@@ -36,7 +37,15 @@ def build_config(
     (independent of how long the run trains).  ``max_skip``: J (default: 10 on LunarLander,
     4 otherwise).  ``settings``: any field of :class:`~tte.algorithms.defaults.Hyperparameters`
     (Table 2 and the learner's other settings); the rest keep their defaults.
+    ``member_seeds``: K seeds for a pack of K members in one trial (``rllib/pack.py``);
+    None or one seed is the single-seed trial (one seed: ``seed`` is that seed).
     """
+    if member_seeds is not None:
+        member_seeds = tuple(int(s) for s in member_seeds)
+        if not member_seeds:
+            raise ValueError("member_seeds must hold at least one seed")
+        seed = member_seeds[0]
+        member_seeds = member_seeds if len(member_seeds) > 1 else None
     row = methods.get(method)
     if row.uses_expert and expert is None:
         raise ValueError(f"method {method!r} needs an expert")
@@ -79,5 +88,6 @@ def build_config(
                                  "skip_epsilon": hp.skip_epsilon,
                                  "actor_critic": actor_critic})
         .debugging(seed=seed)
-        .training(gamma=hp.gamma, train_batch_size_per_learner=hp.batch_size, **learner)
+        .training(gamma=hp.gamma, train_batch_size_per_learner=hp.batch_size, member_seeds=member_seeds,
+                  **learner)
     )

@@ -49,6 +49,7 @@ class TTEConfig(AlgorithmConfig):
         self.skip_target = "eq4"  # the method's: "eq4" (the paper) or "critic" (TempoRL's)
         self.actor_critic = "separate"  # the method's: "skip" (the paper) or "separate"
         self.imitation = False  # DAgger: regress the actor on expert labels
+        self.member_seeds: tuple[int, ...] | None = None  # K > 1 seeds: a pack (rllib/pack.py)
         # RLlib plumbing: one CPU per trial, the skip env's own lean EnvRunner
         self.env_runner_cls = TTEEnvRunner
         self.num_env_runners = 0
@@ -59,11 +60,16 @@ class TTEConfig(AlgorithmConfig):
 
     def training(self, **kwargs: Any) -> TTEConfig:
         """RLlib's ``training(...)``, plus the learner's own :data:`LEARNER_SETTINGS`."""
-        own = {k: kwargs.pop(k) for k in list(kwargs) if k in LEARNER_SETTINGS}
+        own = {k: kwargs.pop(k) for k in list(kwargs) if k in (*LEARNER_SETTINGS, "member_seeds")}
         super().training(**kwargs)
         for key, value in own.items():
             setattr(self, key, value)
         return self
+
+    @property
+    def is_pack(self) -> bool:
+        """Whether the trial trains K > 1 members (``member_seeds``) in lockstep."""
+        return self.member_seeds is not None and len(self.member_seeds) > 1
 
     @property
     def skip_env_settings(self) -> SkipEnvSettings:
@@ -93,6 +99,12 @@ class TTEConfig(AlgorithmConfig):
         if self.env_runner_cls is TTEEnvRunner and self.num_envs_per_env_runner != 1:
             raise ValueError("TTEEnvRunner steps one env: use num_env_runners for more, not "
                              "num_envs_per_env_runner")
+        if self.is_pack:
+            if len(set(self.member_seeds)) != len(self.member_seeds):
+                raise ValueError(f"member_seeds must differ, got {list(self.member_seeds)}")
+            if self.bf16_autocast or self.compile_losses or self.num_env_runners or self.num_learners:
+                raise ValueError("a pack (member_seeds) runs fp32, uncompiled, with its envs and "
+                                 "its learner in the trial's process")
         if self.evaluation_interval:
             raise ValueError("RLlib's evaluation_interval is not used: the algorithm evaluates the "
                              "policy alone every eval_interval real env steps")

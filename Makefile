@@ -19,7 +19,7 @@ SWEEP_ARGS = --scale $(SCALE) $(if $(SEEDS),--seeds $(SEEDS)) $(if $(STEPS),--st
              $(foreach o,$(OVERRIDES),--override $(o))
 
 .PHONY: help install test lint sweep report report-check repro repro-cartpole repro-ablation repro-lunarlander repro-wind repro-beta plot skipmap mlflow-ui expert band-configs experts-table \
-        bench bench-expert bench-learner bench-services bench-tracking clean
+        bench bench-expert bench-learner bench-pack bench-services bench-tracking clean
 
 help:  ## list the targets
 	@grep -E '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | sed -E 's/:.*## /\t/' | expand -t 18
@@ -98,6 +98,9 @@ bench-expert: $(STAMP)  ## MPC solve times (chosen vs plain IPOPT) -> results/be
 
 bench-learner: $(VENV)/.installed-bench  ## learner steps/s vs raw PyTorch and SB3 -> results/bench.json
 	$(PY) benchmarks/bench_learner.py
+
+bench-pack: $(VENV)/.installed-bench  ## a 10-seed pack vs single-seed (steps/s, roofline, memory) -> results/bench.json
+	$(PY) benchmarks/bench_learner.py --only rllib_td3 rllib_ours pack10_td3 pack10_ours --steps 300
 
 bench-services: $(STAMP)  ## expert-service queries/s and latency -> results/bench_services.json
 	$(PY) benchmarks/bench_services.py

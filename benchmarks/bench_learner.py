@@ -7,12 +7,19 @@ Side by side in one run, pinned to one core with one torch thread:
   ``SingleAgentEnvRunner``, and with bf16 autocast (+ ``torch.compile`` of the losses),
 - the project's raw-PyTorch loop doing the same updates (``benchmarks/raw_loop.py``), in fp32
   and with bf16 + compile,
-- Stable-Baselines3 TD3 with the same nets and Table 2 settings.
+- Stable-Baselines3 TD3 with the same nets and Table 2 settings,
+- a pack of K = 10 seeds in one trial (``build_config(..., member_seeds=range(10))``) for
+  ``td3`` and ``ours``: its steps/s is per member (each member's real steps over the time),
+  and ``pack_speedup`` is the pack's member-steps/s (K × per member) over the single-seed
+  trial's steps/s on the same core: how many more seeds a core trains per second,
+- the roofline fraction of one update, single-seed and pack (``pack_measures.py``), and the
+  resident memory of a K = 10 pack with full 1e6 replay buffers (``pack_memory_gib``).
 After a warm-up of 1000 steps without updates and 200 with (compiled entries compile
 there), the entries run round-robin in segments of
 ``--segment`` real steps (one update per step) until each has run ``--steps``, so all of them
 see the same machine load; each entry's steps/s is its steps over its own time.
-Writes results/bench.json.  ``make bench-learner``.
+Writes results/bench.json (with ``--only``, the rows it runs replace those already there and
+the others stay).  ``make bench-learner``; ``make bench-pack`` runs the pack rows alone.
 """
 
 from __future__ import annotations
@@ -85,18 +92,21 @@ class RawEntry:
         return self.loop.real_steps
 
 
+PACK = 10  # members of the pack rows
+
+
 class RLlibEntry:
     """The RLlib algorithm; one ``train()`` call per segment."""
 
     def __init__(self, method: str, expert, chunk: int = 8, bf16: bool = False, compile_losses: bool = False,
-                 stock_runner: bool = False, segment: int = 100) -> None:
+                 stock_runner: bool = False, segment: int = 100, member_seeds=None) -> None:
         from ray.rllib.env.single_agent_env_runner import SingleAgentEnvRunner
 
         from tte.algorithms import build_config
 
         config = build_config(method, ENV, expert, steps_per_iteration=segment, eval_interval=10**9,
                               eval_episodes=1, sample_chunk=chunk, learning_starts=LEARNING_STARTS,
-                              bf16_autocast=bf16, compile_losses=compile_losses)
+                              bf16_autocast=bf16, compile_losses=compile_losses, member_seeds=member_seeds)
         if stock_runner:
             config.env_runners(env_runner_cls=SingleAgentEnvRunner)
         self.algo = config.build_algo()
@@ -106,9 +116,53 @@ class RLlibEntry:
         return self.algo.real_steps
 
     def advance(self, n: int) -> None:
-        target = self.algo.real_steps + n
-        while self.algo.real_steps < target:
+        target = self.real_steps + n
+        while self.real_steps < target:
             self.algo.train()
+
+    def update(self) -> None:
+        """One gradient update as the trial runs it (a minibatch sampled, then the update)."""
+        self.algo._learn(1)
+
+
+class PackEntry(RLlibEntry):
+    """A pack of ``PACK`` seeds in one trial; ``real_steps`` is the members' mean."""
+
+    def __init__(self, method: str, expert, segment: int = 100) -> None:
+        super().__init__(method, expert, segment=segment, member_seeds=list(range(PACK)))
+
+    @property
+    def real_steps(self) -> float:
+        return float(np.mean([m.real_steps for m in self.algo.pack.members]))
+
+    def update(self) -> None:
+        self.algo.pack._update(torch.ones(PACK, dtype=torch.bool))
+
+
+def pack_figures(results: dict, entries: dict) -> dict:
+    """``pack_speedup`` and ``roofline_fraction`` (with the details) from the pack rows."""
+    from pack_measures import roofline
+
+    out: dict = {"pack_members": PACK}
+    speed = {}
+    for method in ("ours", "td3"):
+        single, pack = results.get(f"rllib_{method}"), results.get(f"pack{PACK}_{method}")
+        if single and pack:
+            speed[method] = PACK * pack["steps_per_s"] / single["steps_per_s"]
+    if speed:
+        out["pack_speedup"] = speed
+    roof = {}
+    for method in ("ours", "td3"):
+        for kind, name in (("single", f"rllib_{method}"), ("pack", f"pack{PACK}_{method}")):
+            if name in entries:
+                roof[f"{kind}_{method}"] = roofline(entries[name].update)
+    if roof:
+        out["roofline"] = roof
+        method = "ours" if "single_ours" in roof or "pack_ours" in roof else "td3"
+        out["roofline_fraction"] = {k: roof[f"{k}_{method}"]["fraction"] for k in ("single", "pack")
+                                    if f"{k}_{method}" in roof}
+        out["roofline_fraction_method"] = method
+    return out
 
 
 def raw_counterpart(name: str) -> str | None:
@@ -137,6 +191,7 @@ def main() -> None:
     ap.add_argument("--segment", type=int, default=100, help="real env steps per entry and round")
     ap.add_argument("--only", nargs="*", help="subset of entries to run")
     ap.add_argument("--out", default=str(ROOT / "results" / "bench.json"))
+    ap.add_argument("--no-memory", action="store_true", help="skip the pack's memory measurement")
     args = ap.parse_args()
     if args.steps <= 0:
         sys.exit("bench_learner: --steps must be positive")
@@ -163,6 +218,8 @@ def main() -> None:
         "rllib_ours_bf16": lambda: RLlibEntry("ours", expert, bf16=True, segment=seg),
         "raw_ours_bf16_compile": lambda: RawEntry("ours", expert, fast=True),
         "rllib_ours_bf16_compile": lambda: RLlibEntry("ours", expert, bf16=True, compile_losses=True, segment=seg),
+        f"pack{PACK}_td3": lambda: PackEntry("td3", None, segment=seg),
+        f"pack{PACK}_ours": lambda: PackEntry("ours", expert, segment=seg),
     }
     entries = {}
     for name, make in makers.items():
@@ -184,6 +241,11 @@ def main() -> None:
         if (k + 1) % max(rounds // 5, 1) == 0:
             print(f"[bench] round {k + 1}/{rounds}", flush=True)
     results = {name: {**t, "steps_per_s": t["steps"] / t["seconds"]} for name, t in timing.items()}
+    for name in results:
+        if name.startswith("pack"):
+            results[name]["per"] = f"member (mean of {PACK} members' real steps)"
+    print("[bench] roofline of one update", flush=True)
+    figures = pack_figures(results, entries)
     for e in entries.values():
         if isinstance(e, RLlibEntry):
             e.algo.stop()
@@ -194,9 +256,24 @@ def main() -> None:
     fmt = lambda x: f"{x:7.2f}" if x else "      -"  # noqa: E731
     for name, r in results.items():
         print(f"{name:<26} {r['steps_per_s']:9.1f} {fmt(r['vs_sb3'])} {fmt(r['vs_raw'])}")
+    if not args.no_memory:
+        from pack_measures import pack_memory
+
+        print(f"[bench] memory of a {PACK}-member pack with full buffers", flush=True)
+        figures["pack_memory"] = pack_memory(PACK)
+        figures["pack_memory_gib"] = figures["pack_memory"]["process_rss_gib"]
+    for key in ("pack_speedup", "roofline_fraction", "pack_memory_gib"):
+        if key in figures:
+            print(f"{key}: {figures[key]}")
     out = {"env": ENV, "expert": expert_name, "timed_steps": args.steps, "segment": args.segment,
            "method": "round-robin segments after warm-up", "learning_starts": LEARNING_STARTS, "warmup_steps": WARMUP,
            **provenance.stamp(), "torch": torch.__version__, "load_avg_at_end": os.getloadavg(), "results": results}
+    out |= figures
+    previous = json.loads(Path(args.out).read_text()) if args.only and Path(args.out).exists() else {}
+    if previous:  # --only: the rows run now replace theirs; the rest are the earlier run's
+        out["results"] = previous.get("results", {}) | results
+        out = previous | out
+        out["rows_of_this_run"] = sorted(results)
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     Path(args.out).write_text(json.dumps(out, indent=2))
     print(f"wrote {args.out}")

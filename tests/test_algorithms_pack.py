@@ -1,0 +1,142 @@
+"""A pack trial (``build_config(..., member_seeds=...)``): members as single-seed trials, the
+result contract, one member's failure, checkpoints."""
+
+from __future__ import annotations
+
+import math
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+
+from tte.algorithms import build_config
+from tte.algorithms.checkpoint import CheckpointError, load_policy
+from tte.algorithms.rllib.pack import build_member_modules
+
+from conftest import SMALL, make_point_reach, module_state, small_config
+
+SEEDS = [0, 1, 2]
+
+
+def test_one_seed_is_the_single_seed_trial(ray_local):
+    c = small_config("ours", member_seeds=[4])
+    assert not c.is_pack and c.seed == 4
+    algo = c.build_algo()
+    assert algo.pack is None
+    algo.stop()
+
+
+def test_members_start_from_their_single_seed_trials_weights(ray_local):
+    pack = small_config("ours", member_seeds=SEEDS).build_algo()
+    for k, seed in enumerate(SEEDS):
+        single = small_config("ours", seed=seed).build_algo()
+        expected = module_state(single)
+        got = pack.pack.member_state_dict(k)
+        assert got.keys() == expected.keys()
+        assert all(torch.equal(got[n], expected[n]) for n in got), seed
+        single.stop()
+    spaces = (pack.pack.members[0].env.observation_space, pack.pack.members[0].env.action_space)
+    modules, _ = build_member_modules(pack.config, spaces, [0, 0])
+    assert torch.equal(modules[0].pi.net[0].weight, modules[1].pi.net[0].weight)
+    pack.stop()
+
+
+def test_a_pack_result_holds_every_member_as_a_single_seed_result(ray_local):
+    single = small_config("ours", seed=0).build_algo()
+    single_keys = set(single.train()["tte"])
+    single.stop()
+    algo = small_config("ours", member_seeds=SEEDS).build_algo()
+    result = algo.train()
+    members = result["tte_pack"]
+    assert [m["seed"] for m in members] == SEEDS
+    assert all(set(m) == single_keys | {"seed", "status", "error"} for m in members)
+    assert all(m["status"] == "running" and m["error"] is None for m in members)
+    assert {k: v for k, v in members[0].items() if k not in ("seed", "status", "error")} == result["tte"]
+    learning_starts, J = algo.config.learning_starts, algo.pack.max_skip
+    for k, m in enumerate(members):
+        assert m["real_env_steps"] >= algo.config.steps_per_iteration
+        assert [e["eval_at_steps"] for e in m["evaluations"]] == [0, 500]  # eval_interval 500
+        # every update owed is paid by the end of the iteration, as in a single-seed trial:
+        # one per real step from the decision that crosses learning_starts on
+        n = algo.pack.learner.num_updates[k]
+        assert algo.pack.members[k].update_debt == 0.0
+        assert m["real_env_steps"] - learning_starts <= n < m["real_env_steps"] - learning_starts + J
+        assert math.isfinite(m["skip_loss"]) and math.isfinite(m["actor_loss"])
+    assert len({m["eval_return_mean"] for m in members}) == 3  # three different learners
+    algo.stop()
+
+
+class FailsForSeed(gym.Wrapper):
+    """PointReach whose step raises after 30 steps of an env first reset with seed 1."""
+
+    def reset(self, *, seed=None, options=None):
+        if seed is not None:
+            self.seed_, self.t = seed, 0
+        return self.env.reset(seed=seed, options=options)
+
+    def step(self, action):
+        self.t += 1
+        if self.seed_ in self.failing and self.t > 30:
+            raise RuntimeError("the simulator crashed")
+        return self.env.step(action)
+
+
+def failing_for(seeds):
+    def make(env_kwargs=None):
+        env = FailsForSeed(make_point_reach())
+        env.failing = seeds
+        return env
+    return make
+
+
+def test_a_failing_member_ends_alone_and_every_member_failing_raises(ray_local):
+    algo = build_config("td3", failing_for({1}), member_seeds=SEEDS, beta_horizon=4000, **SMALL).build_algo()
+    members = algo.train()["tte_pack"]
+    assert [m["status"] for m in members] == ["running", "failed", "running"]
+    assert members[1]["error"].startswith("member seed 1 (env make, expert none): RuntimeError: the simulator crashed")
+    assert members[1]["real_env_steps"] <= 31 and members[0]["real_env_steps"] >= 500
+    steps_failed = members[1]["real_env_steps"]
+    members = algo.train()["tte_pack"]
+    assert members[1]["real_env_steps"] == steps_failed and members[1]["status"] == "failed"
+    algo.stop()
+    every = build_config("td3", failing_for(set(SEEDS)), member_seeds=SEEDS, beta_horizon=4000,
+                         **SMALL).build_algo()
+    with pytest.raises(Exception, match="every member of the pack failed: member seed 0"):
+        every.train()
+    every.stop()
+
+
+def test_a_restored_pack_holds_every_member(ray_local, tmp_path):
+    algo = small_config("ours", member_seeds=SEEDS).build_algo()
+    algo.train()
+    path = algo.save_to_path(tmp_path / "ckpt")
+    other = small_config("ours", member_seeds=SEEDS).build_algo()
+    other.restore_from_path(path)
+    a, b = algo.pack, other.pack
+    assert a.learner.num_updates == b.learner.num_updates
+    for k in range(len(SEEDS)):
+        sa, sb = a.member_state_dict(k), b.member_state_dict(k)
+        assert all(torch.equal(sa[n], sb[n]) for n in sa)
+        assert torch.equal(a.pop.generators[k].get_state(), b.pop.generators[k].get_state())
+        assert a.members[k].real_steps == b.members[k].real_steps
+        assert len(a.members[k].buffer) == len(b.members[k].buffer) > 0
+        assert a.members[k].buffer.rng.bit_generator.state == b.members[k].buffer.rng.bit_generator.state
+        opt_a, opt_b = (x.learner.optimizers["actor"].state_dict()["state"] for x in (a, b))
+        assert all(torch.equal(opt_a[i]["exp_avg"], opt_b[i]["exp_avg"]) for i in opt_a)
+        policy = load_policy(path, member=k)
+        assert torch.equal(policy.pi.net[0].weight, a.pop.member_actor(k).net[0].weight)
+        obs = np.zeros((3, a.obs_dim), np.float32)
+        assert policy.predict(obs)[0].shape == (3, 1)
+    with pytest.raises(CheckpointError, match="a pack of 3 members: pass member"):
+        load_policy(path)
+    with pytest.raises(CheckpointError, match="no pack member 3"):
+        load_policy(path, member=3)
+    # both go on with the same next update
+    batch = {k: torch.from_numpy(np.stack([m.buffer.sample(64)[k] for m in a.members]))
+             for k in a.members[0].buffer.sample(64)}
+    a.learner.update(batch)
+    b.learner.update(batch)
+    assert all(torch.equal(a.member_state_dict(1)[n], b.member_state_dict(1)[n]) for n in a.member_state_dict(1))
+    algo.stop()
+    other.stop()

@@ -17,7 +17,7 @@ summed into one scalar per loss, so a backward pass never mixes members; Adam ru
 member's own slices of the stacked weights (with its own step count), so it is exactly the
 single-seed optimizer per member.  Target smoothing noise comes from the member's generator.
 A member out of the round's ``mask`` (or no longer ``Population.active``) draws no noise, takes
-no step and keeps its optimizer state: it is frozen.
+no step and keeps its optimizer state: it is frozen (its rows in the batch may hold anything).
 
 Pure torch (no Ray).
 """
@@ -77,6 +77,12 @@ def _mse(pred: torch.Tensor, y: torch.Tensor, k: int) -> torch.Tensor:
     return F.mse_loss(pred[k], y[k])
 
 
+def _column(skip_len: torch.Tensor, max_skip: int) -> torch.Tensor:
+    """``j - 1``, Q̄'s column of skip length ``j`` (clamped to the J columns: the rows of a
+    member out of the round are not skips and must not break the gather)."""
+    return (skip_len.long() - 1).clamp(0, max_skip - 1)
+
+
 def target_noise(pop: Population, members: list[int], batch_size: int, scale: float) -> torch.Tensor:
     """``[K, B, act_dim]``: ``scale · N(0, 1)`` from each member's generator (0 for others)."""
     z = torch.zeros((pop.size, batch_size, pop.act_dim))
@@ -116,7 +122,7 @@ def skip_losses(pop: Population, b: dict, members: list[int], s: UpdateSettings)
             y = skip_target_critic(b["skip_ret"], b["skip_discount"], b["skip_term"],
                                    torch.minimum(q_next[:, 0], q_next[:, 1]))
     qbar = pop.nets["skip_q"](critic_input(b["skip_obs"], b["skip_act"]))  # [K, B, J]
-    pred = qbar.gather(2, (b["skip_len"].long() - 1).unsqueeze(-1)).squeeze(-1)
+    pred = qbar.gather(2, _column(b["skip_len"], qbar.shape[-1]).unsqueeze(-1)).squeeze(-1)
     return {k: _mse(pred, y, k) for k in members}
 
 
@@ -130,7 +136,7 @@ def twin_skip_losses(pop: Population, b: dict, members: list[int], s: UpdateSett
         y = skip_target_eq4(b["skip_ret"], b["skip_discount"], b["skip_term"], next_q)
     qbar = pop.nets["skip_q"](critic_input(b["skip_obs"], b["skip_act"]))  # [K, 2, B, J]
     K, n, B, _ = qbar.shape
-    col = (b["skip_len"].long() - 1).view(K, 1, B, 1).expand(K, n, B, 1)
+    col = _column(b["skip_len"], qbar.shape[-1]).view(K, 1, B, 1).expand(K, n, B, 1)
     pred = qbar.gather(3, col).squeeze(-1)  # [K, 2, B]
     return {k: _mse(pred[:, 0], y, k) + _mse(pred[:, 1], y, k) for k in members}
 

@@ -139,7 +139,8 @@ def test_a_masked_or_failed_member_is_frozen_and_named(ray_local):
     learner = population_of(algos)
     before = learner.pop.member_state_dict(1)
     adam_before = [t.clone() for t in learner.optimizers["actor"].state_dict()["state"].get(0, {}).values()]
-    learner.update(stacked([batches[0][0], batches[1][0]]), mask=torch.tensor([True, False]))
+    placeholder = {k: np.zeros_like(v) for k, v in batches[1][0].items()}  # not skips at all
+    learner.update(stacked([batches[0][0], placeholder]), mask=torch.tensor([True, False]))
     assert learner.num_updates == [1, 0]
     assert max_diff(before, learner.pop.member_state_dict(1)) == 0.0
     assert adam_before == []  # no Adam state before the first step

@@ -235,9 +235,9 @@ class Pack:
         B = self.config.train_batch_size_per_learner
         cols: list[dict[str, np.ndarray] | None] = [
             m.buffer.sample(B) if mask[k] else None for k, m in enumerate(self.members)]
-        like = next(c for c in cols if c is not None)
-        batch = {key: torch.from_numpy(np.stack([c[key] if c is not None and key in c
-                                                 else np.zeros_like(like[key]) for c in cols]))
+        like = next(c for c in cols if c is not None)  # a member out of the round: placeholder rows
+        batch = {key: torch.from_numpy(np.stack([c[key] if c is not None and key in c else like[key]
+                                                 for c in cols]))
                  for key in like}
         while True:
             try:

@@ -140,3 +140,19 @@ def test_a_restored_pack_holds_every_member(ray_local, tmp_path):
     assert all(torch.equal(a.member_state_dict(1)[n], b.member_state_dict(1)[n]) for n in a.member_state_dict(1))
     algo.stop()
     other.stop()
+
+
+def test_each_member_takes_exactly_the_updates_it_owes(ray_local):
+    algo = small_config("ours", member_seeds=SEEDS).build_algo()
+    algo.train()
+    pack = algo.pack
+    before = list(pack.learner.num_updates)
+    frozen = pack.member_state_dict(2)
+    for m, owed in zip(pack.members, (3.5, 1.0, 0.25), strict=True):
+        m.update_debt = owed
+    pack._flush()  # rounds a member owes nothing in leave it as it was
+    assert [n - b for n, b in zip(pack.learner.num_updates, before, strict=True)] == [3, 1, 0]
+    assert [m.update_debt for m in pack.members] == [0.5, 0.0, 0.25]
+    got = pack.member_state_dict(2)
+    assert all(torch.equal(got[n], frozen[n]) for n in got)
+    algo.stop()

@@ -100,7 +100,7 @@ bench-learner: $(VENV)/.installed-bench  ## learner steps/s vs raw PyTorch and S
 	$(PY) benchmarks/bench_learner.py
 
 bench-pack: $(VENV)/.installed-bench  ## a 10-seed pack vs single-seed (steps/s, roofline, memory) -> results/bench.json
-	$(PY) benchmarks/bench_learner.py --only rllib_td3 rllib_ours pack10_td3 pack10_ours --steps 300
+	$(PY) benchmarks/bench_learner.py --only rllib_td3 rllib_ours pack10_td3 pack10_ours pack10_ours_one_batch --steps 300
 
 bench-services: $(STAMP)  ## expert-service queries/s and latency -> results/bench_services.json
 	$(PY) benchmarks/bench_services.py

@@ -9,10 +9,11 @@ already does for its two twins.  Nothing is shared between members: their slices
 a forward or a backward pass.
 
 Why stacked weights and ``baddbmm`` rather than ``torch.func.stack_module_state`` + ``vmap``:
-both end in the same batched gemm kernels on CPU, but ``vmap`` adds a functional call and
-batching rules per op on every forward and backward (overhead that matters at batch 256 on
-one core), while the stacked layers keep the single-seed code's own kernels: a member's
-forward is bit-identical to its single-seed network's (``tests/test_algorithms_population.py``).
+both end in batched gemms on CPU, but ``vmap`` adds a functional call and batching rules per
+op on every forward and backward, and the stacked layers keep control of each gemm's
+orientation (:class:`_BatchedLinear`), which is what makes a population of one reproduce the
+single-seed learner bit for bit (``tests/test_algorithms_population.py``; at K > 1 a member
+agrees with its single-seed run to rounding).
 
 Layouts (as in :mod:`tte.algorithms.networks`): an ``nn.Linear`` MLP (the actor, the single
 skip critic) keeps ``weight [K, out, in]`` and ``bias [K, out]``; a twin critic keeps
@@ -107,6 +108,12 @@ class StackedNet:
         contiguous tensor of the single-seed parameter's shape, for the optimizer)."""
         return [nn.Parameter(p.data[k], requires_grad=True) for p in self.parameters()]
 
+    def slice(self, start: int, stop: int, requires_grad: bool = False) -> StackedNet:
+        """Members ``start .. stop - 1``, sharing storage (detached slices)."""
+        cut = [p.detach()[start:stop].requires_grad_(requires_grad) for p in self.parameters()]
+        half = len(cut) // 2
+        return StackedNet(cut[:half], cut[half:], twin=self.twin, tanh=self.tanh)
+
     def target(self) -> StackedNet:
         """A detached copy (the Polyak target)."""
         return StackedNet([w.detach().clone() for w in self.weights],
@@ -199,6 +206,17 @@ class Population:
     def size(self) -> int:
         """K, the number of members."""
         return len(self.seeds)
+
+    def group(self, start: int, stop: int) -> Population:
+        """Members ``start .. stop - 1`` as a population sharing this one's storage and
+        generators (their stacked slices are leaves of their own, for a separate backward)."""
+        view = object.__new__(Population)
+        view.__dict__.update(self.__dict__)
+        view.seeds, view.generators = self.seeds[start:stop], self.generators[start:stop]
+        view.nets = {n: net.slice(start, stop, requires_grad=True) for n, net in self.nets.items()}
+        view.targets = {n: net.slice(start, stop) for n, net in self.targets.items()}
+        view.active = self.active[start:stop]
+        return view
 
     # -- acting --------------------------------------------------------------------
     def skip_values(self, obs: torch.Tensor, act: torch.Tensor) -> torch.Tensor:

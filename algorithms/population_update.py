@@ -165,11 +165,19 @@ LOSS_NET = {"actor": "pi", "critic": "q", "skip_critic": "skip_q"}
 
 
 class PopulationLearner:
-    """Adam over every member's slices, and :meth:`update`: one gradient step of all members."""
+    """Adam over every member's slices, and :meth:`update`: one gradient step of all members.
 
-    def __init__(self, pop: Population, settings: UpdateSettings) -> None:
+    ``group_size``: members per batched forward and backward (default all K).  The maths is
+    the same for any size; on a CPU whose caches K members' activations overflow, smaller
+    groups run faster (``benchmarks/bench_learner.py``).
+    """
+
+    def __init__(self, pop: Population, settings: UpdateSettings, group_size: int | None = None) -> None:
         self.pop, self.s = pop, settings
         K = pop.size
+        G = min(group_size or K, K)
+        #: the members' groups, each one batched forward and backward: ``(first member, view)``
+        self.groups = [(k0, pop.group(k0, min(k0 + G, K))) for k0 in range(0, K, G)]
         self.views = {n: [net.member_views(k) for k in range(K)] for n, net in pop.nets.items()}
         self.target_views = {n: [net.member_views(k) for k in range(K)] for n, net in pop.targets.items()}
         groups = {"actor": settings.actor_lr}
@@ -182,8 +190,9 @@ class PopulationLearner:
         #: gradient updates each member has taken (its policy-delay phase)
         self.num_updates = [0] * K
 
-    def _losses(self, b: dict, members: list[int], actor_members: list[int]) -> dict[str, dict[int, torch.Tensor]]:
-        pop, s = self.pop, self.s
+    def _losses(self, pop: Population, b: dict, members: list[int],
+                actor_members: list[int]) -> dict[str, dict[int, torch.Tensor]]:
+        s = self.s
         if s.imitation:
             return {"actor": imitation_losses(pop, b, members)}
         out: dict[str, dict[int, torch.Tensor]] = {}
@@ -212,19 +221,27 @@ class PopulationLearner:
             return {}
         steps = {k: self.num_updates[k] + 1 for k in members}
         actor_members = [k for k in members if s.imitation or steps[k] % s.policy_delay == 0]
-        losses = self._losses(batch, members, actor_members)
-        for k in members:
-            total = sum(per[k] for per in losses.values() if k in per)
-            if not torch.isfinite(total):
-                self._raise_nonfinite(k, {n: per[k] for n, per in losses.items() if k in per}, steps[k])
         for opt in self.optimizers.values():
             opt.zero_grad(set_to_none=True)
-        for name, per in losses.items():
-            net = LOSS_NET[name]
-            grads = torch.autograd.grad(sum(per.values()), pop.nets[net].parameters())
-            for k in per:
-                for view, g in zip(self.views[net][k], grads, strict=True):
-                    view.grad = g[k]
+        losses: dict[str, dict[int, torch.Tensor]] = {}
+        for k0, group in self.groups:  # losses and gradients; nothing applied yet
+            local = [k - k0 for k in members if k0 <= k < k0 + group.size]
+            if not local:
+                continue
+            part = {c: v[k0:k0 + group.size] for c, v in batch.items()}
+            got = self._losses(group, part, local, [k - k0 for k in actor_members if k - k0 in local])
+            for i in local:
+                total = sum(per[i] for per in got.values() if i in per)
+                if not torch.isfinite(total):
+                    self._raise_nonfinite(k0 + i, {n: per[i] for n, per in got.items() if i in per},
+                                          steps[k0 + i])
+            for name, per in got.items():
+                net = LOSS_NET[name]
+                grads = torch.autograd.grad(sum(per.values()), group.nets[net].parameters())
+                for i, value in per.items():
+                    for view, g in zip(self.views[net][k0 + i], grads, strict=True):
+                        view.grad = g[i]
+                    losses.setdefault(name, {})[k0 + i] = value.detach()
         for name in losses:
             self.optimizers[name].step()
         with torch.no_grad():  # TD3: the targets follow on the delayed (actor) steps
@@ -235,7 +252,7 @@ class PopulationLearner:
         for k in members:
             self.num_updates[k] = steps[k]
         nan = torch.full((pop.size,), float("nan"))
-        return {name: nan.index_put((torch.tensor(list(per)),), torch.stack([v.detach() for v in per.values()]))
+        return {name: nan.index_put((torch.tensor(list(per)),), torch.stack(list(per.values())))
                 for name, per in losses.items()}
 
     def _raise_nonfinite(self, k: int, losses: dict[str, torch.Tensor], step: int) -> None:

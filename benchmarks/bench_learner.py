@@ -9,7 +9,9 @@ Side by side in one run, pinned to one core with one torch thread:
   and with bf16 + compile,
 - Stable-Baselines3 TD3 with the same nets and Table 2 settings,
 - a pack of K = 10 seeds in one trial (``build_config(..., member_seeds=range(10))``) for
-  ``td3`` and ``ours``: its steps/s is per member (each member's real steps over the time),
+  ``td3`` and ``ours`` (and ``ours`` with all 10 members in one batched forward/backward
+  instead of the default groups of ``member_group_size``): its steps/s is per member
+  (each member's mean real steps over the time),
   and ``pack_speedup`` is the pack's member-steps/s (K × per member) over the single-seed
   trial's steps/s on the same core: how many more seeds a core trains per second,
 - the roofline fraction of one update, single-seed and pack (``pack_measures.py``), and the
@@ -121,22 +123,28 @@ class RLlibEntry:
             self.algo.train()
 
     def update(self) -> None:
-        """One gradient update as the trial runs it (a minibatch sampled, then the update)."""
-        self.algo._learn(1)
+        """Two gradient updates as the trial runs them (minibatch sampled, then the update):
+        one with the delayed actor step and one without (policy_delay 2)."""
+        self.algo._learn(2)
 
 
 class PackEntry(RLlibEntry):
     """A pack of ``PACK`` seeds in one trial; ``real_steps`` is the members' mean."""
 
-    def __init__(self, method: str, expert, segment: int = 100) -> None:
+    def __init__(self, method: str, expert, segment: int = 100, group_size: int | None = None) -> None:
         super().__init__(method, expert, segment=segment, member_seeds=list(range(PACK)))
+        if group_size is not None:  # members per batched forward/backward (default: the config's)
+            learner = self.algo.pack.learner
+            learner.groups = [(k0, learner.pop.group(k0, min(k0 + group_size, PACK)))
+                              for k0 in range(0, PACK, group_size)]
 
     @property
     def real_steps(self) -> float:
         return float(np.mean([m.real_steps for m in self.algo.pack.members]))
 
     def update(self) -> None:
-        self.algo.pack._update(torch.ones(PACK, dtype=torch.bool))
+        for _ in range(2):  # with and without the delayed actor step, as RLlibEntry.update
+            self.algo.pack._update(torch.ones(PACK, dtype=torch.bool))
 
 
 def pack_figures(results: dict, entries: dict) -> dict:
@@ -153,14 +161,15 @@ def pack_figures(results: dict, entries: dict) -> dict:
         out["pack_speedup"] = speed
     roof = {}
     for method in ("ours", "td3"):
-        for kind, name in (("single", f"rllib_{method}"), ("pack", f"pack{PACK}_{method}")):
+        for kind, name in (("single", f"rllib_{method}"), ("pack", f"pack{PACK}_{method}"),
+                           ("pack_one_batch", f"pack{PACK}_{method}_one_batch")):
             if name in entries:
                 roof[f"{kind}_{method}"] = roofline(entries[name].update)
     if roof:
         out["roofline"] = roof
         method = "ours" if "single_ours" in roof or "pack_ours" in roof else "td3"
-        out["roofline_fraction"] = {k: roof[f"{k}_{method}"]["fraction"] for k in ("single", "pack")
-                                    if f"{k}_{method}" in roof}
+        out["roofline_fraction"] = {k: roof[f"{k}_{method}"]["fraction"]
+                                    for k in ("single", "pack", "pack_one_batch") if f"{k}_{method}" in roof}
         out["roofline_fraction_method"] = method
     return out
 
@@ -220,6 +229,7 @@ def main() -> None:
         "rllib_ours_bf16_compile": lambda: RLlibEntry("ours", expert, bf16=True, compile_losses=True, segment=seg),
         f"pack{PACK}_td3": lambda: PackEntry("td3", None, segment=seg),
         f"pack{PACK}_ours": lambda: PackEntry("ours", expert, segment=seg),
+        f"pack{PACK}_ours_one_batch": lambda: PackEntry("ours", expert, segment=seg, group_size=PACK),
     }
     entries = {}
     for name, make in makers.items():

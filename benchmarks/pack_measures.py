@@ -63,8 +63,9 @@ def replay_seconds(calls: list[tuple], repeats: int) -> float:
     return best
 
 
-def roofline(update: Callable[[], None], repeats: int = 20) -> dict[str, float]:
-    """``update`` (one gradient update) timed, its matmuls counted and replayed."""
+def roofline(update: Callable[[], None], repeats: int = 10) -> dict[str, float]:
+    """``update`` (gradient updates: both kinds, with and without the actor's step) timed,
+    its matmuls counted and replayed."""
     update()  # warm
     mode = RecordMatmuls()
     with mode:
@@ -77,7 +78,7 @@ def roofline(update: Callable[[], None], repeats: int = 20) -> dict[str, float]:
         times.append(time.perf_counter() - t0)
     t_update = sorted(times)[len(times) // 2]  # median
     t_gemm = replay_seconds(mode.calls, repeats)
-    return {"gflop_per_update": flops / 1e9, "update_ms": t_update * 1e3,
+    return {"gflop_per_call": flops / 1e9, "call_ms": t_update * 1e3,
             "achieved_gflops": flops / t_update / 1e9, "matmul_gflops_same_shapes": flops / t_gemm / 1e9,
             "fraction": t_gemm / t_update, "matmul_calls": len(mode.calls)}
 

@@ -49,10 +49,10 @@ def stacked(per_member: list[dict[str, np.ndarray]]) -> dict[str, torch.Tensor]:
     return {k: torch.from_numpy(np.stack([b[k] for b in per_member])) for k in per_member[0]}
 
 
-def population_of(algos, generators=None) -> PopulationLearner:
+def population_of(algos, generators=None, group_size=None) -> PopulationLearner:
     mods = [learner_module(a) for a in algos]
     pop = Population(mods, [a.config.seed for a in algos], generators=generators)
-    return PopulationLearner(pop, UpdateSettings.of(algos[0].config))
+    return PopulationLearner(pop, UpdateSettings.of(algos[0].config), group_size)
 
 
 def max_diff(a: dict[str, torch.Tensor], b: dict[str, torch.Tensor]) -> float:
@@ -84,30 +84,30 @@ def test_one_member_reproduces_the_single_seed_learner_exactly(ray_local, method
 
 
 # Tolerance of (b): every layer of a member is the same gemm as its single-seed layer, batched
-# over members; on this CPU's oneDNN/MKL path batched and unbatched fp32 gemms of these shapes
-# measured bit-identical (max abs diff 0.0 after 6 updates), but a BLAS may block a batched gemm
-# differently and change the summation order: fp32 has a 6e-8 relative rounding unit, a 64-wide
-# dot product accumulates at most ~64 of them, and Adam's normalised step (lr 3e-4) caps how far
-# a rounding difference moves a weight per update, so 1e-5 after 6 updates bounds summation
-# order, while a wrong member, a mixed gradient or a missed step moves weights by ~lr = 3e-4.
+# over members, but a BLAS may block a batched gemm differently and so change the summation
+# order.  Measured on an AMD EPYC (fp32, torch 2.13): max abs diff over all weights after 6
+# updates 7e-9 .. 3e-8 (members of K = 3 against their single-seed runs, every layout), i.e. a
+# few fp32 rounding units (6e-8 relative) of weights of size ~0.1-1.  Adam normalises each
+# step to ~lr = 3e-4, so a wrong member, a mixed gradient or a missed step moves weights by
+# ~3e-4; 1e-5 sits 300x above the measured rounding and 30x below one step.
 TOLERANCE = 1e-5
 
 
-def run_population(algos, batches, data_seeds) -> PopulationLearner:
+def run_population(algos, batches, data_seeds, group_size=None) -> PopulationLearner:
     """A population of ``algos``' fresh modules after N updates on ``batches[k]`` per member,
     member k's target noise seeded with ``data_seeds[k]``."""
-    learner = population_of(algos, [torch.Generator().manual_seed(s) for s in data_seeds])
+    learner = population_of(algos, [torch.Generator().manual_seed(s) for s in data_seeds], group_size)
     for step in range(N_UPDATES):
         learner.update(stacked([b[step] for b in batches]))
     return learner
 
 
-@pytest.mark.parametrize("method", LAYOUTS)
-def test_each_member_of_three_matches_its_single_seed_run(ray_local, method):
+@pytest.mark.parametrize("method,group_size", [(m, None) for m in LAYOUTS] + [("ours", 1), ("temporl", 2)])
+def test_each_member_of_three_matches_its_single_seed_run(ray_local, method, group_size):
     algos = [filled_algo(method, seed=s) for s in (0, 1, 2)]
     B = algos[0].config.train_batch_size_per_learner
     batches = [minibatches(a, N_UPDATES, B) for a in algos]
-    learner = run_population(algos, batches, data_seeds=[100, 101, 102])
+    learner = run_population(algos, batches, data_seeds=[100, 101, 102], group_size=group_size)
     for k, algo in enumerate(algos):
         torch.manual_seed(100 + k)  # the single-seed learner's noise: the global RNG
         single_seed_updates(algo, batches[k])

@@ -50,6 +50,10 @@ class TTEConfig(AlgorithmConfig):
         self.actor_critic = "separate"  # the method's: "skip" (the paper) or "separate"
         self.imitation = False  # DAgger: regress the actor on expert labels
         self.member_seeds: tuple[int, ...] | None = None  # K > 1 seeds: a pack (rllib/pack.py)
+        # members per batched forward/backward of a pack's update: 1 ran fastest on a CPU
+        # (one core of an AMD EPYC, Ours nets at K = 10: 39.5 ms per member-update in groups of
+        # 1 against 58.7 with all 10 in one batch; make bench-pack compares the two)
+        self.member_group_size = 1
         # RLlib plumbing: one CPU per trial, the skip env's own lean EnvRunner
         self.env_runner_cls = TTEEnvRunner
         self.num_env_runners = 0
@@ -60,7 +64,7 @@ class TTEConfig(AlgorithmConfig):
 
     def training(self, **kwargs: Any) -> TTEConfig:
         """RLlib's ``training(...)``, plus the learner's own :data:`LEARNER_SETTINGS`."""
-        own = {k: kwargs.pop(k) for k in list(kwargs) if k in (*LEARNER_SETTINGS, "member_seeds")}
+        own = {k: kwargs.pop(k) for k in list(kwargs) if k in (*LEARNER_SETTINGS, "member_seeds", "member_group_size")}
         super().training(**kwargs)
         for key, value in own.items():
             setattr(self, key, value)

@@ -131,7 +131,7 @@ class Pack:
         pop = Population(modules, self.seeds, generators=generators,
                          exploration_noise=mc.get("exploration_noise", 0.1),
                          skip_epsilon=mc.get("skip_epsilon", 0.1))
-        self.learner = PopulationLearner(pop, UpdateSettings.of(cfg))
+        self.learner = PopulationLearner(pop, UpdateSettings.of(cfg), cfg.member_group_size)
         self.obs_dim = int(obs_space.shape[0])
 
     @property

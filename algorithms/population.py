@@ -30,6 +30,7 @@ from collections.abc import Sequence
 from typing import Any
 
 import torch
+import torch.nn.functional as F
 from torch import nn
 
 from tte.algorithms.networks import Actor, TwinCritic
@@ -130,8 +131,9 @@ class StackedNet:
                 x = torch.baddbmm(b.flatten(0, 1), x, w.flatten(0, 1))
                 x = torch.relu(x) if i < last else x
             return x.view(K, n, B, -1)
+        one = x.shape[0] == 1  # one member: nn.Linear's own 2-d kernels (no batched copies)
         for i, (w, b) in enumerate(zip(self.weights, self.biases, strict=True)):
-            x = _BatchedLinear.apply(x, w, b)
+            x = F.linear(x[0], w[0], b[0]).unsqueeze(0) if one else _BatchedLinear.apply(x, w, b)
             x = torch.relu(x) if i < last else x
         return torch.tanh(x) if self.tanh else x
 
@@ -139,8 +141,9 @@ class StackedNet:
         """``x [K, B, in]`` -> ``[K, B, out]``: each member's first twin alone (the actor's
         objective, :meth:`TwinCritic.first`)."""
         last = len(self.weights) - 1
+        one = x.shape[0] == 1  # one member: TwinCritic.first's own addmm
         for i, (w, b) in enumerate(zip(self.weights, self.biases, strict=True)):
-            x = torch.baddbmm(b[:, 0], x, w[:, 0])
+            x = torch.addmm(b[0, 0], x[0], w[0, 0]).unsqueeze(0) if one else torch.baddbmm(b[:, 0], x, w[:, 0])
             x = torch.relu(x) if i < last else x
         return x
 

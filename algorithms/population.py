@@ -9,11 +9,12 @@ already does for its two twins.  Nothing is shared between members: their slices
 a forward or a backward pass.
 
 Why stacked weights and ``baddbmm`` rather than ``torch.func.stack_module_state`` + ``vmap``:
-both end in batched gemms on CPU, but ``vmap`` adds a functional call and batching rules per
-op on every forward and backward, and the stacked layers keep control of each gemm's
-orientation (:class:`_BatchedLinear`), which is what makes a population of one reproduce the
-single-seed learner bit for bit (``tests/test_algorithms_population.py``; at K > 1 a member
-agrees with its single-seed run to rounding).
+both end in batched gemms on CPU, and ``benchmarks/compare_vmap.py`` (K = 10, LunarLander's
+nets, forward + backward, one thread of a loaded AMD EPYC) measured the stacked form faster
+(medians 230 and 281 ms, alternating with vmap's 322 and 302 ms); the stacked layers also keep
+control of each gemm's orientation (:class:`_BatchedLinear`), which is what makes a population of one
+reproduce the single-seed learner bit for bit (``tests/test_algorithms_population.py``; at
+K > 1 a member agrees with its single-seed run to rounding).
 
 Layouts (as in :mod:`tte.algorithms.networks`): an ``nn.Linear`` MLP (the actor, the single
 skip critic) keeps ``weight [K, out, in]`` and ``bias [K, out]``; a twin critic keeps

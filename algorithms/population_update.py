@@ -168,8 +168,8 @@ class PopulationLearner:
     """Adam over every member's slices, and :meth:`update`: one gradient step of all members.
 
     ``group_size``: members per batched forward and backward (default all K).  The maths is
-    the same for any size; on a CPU whose caches K members' activations overflow, smaller
-    groups run faster (``benchmarks/bench_learner.py``).
+    the same for any size (each member's slices are its own); which size runs fastest
+    depends on the machine (``make bench-pack`` compares groups of one with one batch).
     """
 
     def __init__(self, pop: Population, settings: UpdateSettings, group_size: int | None = None) -> None:

@@ -51,8 +51,8 @@ class TTEConfig(AlgorithmConfig):
         self.imitation = False  # DAgger: regress the actor on expert labels
         self.member_seeds: tuple[int, ...] | None = None  # K > 1 seeds: a pack (rllib/pack.py)
         # members per batched forward/backward of a pack's update: 1 ran fastest on a CPU
-        # (one core of an AMD EPYC, Ours nets at K = 10: 39.5 ms per member-update in groups of
-        # 1 against 58.7 with all 10 in one batch; make bench-pack compares the two)
+        # (make bench-pack, one core of an AMD EPYC, Ours on LunarLander, K = 10: 4.6 real
+        # steps/s per member in groups of one against 2.9 with all 10 in one batch)
         self.member_group_size = 1
         # RLlib plumbing: one CPU per trial, the skip env's own lean EnvRunner
         self.env_runner_cls = TTEEnvRunner

@@ -22,7 +22,7 @@ SWEEP_ARGS = --scale $(SCALE) $(if $(SEEDS),--seeds $(SEEDS)) $(if $(STEPS),--st
              $(foreach o,$(OVERRIDES),--override $(o))
 
 .PHONY: help install test lint sweep report report-check repro repro-cartpole repro-ablation repro-lunarlander repro-wind repro-beta plot skipmap mlflow-ui expert band-configs experts-table \
-        bench bench-expert bench-expert-calls bench-guided bench-learner bench-services bench-tracking clean
+        bench bench-expert bench-expert-calls bench-guided bench-learner bench-pack bench-services bench-tracking clean
 
 help:  ## list the targets
 	@grep -E '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | sed -E 's/:.*## /\t/' | expand -t 18
@@ -108,13 +108,16 @@ bench-expert-calls: $(STAMP)  ## cost of the expert's time budget per call and p
 bench-guided: $(STAMP)  ## what the expert's queries cost IBRL, residual RL and JSRL against TD3 -> results/bench_guided.json
 	$(PY) benchmarks/bench_guided.py --out results/bench_guided.json
 
+bench-pack: $(VENV)/.installed-bench  ## a 10-seed pack vs single-seed (steps/s, roofline, memory) -> results/bench.json
+	$(PY) benchmarks/bench_learner.py --only rllib_td3 rllib_ours pack10_td3 pack10_ours pack10_ours_one_batch --steps 300
+
 bench-services: $(STAMP)  ## expert-service queries/s and latency -> results/bench_services.json
 	$(PY) benchmarks/bench_services.py
 
 bench-tracking: $(STAMP)  ## MLflow tracking callback vs Ray's MLflowLoggerCallback (store calls, s per result)
 	$(PY) benchmarks/bench_tracking.py
 
-bench: bench-expert bench-expert-calls bench-learner bench-services  ## all benchmarks
+bench: bench-expert bench-expert-calls bench-guided bench-learner bench-pack bench-services  ## all benchmarks
 
 clean:  ## remove local run data (MLflow DB, Ray results); keeps .venv and results/
 	rm -rf runs

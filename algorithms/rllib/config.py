@@ -58,6 +58,11 @@ class TTEConfig(AlgorithmConfig):
         self.expert_target = False  # IBRL: the critic's target also bootstraps on expert(s')
         self.evaluate_with_expert = False  # the row's needs_expert_at_deployment
         self.residual_scale = None  # residual RL: the agent's share of the action; None: not
+        self.member_seeds: tuple[int, ...] | None = None  # K > 1 seeds: a pack (rllib/pack.py)
+        # members per batched forward/backward of a pack's update: 1 ran fastest on a CPU
+        # (make bench-pack, one core of an AMD EPYC, Ours on LunarLander, K = 10: 4.6 real
+        # steps/s per member in groups of one against 2.9 with all 10 in one batch)
+        self.member_group_size = 1
         # RLlib plumbing: one CPU per trial, the skip env's own lean EnvRunner
         self.env_runner_cls = TTEEnvRunner
         self.num_env_runners = 0
@@ -73,11 +78,16 @@ class TTEConfig(AlgorithmConfig):
 
     def training(self, **kwargs: Any) -> TTEConfig:
         """RLlib's ``training(...)``, plus the learner's own :data:`LEARNER_SETTINGS`."""
-        own = {k: kwargs.pop(k) for k in list(kwargs) if k in LEARNER_SETTINGS}
+        own = {k: kwargs.pop(k) for k in list(kwargs) if k in (*LEARNER_SETTINGS, "member_seeds", "member_group_size")}
         super().training(**kwargs)
         for key, value in own.items():
             setattr(self, key, value)
         return self
+
+    @property
+    def is_pack(self) -> bool:
+        """Whether the trial trains K > 1 members (``member_seeds``) in lockstep."""
+        return self.member_seeds is not None and len(self.member_seeds) > 1
 
     @property
     def skip_env_settings(self) -> SkipEnvSettings:
@@ -110,6 +120,16 @@ class TTEConfig(AlgorithmConfig):
         if self.expert_target and (self.num_env_runners or self.env_runner_cls is not TTEEnvRunner):
             raise ValueError("IBRL's choice between the agent's and the expert's action needs the "
                              "learner's target critic: keep num_env_runners=0 and TTEEnvRunner")
+        if self.is_pack:
+            if len(set(self.member_seeds)) != len(self.member_seeds):
+                raise ValueError(f"member_seeds must differ, got {list(self.member_seeds)}")
+            if self.jump_start or self.expert_target or self.residual_scale is not None:
+                raise ValueError("a pack (member_seeds) does not run a jump start, the choice "
+                                 "between proposals or a residual on the expert: train such a "
+                                 "method one seed per trial (--pack-seeds 1)")
+            if self.bf16_autocast or self.compile_losses or self.num_env_runners or self.num_learners:
+                raise ValueError("a pack (member_seeds) runs fp32, uncompiled, with its envs and "
+                                 "its learner in the trial's process")
         if self.evaluation_interval:
             raise ValueError("RLlib's evaluation_interval is not used: the algorithm evaluates the "
                              "policy alone every eval_interval real env steps")

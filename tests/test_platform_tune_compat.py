@@ -79,3 +79,17 @@ def test_is_placeholder_recognises_tunes_placeholders():
     values = config["grid"]["grid_search"]
     assert tune_compat.is_placeholder(values[0]) and not tune_compat.is_placeholder(values[1])
     assert not any(tune_compat.is_placeholder(v) for v in (3, "__ref_ph", ("a", "b"), None))
+
+
+def test_one_line_faults_drops_only_the_tensorboard_loggers_list_value_warning(caplog):
+    import ray.tune.logger.tensorboardx as tbx
+
+    assert tbx.logger.name == tune_compat.TBX_LOGGER  # the logger Tune's TBX callback warns on
+    with caplog.at_level("WARNING", logger=tune_compat.TBX_LOGGER), tune_compat.one_line_faults():
+        tbx.logger.warning("You are trying to log an invalid value (ray/tune/tte/evaluations=[{}]) "
+                           "via TBXLoggerCallback!")
+        tbx.logger.warning("another warning")
+    assert [r.getMessage() for r in caplog.records] == ["another warning"]
+    with caplog.at_level("WARNING", logger=tune_compat.TBX_LOGGER):  # outside a sweep: kept
+        tbx.logger.warning("You are trying to log an invalid value (x=[]) via TBXLoggerCallback!")
+    assert len(caplog.records) == 2

@@ -8,7 +8,10 @@ Tune has no public API for these four needs of a resumable sweep:
 - :func:`is_placeholder`: the token Tune puts in a trial config where an object of the
   ``param_space`` belongs, until it resolves it;
 - :func:`one_line_faults`: Tune logs every trial failure with its traceback; a trial's own
-  fault (:class:`~tte.algorithms.faults.TrialFault`) is logged as its one line instead.
+  fault (:class:`~tte.algorithms.faults.TrialFault`) is logged as its one line instead.  Its
+  TensorBoard logger also warns, with the whole value, that it cannot log a list of dicts
+  (``tte/evaluations``, a pack's ``tte_pack``: MLflow and the archive hold them); that
+  warning is dropped.
 
 ``tests/test_platform_tune_compat.py`` runs a tiny real Tuner and fails when one of them
 no longer finds what it edits or reads.
@@ -98,6 +101,8 @@ def is_placeholder(value: Any) -> bool:
 # checked against Ray 2.61: TuneController._trial_task_failure logs
 # "Trial task failed for trial <trial>" with exc_info on this module's logger
 TUNE_CONTROLLER_LOGGER = "ray.tune.execution.tune_controller"
+TBX_LOGGER = "ray.tune.logger.tensorboardx"
+_TBX_LIST_WARNING = "You are trying to log an invalid value"
 
 
 class _OneLineFaults(logging.Filter):
@@ -112,12 +117,23 @@ class _OneLineFaults(logging.Filter):
         return True
 
 
+class _NoListValueWarning(logging.Filter):
+    """Drops the TensorBoard logger's warning that a list-valued result is not a scalar."""
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        return not str(record.msg).startswith(_TBX_LIST_WARNING)
+
+
 @contextlib.contextmanager
 def one_line_faults() -> Iterator[None]:
-    """While a sweep runs, Tune logs a trial's own fault as one line."""
+    """While a sweep runs, Tune logs a trial's own fault as one line (and its TensorBoard
+    logger does not print list-valued results it cannot log)."""
     log, only = logging.getLogger(TUNE_CONTROLLER_LOGGER), _OneLineFaults()
+    tbx, quiet = logging.getLogger(TBX_LOGGER), _NoListValueWarning()
     log.addFilter(only)
+    tbx.addFilter(quiet)
     try:
         yield
     finally:
         log.removeFilter(only)
+        tbx.removeFilter(quiet)

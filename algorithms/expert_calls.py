@@ -37,7 +37,7 @@ from typing import Any
 import numpy as np
 
 from tte.algorithms.faults import ExpertFailed, one_line, show
-from tte.experts.base import ExpertUnavailable
+from tte.experts.base import ExpertUnavailable, act_batch
 
 REASONS = ("unavailable", "timeout", "error", "invalid")
 DEFAULT_TIMEOUT_S = 1.0  # the budget of an expert that states none
@@ -158,7 +158,25 @@ class GuardedExpert:
     # -- calls ---------------------------------------------------------------------
     def act(self, obs: np.ndarray) -> np.ndarray | None:
         """The expert's action ``[shape]`` (env units) for ``obs``, or None (a fallback)."""
-        answer, exc, timed_out = self._call(obs)
+        answer, exc, timed_out, _ = self._call(self.expert.act, obs)
+        return self.settle(answer, exc, timed_out)
+
+    def call_batch(self, obs: np.ndarray) -> tuple[Any, BaseException | None, bool, float | None]:
+        """One ``act_batch`` call for ``obs [N, obs_dim]`` under this guard's budget, not
+        checked nor counted: ``(answers, exception, timed out, duration s or None)``; each
+        row's answer is then settled by the guard of the env that asked it (:meth:`settle`)."""
+        return self._call(self._batch, obs, record=False)
+
+    def _batch(self, obs: np.ndarray) -> Any:
+        return act_batch(self.expert, obs)
+
+    def settle(self, answer: Any, exc: BaseException | None, timed_out: bool,
+               latency_s: float | None = None) -> np.ndarray | None:
+        """The checked action of one call's outcome, or None: a fallback, counted by reason
+        (what :meth:`act` does with its own call's outcome).  ``latency_s``: the duration of
+        a call made elsewhere (a batch :meth:`call_batch`), added to this guard's latency."""
+        if latency_s is not None:
+            self._latency_s.append(latency_s)
         if timed_out:
             reason = "timeout"
             detail = f"gave no answer within {self.timeout_s:g} s (expert_timeout_s)"
@@ -176,27 +194,31 @@ class GuardedExpert:
         self._fallback(reason, detail, exc)
         return None
 
-    def _call(self, obs: np.ndarray) -> tuple[Any, BaseException | None, bool]:
-        """``(answer, exception, timed out)`` of one call."""
+    def _call(self, fn: Any, obs: np.ndarray, record: bool = True
+              ) -> tuple[Any, BaseException | None, bool, float | None]:
+        """``(answer, exception, timed out, duration s or None)`` of ``fn(obs)``; the
+        duration joins the latency window when ``record``."""
         if self._inline:
             t0 = time.perf_counter()
             try:
-                return self.expert.act(obs), None, False
-            except BaseException as e:  # noqa: BLE001 - classified by act()
-                return None, e, False
+                return fn(obs), None, False, time.perf_counter() - t0
+            except BaseException as e:  # noqa: BLE001 - classified by settle()
+                return None, e, False, time.perf_counter() - t0
             finally:
-                self._latency_s.append(time.perf_counter() - t0)
+                if record:
+                    self._latency_s.append(time.perf_counter() - t0)
         worker = self._worker or self._start()
         if (late := worker.late()) is not None:
             self._latency_s.append(late)
         if worker.busy:  # still answering a call given up on: fall back at once
-            return None, None, True
+            return None, None, True, None
         try:
-            answer, exc, dt = worker.call(self.expert.act, obs, self.timeout_s)
+            answer, exc, dt = worker.call(fn, obs, self.timeout_s)
         except TimeoutError:
-            return None, None, True
-        self._latency_s.append(dt)
-        return answer, exc, False
+            return None, None, True, None
+        if record:
+            self._latency_s.append(dt)
+        return answer, exc, False, dt
 
     def _start(self) -> _Worker:
         self._worker = _Worker(self.name)

@@ -37,9 +37,9 @@ the skip).  A non-finite observation or reward from the env raises
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Generator
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, TypeVar
 
 import gymnasium as gym
 import numpy as np
@@ -58,6 +58,7 @@ from tte.algorithms.methods import MODES
 from tte.algorithms.residual import residual_action
 from tte.algorithms.unit_expert import to_unit
 
+_T = TypeVar("_T")
 #: The ``info`` key of every step's :class:`SkipTransitions`.
 SKIP_INFO_KEY = "tte_skip"
 MAX_DROPS_IN_A_ROW = 100  # dropped episodes without one valid step between: an error
@@ -65,6 +66,9 @@ MAX_DROPS_IN_A_ROW = 100  # dropped episodes without one valid step between: an 
 GUIDED_MODES = ("jump_start", "propose", "add_to_expert")
 #: Modes that record ``expert(s)`` and ``expert(s')`` of every step.
 RECORDING_MODES = ("propose", "add_to_expert")
+#: A generator that yields the observations ``[obs_dim]`` the expert is asked at, is sent
+#: the answers (in [-1, 1], or None: a fallback) and returns ``T``.
+ExpertAsks = Generator[np.ndarray, "np.ndarray | None", _T]
 
 
 @dataclass(frozen=True)
@@ -231,12 +235,22 @@ class SkipMDPWrapper(gym.Wrapper):
 
     def _expert_action(self, obs: np.ndarray) -> np.ndarray | None:
         """The expert's action in [-1, 1], or None: a fallback (counted by the guard)."""
-        a = self.guarded_expert.act(obs)
+        return self.agent_units(self.guarded_expert.act(obs))
+
+    def agent_units(self, a: np.ndarray | None) -> np.ndarray | None:
+        """A checked expert action (env units) in the agent's [-1, 1]; None stays None."""
         if a is None:
             return None
         if self._rescaled:  # env units -> [-1, 1]
             return to_unit(a, self._low, self._high)
         return np.clip(a, -1.0, 1.0)
+
+    def settle_expert(self, answer: Any, exc: BaseException | None, timed_out: bool,
+                      latency_s: float | None = None) -> np.ndarray | None:
+        """This env's row of a batched expert call (:mod:`tte.algorithms.lockstep`) as
+        :meth:`_expert_action` would have returned it: checked and counted by this env's
+        guard, in [-1, 1], or None (a fallback)."""
+        return self.agent_units(self.guarded_expert.settle(answer, exc, timed_out, latency_s))
 
     # -- the guided modes (JSRL, IBRL, residual RL) ----------------------------------
     def set_guide(self, steps: int, random: bool = False) -> None:
@@ -245,18 +259,18 @@ class SkipMDPWrapper(gym.Wrapper):
         per episode."""
         self.guide_steps, self.guide_random = int(steps), bool(random)
 
-    def _expert_here(self, s: np.ndarray) -> np.ndarray | None:
+    def _expert_here(self, s: np.ndarray) -> ExpertAsks[np.ndarray | None]:
         """``expert(s)`` at the current state, asked once (cached from the previous step)."""
         known, a = self._cached
-        return a if known else self._expert_action(s)
+        return a if known else (yield s)
 
     def _guided_action(self, a0: np.ndarray, s: np.ndarray
-                       ) -> tuple[np.ndarray, bool, np.ndarray | None]:
+                       ) -> ExpertAsks[tuple[np.ndarray, bool, np.ndarray | None]]:
         """``(executed action, by the expert, expert(s) or None)`` of a guided mode."""
         if self.mode == "jump_start":
-            a = self._expert_action(s) if self._episode_steps < self._episode_guide else None
+            a = (yield s) if self._episode_steps < self._episode_guide else None
             return (a0, False, None) if a is None else (a, True, None)
-        e = self._expert_here(s)
+        e = yield from self._expert_here(s)
         if e is None:  # unavailable: the agent's own action (not recorded: no expert(s))
             return a0, False, None
         if self.mode == "add_to_expert":
@@ -266,13 +280,13 @@ class SkipMDPWrapper(gym.Wrapper):
         chosen = self.proposal_scorer(s, np.stack([a0, e]))
         return (e, True, e) if chosen == 1 else (a0, False, e)
 
-    def _expert_next(self, s2: np.ndarray, terminated: bool) -> np.ndarray:
+    def _expert_next(self, s2: np.ndarray, terminated: bool) -> ExpertAsks[np.ndarray]:
         """``expert(s')``, cached as the next step's ``expert(s)`` (zeros after a
         termination: nothing bootstraps there; NaN where unavailable)."""
         if terminated:
             self._cached = (False, None)
             return np.zeros(self._low.shape, np.float32)
-        a = self._expert_action(s2)
+        a = yield s2
         self._cached = (True, a)
         return a if a is not None else np.full(self._low.shape, np.nan, np.float32)
 
@@ -314,6 +328,22 @@ class SkipMDPWrapper(gym.Wrapper):
         super().close()
 
     def step(self, action):
+        """One skip decision ``(a, j - 1)``: :meth:`stepping`, its expert asks answered one
+        by one by this env's guarded expert."""
+        steps = self.stepping(action)
+        try:
+            obs = next(steps)
+            while True:
+                obs = steps.send(self._expert_action(obs))
+        except StopIteration as done:
+            return done.value
+
+    def stepping(self, action) -> ExpertAsks[tuple]:
+        """:meth:`step` as a generator: it yields each observation ``[obs_dim]`` the expert
+        is asked at and takes back the answer, in [-1, 1] or None (a fallback), as
+        :meth:`_expert_action` returns it; it returns what :meth:`step` returns.  Several
+        envs stepped in lockstep answer their asks in one batch
+        (:func:`tte.algorithms.lockstep.step_lockstep`)."""
         a0 = np.asarray(action[0], dtype=np.float32).reshape(self.action_space[0].shape)
         j = int(action[1]) + 1
         fallbacks_before = self.expert_fallbacks
@@ -333,14 +363,14 @@ class SkipMDPWrapper(gym.Wrapper):
         for k in range(j):
             a, by_expert, here = a0, False, None
             if self.mode in GUIDED_MODES:
-                a, by_expert, here = self._guided_action(a0, s)
+                a, by_expert, here = yield from self._guided_action(a0, s)
             elif self.mode == "mix":
-                label = self._expert_action(s)
+                label = yield s
                 labels.append(label if label is not None else np.full_like(a0, np.nan))
                 if label is not None and self._rng.random() < self.beta(self.real_steps):
                     a, by_expert = label, True
             elif k > 0 and self.mode == "expert":
-                a = self._expert_action(s)
+                a = yield s
                 if a is None:  # service down or slow: end the skip here (j = k)
                     break
                 by_expert = True
@@ -363,7 +393,7 @@ class SkipMDPWrapper(gym.Wrapper):
             if self.mode in RECORDING_MODES:
                 nan = np.full(self._low.shape, np.nan, np.float32)
                 here_l.append(here if here is not None else nan)
-                there_l.append(self._expert_next(s2, bool(terminated)))
+                there_l.append((yield from self._expert_next(s2, bool(terminated))))
             s = s2
             if terminated or truncated:
                 break

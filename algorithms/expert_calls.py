@@ -162,9 +162,15 @@ class GuardedExpert:
         return self.settle(answer, exc, timed_out)
 
     def call_batch(self, obs: np.ndarray) -> tuple[Any, BaseException | None, bool, float | None]:
-        """One ``act_batch`` call for ``obs [N, obs_dim]`` under this guard's budget, not
-        checked nor counted: ``(answers, exception, timed out, duration s or None)``; each
-        row's answer is then settled by the guard of the env that asked it (:meth:`settle`)."""
+        """One call for the rows ``obs [N, obs_dim]`` under this guard's budget, neither
+        checked nor counted: ``(answers [N, ...], exception, timed out, duration s or
+        None)``.  ``act_batch`` for N > 1, ``act`` for one row (the call an env alone
+        makes).  Each row is then settled by the guard of the env that asked it
+        (:meth:`settle`)."""
+        obs = np.asarray(obs)
+        if len(obs) == 1:
+            answer, exc, timed_out, dt = self._call(self.expert.act, obs[0], record=False)
+            return [answer], exc, timed_out, dt
         return self._call(self._batch, obs, record=False)
 
     def _batch(self, obs: np.ndarray) -> Any:

@@ -208,6 +208,12 @@ class SkipMDPWrapper(gym.Wrapper):
         return self._expert
 
     @property
+    def built_expert(self) -> Any:
+        """The expert object if there is one yet (given as an object, or built), else None."""
+        e = self._expert_or_factory
+        return self._expert if self._expert is not None else (e if hasattr(e, "act") else None)
+
+    @property
     def guarded_expert(self) -> GuardedExpert:
         """The expert behind its time budget and answer check (built on first use)."""
         if self._guard is None:

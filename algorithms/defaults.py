@@ -14,6 +14,9 @@ from typing import Any
 
 from tte.algorithms.methods import ACTOR_CRITICS, SKIP_TARGETS
 
+#: How a pack's members get their expert (``share_expert``; :mod:`tte.algorithms.lockstep`).
+SHARE_EXPERT = ("auto", "always", "never")
+
 
 @dataclass(frozen=True)
 class Hyperparameters:
@@ -79,6 +82,8 @@ class Hyperparameters:
     """A non-finite observation or reward ends its episode (counted), not the trial."""
     residual_scale: float = 0.3
     """Residual RL: executed action ``clip(expert(s) + residual_scale · π(s), -1, 1)``."""
+    share_expert: str = "auto"
+    """Pack members share one expert: ``auto`` (if it is ``shareable``), ``always``, ``never``."""
     jsrl_stages: int = 10
     """JSRL: stages ``n`` of the curriculum ``h ∈ linspace(H0, 0, n)`` (real env steps)."""
     jsrl_window: int = 5
@@ -115,6 +120,9 @@ class Hyperparameters:
                              f"{self.expert_failure_fraction!r}")
         if not (math.isfinite(self.residual_scale) and self.residual_scale > 0):
             raise ValueError(f"residual_scale must be positive, got {self.residual_scale!r}")
+        if self.share_expert not in SHARE_EXPERT:
+            raise ValueError(f"share_expert must be one of {', '.join(SHARE_EXPERT)}, got "
+                             f"{self.share_expert!r}")
         if self.jsrl_stages < 2:
             raise ValueError(f"jsrl_stages must be >= 2 (from H0 down to 0), got "
                              f"{self.jsrl_stages!r}")

@@ -16,6 +16,19 @@ shared expert answers one call per round, not one per env.  An env that raises (
 its expert's build, too many expert failures) ends only its own decision: its outcome is
 the exception.
 
+Which envs share an expert (:func:`pack_experts`, the trial's ``share_expert``): an expert
+given as an object is that one object in every member (as it always was); a factory builds
+one expert per member, unless it is ``shareable`` (``share_expert="auto"``, the default) or
+``share_expert="always"``.  ``shareable`` is declared by an expert (or its factory) whose
+answers do not depend on who asked before: a stateless controller, or the expert service's
+client (every member's client talks to the same service actor anyway: one client makes
+one round trip per round instead of one per member).  The MPC is not: its warm starts are
+its own state (a stored plan is reused when an observation matches its prediction), every
+member's episode reset would clear the plans of all, and its real-time iteration takes
+one SQP step from the plan it starts from, so a cold start answers differently by more
+than solver tolerance.  ``always`` shares it anyway (faster, not equal to K single-seed
+trials).
+
 Pure: no Ray, no torch.
 """
 
@@ -26,11 +39,25 @@ from typing import Any
 
 import numpy as np
 
+from tte.algorithms.defaults import SHARE_EXPERT
 from tte.algorithms.skip_env import SkipMDPWrapper
 
 #: One env's decision: ``(obs, reward, terminated, truncated, info)`` as ``step`` returns
 #: it, or the exception the env raised.
 Outcome = tuple[Any, float, bool, bool, dict] | BaseException
+
+
+def pack_experts(expert: Any, members: int, policy: str = "auto") -> list[Any]:
+    """What each of ``members`` envs gets as its ``expert`` (an object or a factory):
+    ``expert`` for all (an object: already one; a factory: one per env), or one expert
+    built here by the factory for all (``policy`` ``always``, or ``auto`` and shareable)."""
+    if policy not in SHARE_EXPERT:
+        raise ValueError(f"share_expert must be one of {', '.join(SHARE_EXPERT)}, got {policy!r}")
+    if expert is None or hasattr(expert, "act") or policy == "never":
+        return [expert] * members
+    if policy == "always" or bool(getattr(expert, "shareable", False)):
+        return [expert()] * members
+    return [expert] * members
 
 
 def group_by_expert(askers: Sequence[int], experts: Mapping[int, Any]) -> list[list[int]]:

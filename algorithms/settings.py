@@ -35,7 +35,9 @@ class SkipEnvSettings:
     ``expert_timeout_s``, ``expert_failure_fraction``, ``drop_nonfinite_episodes``: how the
     env meets a slow or failing expert and non-finite values
     (:class:`~tte.algorithms.skip_env.SkipMDPWrapper`).  ``residual_scale``: the agent's share
-    of the executed action in ``add_to_expert`` mode.
+    of the executed action in ``add_to_expert`` mode.  ``share_expert``: whether a pack's
+    members share one expert (:func:`tte.algorithms.lockstep.pack_experts`); a single-seed
+    trial has one anyway.
     """
 
     env: str | Callable[..., gym.Env]
@@ -51,6 +53,7 @@ class SkipEnvSettings:
     expert_failure_fraction: float = 0.05
     drop_nonfinite_episodes: bool = False
     residual_scale: float = 0.3
+    share_expert: str = "auto"
 
     @classmethod
     def for_method(cls, method: Method, env: Any, *, expert: Any, max_skip: int,
@@ -59,7 +62,7 @@ class SkipEnvSettings:
                    **faults: Any) -> SkipEnvSettings:
         """The settings of ``method`` (a row of the method table) on ``env``; ``faults``:
         ``expert_timeout_s``, ``expert_failure_fraction``, ``drop_nonfinite_episodes`` (and
-        ``residual_scale``)."""
+        ``residual_scale``, ``share_expert``)."""
         if beta_horizon <= 0:
             raise ValueError(f"beta_horizon must be positive, got {beta_horizon}")
         schedule = beta_schedule or method.beta_schedule

@@ -36,6 +36,7 @@ class PointReachExpert:
     """Proportional controller ``clip(4 (target - x), -1, 1)`` (near-optimal)."""
 
     name = "point_reach"
+    shareable = True  # stateless: one object can answer a whole pack
 
     def act(self, obs: np.ndarray) -> np.ndarray:
         obs = np.asarray(obs, dtype=np.float32)

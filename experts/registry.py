@@ -57,3 +57,9 @@ class ExpertFactory:
 
     def __call__(self) -> Any:
         return make(self.name, **self.options)
+
+    @property
+    def shareable(self) -> bool:
+        """Whether the expert declares that one object may answer several envs
+        (``shareable``; :func:`tte.algorithms.lockstep.pack_experts`)."""
+        return bool(getattr(_resolve(self.name), "shareable", False))

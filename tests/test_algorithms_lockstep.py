@@ -8,7 +8,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from tte.algorithms.lockstep import Lockstep, group_by_expert, split_rows
+from tte.algorithms.lockstep import Lockstep, group_by_expert, pack_experts, split_rows
 from tte.algorithms.skip_env import SKIP_INFO_KEY, SkipMDPWrapper
 from tte.envs.point_reach import PointReachExpert, make_point_reach
 
@@ -188,3 +188,27 @@ def test_grouping_and_rows():
     assert split_rows(np.ones((3, 1)), 3)[2].shape == (1,)
     bad = np.ones((2, 1))
     assert all(r is bad for r in split_rows(bad, 3))  # every member finds it invalid
+
+
+class Factory:
+    """A picklable expert factory; ``shareable`` as given."""
+
+    def __init__(self, shareable):
+        self.shareable, self.built = shareable, 0
+
+    def __call__(self):
+        self.built += 1
+        return PointReachExpert()
+
+
+def test_which_members_share_an_expert():
+    one = PointReachExpert()
+    assert pack_experts(one, 3, "never") == [one] * 3  # one object is one object
+    own = Factory(shareable=False)
+    assert pack_experts(own, 3) == [own] * 3 and own.built == 0  # each member builds its own
+    shared = pack_experts(Factory(shareable=True), 3)
+    assert shared[0] is shared[2] and isinstance(shared[0], PointReachExpert)
+    assert len({id(e) for e in pack_experts(Factory(shareable=False), 3, "always")}) == 1
+    assert pack_experts(Factory(shareable=True), 2, "never")[0].__class__ is Factory
+    with pytest.raises(ValueError, match="share_expert"):
+        pack_experts(own, 2, "sometimes")

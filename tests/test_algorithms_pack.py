@@ -4,6 +4,7 @@ result contract, one member's failure, checkpoints."""
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import gymnasium as gym
 import numpy as np
@@ -163,3 +164,24 @@ def test_a_pack_refuses_the_methods_whose_expert_guidance_it_does_not_run(method
     with pytest.raises(ValueError, match="--pack-seeds 1"):
         small_config(method, member_seeds=SEEDS).validate()
     small_config(method, member_seeds=[0]).validate()  # one seed: the single-seed trial
+
+
+@pytest.mark.parametrize("share", ["auto", "never"])
+def test_pack_members_share_a_shareable_expert_and_ask_it_one_batch_per_inner_step(ray_local, share):
+    from tte.experts import ExpertFactory
+
+    c = small_config("ours", member_seeds=SEEDS, share_expert=share, steps_per_iteration=300)
+    c.env_config["skip_env"] = replace(c.skip_env_settings, expert=ExpertFactory("point_reach"))
+    algo = c.build_algo()
+    pack = algo.pack
+    experts = {id(m.env.expert) for m in pack.members}
+    algo.train()
+    lock = pack.lockstep
+    assert lock.expert_rows > 100
+    if share == "auto":  # PointReach's expert is shareable: one object, batched asks
+        assert len(experts) == 1
+        assert lock.expert_calls < 0.8 * lock.expert_rows  # (members ask at different rounds)
+    else:
+        assert len(experts) == len(SEEDS)
+        assert lock.expert_calls == lock.expert_rows
+    algo.stop()

@@ -68,7 +68,8 @@ def build_config(
         beta_horizon=beta_horizon, learning_starts=hp.learning_starts,
         beta_schedule=beta_schedule, beta_kwargs=beta_kwargs, env_kwargs=env_kwargs,
         expert_timeout_s=hp.expert_timeout_s, expert_failure_fraction=hp.expert_failure_fraction,
-        drop_nonfinite_episodes=hp.drop_nonfinite_episodes, residual_scale=hp.residual_scale)
+        drop_nonfinite_episodes=hp.drop_nonfinite_episodes, residual_scale=hp.residual_scale,
+        share_expert=hp.share_expert)
     actor_critic = actor_critic_of(row, hp.actor_critic, skip_env.max_skip)
     skip_target = hp.skip_target or row.skip_target
     if actor_critic == "skip" and skip_target != "eq4":

@@ -11,7 +11,9 @@ Nothing is shared but the batched forward and the batched update
 (:mod:`tte.algorithms.population`, :mod:`tte.algorithms.population_update`).
 
 Lockstep: every loop step, each live member that is not more than J − 1 real steps ahead of
-the slowest takes one skip decision (one batched forward for all), its inner transitions go
+the slowest takes one skip decision (one batched forward for all; the members' expert asks
+of each inner step in one call per distinct expert, :mod:`tte.algorithms.lockstep`, and
+members share one expert where ``share_expert`` says so), its inner transitions go
 to its buffer, and it owes ``updates_per_step`` updates per new real step (after
 ``learning_starts``), as a single-seed trial does.  Then the pack runs as many batched
 updates as every stepping member owes; what a member owes beyond that waits (at most about
@@ -29,7 +31,7 @@ every member has failed, the iteration raises :class:`~tte.algorithms.faults.Tri
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -40,6 +42,7 @@ from tte.algorithms.buffer import SkipReplayBuffer
 from tte.algorithms.evaluation import evaluate_policy
 from tte.algorithms.expert_calls import REASONS
 from tte.algorithms.faults import TrialFault, one_line
+from tte.algorithms.lockstep import Lockstep, pack_experts
 from tte.algorithms.population import Population
 from tte.algorithms.population_update import MemberLossError, PopulationLearner, UpdateSettings
 from tte.algorithms.settings import make_base_env, make_skip_env
@@ -119,13 +122,18 @@ class Pack:
         env_name = settings.env if isinstance(settings.env, str) else getattr(settings.env, "__name__", "env")
         expert = getattr(settings.expert, "name", None) or type(settings.expert).__name__
         label = f"env {env_name}, expert {expert if settings.expert is not None else 'none'}"
+        try:
+            experts = pack_experts(settings.expert, len(self.seeds), settings.share_expert)
+        except Exception:  # noqa: BLE001 - not built here: each member meets it on its own
+            experts = [settings.expert] * len(self.seeds)
         self.members = [
-            Member(seed=s, env=make_skip_env(settings), label=label,
+            Member(seed=s, env=make_skip_env(replace(settings, expert=e)), label=label,
                    buffer=SkipReplayBuffer(cfg.buffer_capacity, obs_space.shape[0], act_space[0].shape[0],
                                            self.max_skip, cfg.gamma, with_labels=cfg.imitation,
                                            terminal_subskips=cfg.terminal_subskips, seed=s),
                    eval_env=unit_action_env(make_base_env(settings.env, settings.env_kwargs)))
-            for s in self.seeds]
+            for s, e in zip(self.seeds, experts, strict=True)]
+        self.lockstep = Lockstep([m.env for m in self.members])
         modules, generators = build_member_modules(cfg, spaces, self.seeds)
         mc = cfg.model_config
         pop = Population(modules, self.seeds, generators=generators,
@@ -182,15 +190,14 @@ class Pack:
                 continue
             obs[k, 0] = m.obs
         a, j = self.pop.act(torch.from_numpy(obs))
-        for k in movers:
+        outcomes = self.lockstep.step({k: (a[k, 0].numpy(), int(j[k, 0])) for k in movers
+                                       if self.members[k].running})
+        for k, outcome in outcomes.items():
             m = self.members[k]
-            if not m.running:
+            if isinstance(outcome, BaseException):  # the member's env or expert
+                self._fail(k, outcome)
                 continue
-            try:
-                next_obs, _, terminated, truncated, info = m.env.step((a[k, 0].numpy(), int(j[k, 0])))
-            except Exception as exc:  # noqa: BLE001 - the member's env or expert
-                self._fail(k, exc)
-                continue
+            next_obs, _, terminated, truncated, info = outcome
             m.obs = None if (terminated or truncated) else next_obs
             n_new = self._ingest(m, info)
             m.real_steps += n_new

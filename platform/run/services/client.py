@@ -42,6 +42,7 @@ class ExpertClient:
     """
 
     enforces_timeout = True
+    shareable = True  # one client can serve a pack: every member's answer comes from the service
 
     def __init__(self, service: str, *, namespace: str = "tte", timeout_s: float = 1.0,
                  retry_after_s: float = 0.25, report_interval_s: float = 5.0) -> None:
@@ -152,7 +153,11 @@ class ExpertClient:
 
 @dataclass(frozen=True)
 class ServiceExpertFactory:
-    """Picklable ``() -> ExpertClient``: pass it as ``expert=`` to ``build_config``."""
+    """Picklable ``() -> ExpertClient``: pass it as ``expert=`` to ``build_config``.  A
+    pack builds one client for all its members (``shareable``), which asks the service one
+    batch per lockstep round."""
+
+    shareable = True
 
     name: str
     namespace: str = "tte"

@@ -22,7 +22,7 @@ SWEEP_ARGS = --scale $(SCALE) $(if $(SEEDS),--seeds $(SEEDS)) $(if $(STEPS),--st
              $(foreach o,$(OVERRIDES),--override $(o))
 
 .PHONY: help install test lint sweep report report-check repro repro-cartpole repro-ablation repro-lunarlander repro-wind repro-beta plot skipmap mlflow-ui expert band-configs experts-table \
-        bench bench-expert bench-expert-calls bench-guided bench-learner bench-pack bench-services bench-tracking clean
+        bench bench-expert bench-expert-batch bench-expert-calls bench-guided bench-learner bench-pack bench-services bench-tracking clean
 
 help:  ## list the targets
 	@grep -E '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | sed -E 's/:.*## /\t/' | expand -t 18
@@ -102,6 +102,9 @@ bench-expert: $(STAMP)  ## MPC solve times (chosen vs plain IPOPT) -> results/be
 bench-learner: $(VENV)/.installed-bench  ## learner steps/s vs raw PyTorch and SB3 -> results/bench.json
 	$(PY) benchmarks/bench_learner.py
 
+bench-expert-batch: $(STAMP)  ## a 10-member pack's expert time per inner step, per-member vs batched calls, in process and via the service -> results/bench_expert_batch.json
+	$(PY) benchmarks/bench_expert_batch.py
+
 bench-expert-calls: $(STAMP)  ## cost of the expert's time budget per call and per trial -> results/bench_expert_calls.json
 	$(PY) benchmarks/bench_expert_calls.py --out results/bench_expert_calls.json
 
@@ -117,7 +120,7 @@ bench-services: $(STAMP)  ## expert-service queries/s and latency -> results/ben
 bench-tracking: $(STAMP)  ## MLflow tracking callback vs Ray's MLflowLoggerCallback (store calls, s per result)
 	$(PY) benchmarks/bench_tracking.py
 
-bench: bench-expert bench-expert-calls bench-guided bench-learner bench-pack bench-services  ## all benchmarks
+bench: bench-expert bench-expert-batch bench-expert-calls bench-guided bench-learner bench-pack bench-services  ## all benchmarks
 
 clean:  ## remove local run data (MLflow DB, Ray results); keeps .venv and results/
 	rm -rf runs

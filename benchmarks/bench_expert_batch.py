@@ -17,7 +17,8 @@ stepped by :class:`tte.algorithms.lockstep.Lockstep` in four set-ups, interleave
 Expert time per inner step: the wall time of a round's expert calls (asks gathered,
 answered, each row checked by its member's guard), over the rounds; the median over the
 repeats.  It also reports whether one shared MPC answers as K own MPCs do (the decisions
-until a member's transitions first differ, and by how much).  Writes
+until a member's transitions first differ, and by how much: member 0 starts a new episode
+at decision ``--reset-at``, which resets its expert).  Writes
 ``results/bench_expert_batch.json`` with its provenance (commit, date, CPU).
 """
 
@@ -75,8 +76,9 @@ def experts_for(setup: str, k: int) -> list[Any]:
     return pack_experts(factory, k, "auto" if setup.endswith("batched") else "never")
 
 
-def run(setup: str, seeds: list[int], plan: np.ndarray) -> dict[str, Any]:
-    """Step K envs through ``plan [decisions, K]`` (the agent's action) in ``setup``."""
+def run(setup: str, seeds: list[int], plan: np.ndarray, reset_at: int | None = None) -> dict[str, Any]:
+    """Step K envs through ``plan [decisions, K]`` (the agent's action) in ``setup``; member
+    0 starts a new episode before decision ``reset_at``."""
     import tte.envs
 
     experts = experts_for(setup, len(seeds))
@@ -87,7 +89,9 @@ def run(setup: str, seeds: list[int], plan: np.ndarray) -> dict[str, Any]:
     lock = TimedLockstep(envs)
     acts: list[list[np.ndarray]] = [[] for _ in seeds]
     t0 = time.perf_counter()
-    for row in plan:
+    for i, row in enumerate(plan):
+        if i == reset_at:
+            envs[0].reset(seed=1000)
         res = lock.step({k: (np.array([a], np.float32), J - 1) for k, a in enumerate(row)})
         for k, r in res.items():
             if isinstance(r, BaseException):
@@ -119,11 +123,32 @@ def divergence(a: list[list[np.ndarray]], b: list[list[np.ndarray]]) -> dict[str
     return {"first_differing_decision": first, "max_abs_action_difference_there": delta}
 
 
+def cold_start_effect(steps: int = 60) -> dict[str, float]:
+    """What an MPC reset changes: along an MPC rollout of CartPole, ``|u|`` of a solve
+    warm-started from the own previous plan against a cold start at the same state (what a
+    shared MPC answers after another member's episode reset cleared its plans)."""
+    import tte.envs
+    from tte.experts import make
+
+    env = tte.envs.make("cartpole")
+    obs, _ = env.reset(seed=3)
+    warm, cold, diff = make("mpc"), make("mpc"), []
+    for _ in range(steps):
+        u = warm.act(obs)
+        cold.reset()
+        diff.append(float(np.max(np.abs(u - cold.act(obs)))))
+        obs, *_ = env.step(u)
+    return {"steps": steps, "warm_fraction": warm.n_warm / warm.n_solves,
+            "max_abs_u_difference": max(diff), "median_abs_u_difference": float(np.median(diff))}
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--members", type=int, default=10)
     p.add_argument("--decisions", type=int, default=40, help="skip decisions per run")
     p.add_argument("--repeats", type=int, default=3)
+    p.add_argument("--reset-at", type=int, default=20,
+                   help="member 0 starts a new episode before this decision")
     p.add_argument("--out", type=Path, default=OUT)
     args = p.parse_args(argv)
     seeds = list(range(args.members))
@@ -140,7 +165,7 @@ def main(argv: list[str] | None = None) -> int:
         run("service_batched", seeds, plan[:2])  # connect, warm the service's solver
         for rep in range(args.repeats):
             for setup in SETUPS:
-                r = run(setup, seeds, plan)
+                r = run(setup, seeds, plan, args.reset_at)
                 runs[setup].append(r)
                 print(f"  repeat {rep} {setup:22s} {r['expert_ms_per_inner_step']:7.2f} ms per "
                       f"inner step, {r['rows_per_call']:4.1f} rows per call", flush=True)
@@ -154,7 +179,7 @@ def main(argv: list[str] | None = None) -> int:
         "command": "make bench-expert-batch  (python benchmarks/bench_expert_batch.py)",
         "expert": "CasADi MPC (tte.experts.make('mpc')) on ConstrainedCartPole",
         "members": args.members, "max_skip": J, "decisions_per_run": args.decisions,
-        "repeats": args.repeats,
+        "repeats": args.repeats, "member_0_reset_at_decision": args.reset_at,
         "expert_ms_per_inner_step": per_step,
         "runs": {s: [{k: v for k, v in r.items() if k != "acts"} for r in runs[s]] for s in SETUPS},
         "ratios": {
@@ -166,6 +191,7 @@ def main(argv: list[str] | None = None) -> int:
         },
         "shared_mpc_against_own_mpcs": divergence(runs["in_process_per_member"][0]["acts"],
                                                   runs["in_process_batched"][0]["acts"]),
+        "mpc_cold_start_against_warm": cold_start_effect(),
         "service_mean_batch_size": svc["mean_batch_size"],
         "machine": {"cpus": os.cpu_count(), "loadavg_at_start": load_start,
                     "loadavg_at_end": list(os.getloadavg())},
@@ -175,11 +201,19 @@ def main(argv: list[str] | None = None) -> int:
             "Expert time per inner step: wall time of the round's expert calls, answers checked"
             " by each member's guard; the median over the repeats of each run's mean.",
             "The service actor and the bench share the machine's cores (num_cpus=0).",
+            "shared_mpc_against_own_mpcs: the in-process batched run (one MPC) against the"
+            " per-member run (own MPCs), same decisions; member 0's reset (a new episode) clears"
+            " the shared MPC's stored plans of every member, so they cold-start at the next solve"
+            " where their own MPC would warm-start. Here every decision starts with the agent's"
+            " action, off the plan's prediction, so each member's first solve of a decision is"
+            " cold anyway and the runs stay equal; with an agent that acts as the expert does,"
+            " they would differ by what mpc_cold_start_against_warm measures.",
         ],
         "wall_s": time.time() - t_bench,
     }
     print(json.dumps({k: result[k] for k in ("expert_ms_per_inner_step", "ratios",
-                                             "shared_mpc_against_own_mpcs")}, indent=1))
+                                             "shared_mpc_against_own_mpcs",
+                                             "mpc_cold_start_against_warm")}, indent=1))
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(result, indent=2) + "\n")
     print(f"wrote {args.out} ({result['wall_s']:.0f} s)")

@@ -212,3 +212,28 @@ def test_which_members_share_an_expert():
     assert pack_experts(Factory(shareable=True), 2, "never")[0].__class__ is Factory
     with pytest.raises(ValueError, match="share_expert"):
         pack_experts(own, 2, "sometimes")
+
+
+def test_through_the_service_one_client_makes_one_round_trip_per_inner_step(ray_local):
+    from tte.platform.run.services import (
+        ServiceExpertFactory,
+        service_stats,
+        start_service,
+        stop_service,
+    )
+
+    name = "lockstep-test"
+    start_service(name, PointReachExpert, num_cpus=0)
+    try:
+        experts = pack_experts(ServiceExpertFactory(name, timeout_s=30.0), len(SEEDS))
+        assert experts[0] is experts[-1]  # the client is shareable: one for the pack
+        plan = [[(a, J - 1) for a, _ in step] for step in decisions(10)]
+        alone = run_alone(lambda k: PointReachExpert(), "expert", plan)
+        before = service_stats(name)["calls"]
+        together, lock, _ = run_lockstep(lambda k: experts[k], "expert", plan)
+        assert_same(alone, together)  # the service answers as the expert in process
+        calls = service_stats(name)["calls"] - before
+        assert calls == lock.expert_calls == experts[0].calls
+        assert lock.expert_rows > 2.5 * calls  # rows of several members per round trip
+    finally:
+        stop_service(name)

@@ -9,7 +9,11 @@ The learner calls ``act`` under a time budget and checks each answer
 finite action of the right shape makes that skip fall back to j = 1 (counted); too many
 failures stop the trial.  Optional attributes: ``timeout_s`` (s), the expert's own budget
 per call (default 1 s), and ``enforces_timeout = True`` for an expert that bounds its own
-calls (raising :class:`ExpertUnavailable` past ``timeout_s``, like the service client).
+calls (raising :class:`ExpertUnavailable` past ``timeout_s``, like the service client);
+``shareable = True`` (on the expert or its factory) for an expert whose answers do not
+depend on the calls before (stateless, or the service client): a seed pack's members then
+share one object and ask it one ``act_batch`` per lockstep inner step
+(:mod:`tte.algorithms.lockstep`).
 """
 
 from __future__ import annotations

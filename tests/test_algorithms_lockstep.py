@@ -39,8 +39,8 @@ class Counting(PointReachExpert):
         return out
 
 
-def make_env(seed, expert, mode="expert"):
-    env = SkipMDPWrapper(make_point_reach(), expert=expert, mode=mode, max_skip=J,
+def make_env(seed, expert, mode="expert", make=make_point_reach):
+    env = SkipMDPWrapper(make(), expert=expert, mode=mode, max_skip=J,
                          random_steps=6, seed=seed, beta=lambda t: 0.8)
     env.reset(seed=seed)
     return env
@@ -53,11 +53,11 @@ def decisions(n, seed=0):
             for _ in range(n)]
 
 
-def run_alone(expert_of, mode, plan):
+def run_alone(expert_of, mode, plan, make=make_point_reach):
     """Each member's env stepped alone, through ``step``: its transitions per decision."""
     out = []
     for k, seed in enumerate(SEEDS):
-        env, rows = make_env(seed, expert_of(k), mode), []
+        env, rows = make_env(seed, expert_of(k), mode, make), []
         for step in plan:
             _, _, term, trunc, info = env.step(step[k])
             rows.append(info)
@@ -67,8 +67,8 @@ def run_alone(expert_of, mode, plan):
     return out
 
 
-def run_lockstep(expert_of, mode, plan):
-    envs = [make_env(seed, expert_of(k), mode) for k, seed in enumerate(SEEDS)]
+def run_lockstep(expert_of, mode, plan, make=make_point_reach):
+    envs = [make_env(seed, expert_of(k), mode, make) for k, seed in enumerate(SEEDS)]
     lock, out = Lockstep(envs), [[] for _ in SEEDS]
     for step in plan:
         res = lock.step(dict(enumerate(step)))
@@ -91,7 +91,7 @@ def assert_same(a, b):
             assert ia.get("tte_fallbacks") == ib.get("tte_fallbacks")
 
 
-@pytest.mark.parametrize("mode", ["expert", "mix"])
+@pytest.mark.parametrize("mode", ["expert", "mix", "add_to_expert"])
 @pytest.mark.parametrize("shared", [False, True])
 def test_lockstep_takes_the_steps_each_env_takes_alone(mode, shared):
     plan = decisions(60)
@@ -106,6 +106,21 @@ def test_lockstep_takes_the_steps_each_env_takes_alone(mode, shared):
         assert lock.expert_calls < lock.expert_rows / 2  # members batched together
     else:
         assert lock.expert_calls == lock.expert_rows  # own experts: one row per call
+
+
+def test_lockstep_with_each_member_its_own_mpc_takes_the_steps_each_takes_alone():
+    import tte.envs
+    from tte.experts import make
+
+    plan = decisions(12)
+
+    def cartpole():
+        return tte.envs.make("cartpole")
+
+    alone = run_alone(lambda k: make("mpc"), "expert", plan, cartpole)
+    together, lock, _ = run_lockstep(lambda k: make("mpc"), "expert", plan, cartpole)
+    assert_same(alone, together)
+    assert lock.expert_rows > 20
 
 
 @pytest.mark.parametrize("inline", [False, True])

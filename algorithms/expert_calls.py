@@ -230,12 +230,13 @@ class GuardedExpert:
         self._worker = _Worker(self.name)
         return self._worker
 
-    def reset(self) -> None:
-        """The expert's ``reset()`` (if it has one), here, unless a late call still runs."""
+    def reset(self, expert: bool = True) -> None:
+        """The expert's ``reset()`` (if it has one, and ``expert``), here, unless a late call
+        still runs."""
         if self._worker is not None and (late := self._worker.late()) is not None:
             self._latency_s.append(late)
         fn = getattr(self.expert, "reset", None)
-        if fn is not None and not (self._worker is not None and self._worker.busy):
+        if expert and fn is not None and not (self._worker is not None and self._worker.busy):
             fn()
 
     def close(self) -> None:

@@ -23,11 +23,14 @@ one expert per member, unless it is ``shareable`` (``share_expert="auto"``, the 
 answers do not depend on who asked before: a stateless controller, or the expert service's
 client (every member's client talks to the same service actor anyway: one client makes
 one round trip per round instead of one per member).  The MPC is not: its warm starts are
-its own state (a stored plan is reused when an observation matches its prediction), every
-member's episode reset would clear the plans of all, and its real-time iteration takes
-one SQP step from the plan it starts from, so a cold start answers differently by more
-than solver tolerance.  ``always`` shares it anyway (faster, not equal to K single-seed
-trials).
+its own state (the nearest stored plan whose prediction matches the observation within
+``warm_tol``), and its real-time iteration takes one SQP step from the plan it starts
+from, so the plan it starts from moves its answer by more than solver tolerance (a cold
+start against the own warm start: up to 7.5e-4, ``make bench-expert-batch``).  Shared, a
+row can start from another member's plan when their states come that close, and a new
+episode from a stored plan where a single-seed trial's reset gives a cold start.
+``always`` shares it anyway (one ``act_batch`` per round; not guaranteed equal to K
+single-seed trials).
 
 Pure: no Ray, no torch.
 """
@@ -82,12 +85,19 @@ class Lockstep:
     """Steps ``envs`` (skip envs) in lockstep; :meth:`step` takes one decision of some.
 
     ``expert_calls`` and ``expert_rows`` count the calls made and the rows they answered.
+    An expert object held by several envs is no longer reset at each one's episode start
+    (``reset_expert``): a reset would clear the state it keeps for the others too (the
+    MPC's warm starts), where each env's own expert keeps them.
     """
 
     def __init__(self, envs: Sequence[SkipMDPWrapper]) -> None:
         self.envs = list(envs)
         self.expert_calls = 0
         self.expert_rows = 0
+        held = [id(e) for env in self.envs if (e := env.built_expert) is not None]
+        for env in self.envs:
+            if env.built_expert is not None and held.count(id(env.built_expert)) > 1:
+                env.reset_expert = False
 
     def _lead(self, expert: Any) -> SkipMDPWrapper:
         """The first env holding ``expert``: its guard makes the group's calls (one thread

@@ -174,6 +174,7 @@ class SkipMDPWrapper(gym.Wrapper):
         self._expert_or_factory = expert
         self._expert: Any = None
         self._guard: GuardedExpert | None = None
+        self.reset_expert = True  # False: an expert shared with other envs (lockstep)
         self._guard_settings = {"timeout_s": expert_timeout_s,
                                 "failure_fraction": expert_failure_fraction}
         self._reported = dict.fromkeys(REASONS, 0)  # fallbacks already put in an info
@@ -305,7 +306,7 @@ class SkipMDPWrapper(gym.Wrapper):
             self._nonfinite(obs, 0.0, "on reset")
             obs, info = self.env.reset(options=options)
         if self._guard is not None:
-            self._guard.reset()
+            self._guard.reset(expert=self.reset_expert)
         self._obs = obs
         self._episode_return = 0.0
         self._episode_steps = 0

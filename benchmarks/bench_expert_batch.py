@@ -18,7 +18,7 @@ Expert time per inner step: the wall time of a round's expert calls (asks gather
 answered, each row checked by its member's guard), over the rounds; the median over the
 repeats.  It also reports whether one shared MPC answers as K own MPCs do (the decisions
 until a member's transitions first differ, and by how much: member 0 starts a new episode
-at decision ``--reset-at``, which resets its expert).  Writes
+at decision ``--reset-at``, which resets its own MPC; a shared one is not reset).  Writes
 ``results/bench_expert_batch.json`` with its provenance (commit, date, CPU).
 """
 
@@ -201,13 +201,12 @@ def main(argv: list[str] | None = None) -> int:
             "Expert time per inner step: wall time of the round's expert calls, answers checked"
             " by each member's guard; the median over the repeats of each run's mean.",
             "The service actor and the bench share the machine's cores (num_cpus=0).",
-            "shared_mpc_against_own_mpcs: the in-process batched run (one MPC) against the"
-            " per-member run (own MPCs), same decisions; member 0's reset (a new episode) clears"
-            " the shared MPC's stored plans of every member, so they cold-start at the next solve"
-            " where their own MPC would warm-start. Here every decision starts with the agent's"
-            " action, off the plan's prediction, so each member's first solve of a decision is"
-            " cold anyway and the runs stay equal; with an agent that acts as the expert does,"
-            " they would differ by what mpc_cold_start_against_warm measures.",
+            "shared_mpc_against_own_mpcs: the in-process batched run (one MPC, not reset at a"
+            " member's new episode) against the per-member run (own MPCs, each reset at its"
+            " member's new episode), same decisions: the first decision whose transitions differ"
+            " per member (null: none), and by how much; mpc_cold_start_against_warm: how much the"
+            " plan an MPC solve starts from moves its answer (cold start against the own warm"
+            " start), what a row that starts from another member's plan risks.",
         ],
         "wall_s": time.time() - t_bench,
     }

@@ -252,3 +252,21 @@ def test_through_the_service_one_client_makes_one_round_trip_per_inner_step(ray_
         assert lock.expert_rows > 2.5 * calls  # rows of several members per round trip
     finally:
         stop_service(name)
+
+
+class Resettable(PointReachExpert):
+    def __init__(self):
+        self.resets = 0
+
+    def reset(self):
+        self.resets += 1
+
+
+def test_a_shared_expert_is_not_reset_by_each_members_new_episode():
+    shared, own = Resettable(), Resettable()
+    envs = [make_env(seed, shared if k < 3 else own) for k, seed in enumerate(SEEDS)]
+    Lockstep(envs).step({k: (np.zeros(1, np.float32), J - 1) for k in range(len(SEEDS))})
+    before = (shared.resets, own.resets)
+    for env in envs:
+        env.reset()
+    assert (shared.resets, own.resets) == (before[0], before[1] + 1)

@@ -26,8 +26,10 @@ TwinQ = Callable[[torch.Tensor, torch.Tensor], torch.Tensor]
 def proposal_values(critic: TwinQ, obs: np.ndarray | torch.Tensor,
                     proposals: np.ndarray | torch.Tensor) -> torch.Tensor:
     """``[2, P]``: the twin critic at one state ``obs [d]`` for each of ``proposals [P, k]``."""
-    proposals = torch.as_tensor(proposals, dtype=torch.float32)
-    obs = torch.as_tensor(obs, dtype=torch.float32).reshape(1, -1).expand(len(proposals), -1)
+    params = critic.parameters() if isinstance(critic, torch.nn.Module) else iter(())
+    device = next(params, torch.empty(0)).device  # the critic's (the learner's: cpu or cuda)
+    proposals = torch.as_tensor(proposals, dtype=torch.float32, device=device)
+    obs = torch.as_tensor(obs, dtype=torch.float32, device=device).reshape(1, -1).expand(len(proposals), -1)
     with torch.no_grad():
         return critic(obs, proposals)
 

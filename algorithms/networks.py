@@ -20,17 +20,18 @@ from tte.algorithms.defaults import TABLE2
 
 
 class FP32Linear(nn.Linear):
-    """``nn.Linear`` that stays fp32 under CPU autocast (same parameters and state-dict keys;
-    the nets here are fp32, so the input is cast to fp32)."""
+    """``nn.Linear`` that stays fp32 under autocast on the input's device (same parameters and
+    state-dict keys; the nets here are fp32, so the input is cast to fp32)."""
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        with torch.autocast("cpu", enabled=False):
+        with torch.autocast(x.device.type, enabled=False):
             return super().forward(x.float())
 
 
 def _fp32_affine(b: torch.Tensor, x: torch.Tensor, w: torch.Tensor) -> torch.Tensor:
-    """``b + x @ w`` in fp32 whatever the autocast state (``baddbmm`` or ``addmm`` by rank)."""
-    with torch.autocast("cpu", enabled=False):
+    """``b + x @ w`` in fp32 whatever the autocast state on ``x``'s device (``baddbmm`` or
+    ``addmm`` by rank)."""
+    with torch.autocast(x.device.type, enabled=False):
         x = x.float()
         return torch.baddbmm(b, x, w) if x.dim() == 3 else torch.addmm(b, x, w)
 

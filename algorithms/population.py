@@ -91,6 +91,12 @@ class StackedNet:
         return cls(tensors[:half], tensors[half:], twin=twin,
                    tanh=any(isinstance(x, nn.Tanh) for x in getattr(modules[0], "net", ())))
 
+    def to(self, device: torch.device | str) -> StackedNet:
+        """The same net with its tensors on ``device`` (leaves again, same ``requires_grad``)."""
+        move = [p.detach().to(device).requires_grad_(p.requires_grad) for p in self.parameters()]
+        half = len(move) // 2
+        return StackedNet(move[:half], move[half:], twin=self.twin, tanh=self.tanh)
+
     @property
     def size(self) -> int:
         """K, the number of members."""
@@ -150,15 +156,15 @@ class StackedNet:
 
     def member_state(self, k: int, prefix: str) -> dict[str, torch.Tensor]:
         """Member ``k`` in its single-seed module's state-dict layout, keys under ``prefix``
-        (``skip_q.weights.0`` for a twin, ``pi.net.0.weight`` for an MLP)."""
+        (``skip_q.weights.0`` for a twin, ``pi.net.0.weight`` for an MLP), on the CPU."""
         out: dict[str, torch.Tensor] = {}
         for i, (w, b) in enumerate(zip(self.weights, self.biases, strict=True)):
             if self.twin:
-                out[f"{prefix}.weights.{i}"] = w[k].detach().clone()
-                out[f"{prefix}.biases.{i}"] = b[k].detach().clone()
+                out[f"{prefix}.weights.{i}"] = w[k].detach().cpu().clone()
+                out[f"{prefix}.biases.{i}"] = b[k].detach().cpu().clone()
             else:  # nn.Sequential: Linear, ReLU, Linear, ReLU, Linear (, Tanh)
-                out[f"{prefix}.net.{2 * i}.weight"] = w[k].detach().clone()
-                out[f"{prefix}.net.{2 * i}.bias"] = b[k].detach().clone()
+                out[f"{prefix}.net.{2 * i}.weight"] = w[k].detach().cpu().clone()
+                out[f"{prefix}.net.{2 * i}.bias"] = b[k].detach().cpu().clone()
         return out
 
 
@@ -179,11 +185,23 @@ class Population:
             noise); default ``torch.Generator().manual_seed(seeds[k])``.
         exploration_noise, skip_epsilon: σ of the Gaussian action noise and ε of the
             ε-greedy skip choice (Table 2).
+        device: where the stacked weights live and the forwards run (``"cpu"``, ``"cuda"``).
+            On another device than the CPU each member's generator is a generator of that
+            device, seeded from a draw of its CPU stream (a CUDA stream differs from the
+            CPU's, so a CUDA run is not the CPU run's numbers); on the CPU the generators are
+            used as given and every number is what it is without ``device``.
+
+    Acting runs where the weights are: :meth:`act` takes CPU observations, moves them to the
+    device and returns the actions on the CPU.  One batched forward per skip decision costs
+    two small copies, against keeping (and syncing after every round of updates) a CPU copy
+    of every actor and skip critic; and each member keeps one stream of random draws for
+    acting and updating, as a single-seed learner does.
     """
 
     def __init__(self, modules: Sequence[Any], seeds: Sequence[int], *,
                  generators: Sequence[torch.Generator] | None = None,
-                 exploration_noise: float = 0.1, skip_epsilon: float = 0.1) -> None:
+                 exploration_noise: float = 0.1, skip_epsilon: float = 0.1,
+                 device: torch.device | str = "cpu") -> None:
         if len(modules) != len(seeds) or not modules:
             raise ValueError(f"{len(modules)} modules for {len(seeds)} seeds")
         self.seeds = [int(s) for s in seeds]
@@ -200,8 +218,15 @@ class Population:
         self.twin_skip = "skip_q" in self.nets and self.nets["skip_q"].twin
         self.act_dim = self.nets["pi"].out_dim
         self.max_skip = self.nets["skip_q"].out_dim if "skip_q" in self.nets else 1
-        self.generators = list(generators) if generators is not None else [
+        self.device = torch.device(device)
+        gens = list(generators) if generators is not None else [
             torch.Generator().manual_seed(s) for s in self.seeds]
+        if self.device.type != "cpu":
+            self.nets = {n: net.to(self.device) for n, net in self.nets.items()}
+            self.targets = {n: net.to(self.device) for n, net in self.targets.items()}
+            gens = [torch.Generator(self.device).manual_seed(
+                int(torch.randint(0, 2**62, (1,), generator=g))) for g in gens]
+        self.generators = gens
         self.exploration_noise, self.skip_epsilon = float(exploration_noise), float(skip_epsilon)
         #: members still trained and stepped (a failed member is masked out)
         self.active = torch.ones(len(self.seeds), dtype=torch.bool)
@@ -229,30 +254,31 @@ class Population:
         return q.min(dim=1).values if self.twin_skip else q
 
     def act(self, obs: torch.Tensor, explore: bool = True) -> tuple[torch.Tensor, torch.Tensor]:
-        """``obs [K, N, obs_dim]`` -> ``(a [K, N, act_dim] in [-1, 1], j - 1 [K, N])``.
+        """``obs [K, N, obs_dim]`` -> ``(a [K, N, act_dim] in [-1, 1], j - 1 [K, N])``, on the CPU.
 
         Deterministic: ``a = π(s)``, ``j = argmax_j Q̄(s, a, j)``.  Exploring (the single-seed
         module's ``_forward_exploration``, member ``k``'s draws from its own generator in the
         same order): ``a = clip(π(s) + σ ε)``, then with probability ε a uniform j.
         """
-        K, N = obs.shape[0], obs.shape[1]
+        K, N, dev = obs.shape[0], obs.shape[1], self.device
+        obs = obs.to(dev)
         with torch.no_grad():
             a = self.nets["pi"](obs)
             if explore:
-                noise = torch.stack([torch.randn((N, self.act_dim), generator=g)
+                noise = torch.stack([torch.randn((N, self.act_dim), generator=g, device=dev)
                                      for g in self.generators])
                 a = (a + self.exploration_noise * noise).clamp(-1.0, 1.0)
             if self.max_skip == 1:
-                return a, torch.zeros((K, N), dtype=torch.long)
+                return a.cpu(), torch.zeros((K, N), dtype=torch.long)
             j = self.skip_values(obs, a).argmax(dim=-1)
             if explore:
                 draws = []
                 for g in self.generators:
-                    coin = torch.rand((N,), generator=g) < self.skip_epsilon
-                    draws.append((coin, torch.randint(0, self.max_skip, (N,), generator=g)))
+                    coin = torch.rand((N,), generator=g, device=dev) < self.skip_epsilon
+                    draws.append((coin, torch.randint(0, self.max_skip, (N,), generator=g, device=dev)))
                 coins = torch.stack([c for c, _ in draws])
                 j = torch.where(coins, torch.stack([r for _, r in draws]), j)
-            return a, j
+            return a.cpu(), j.cpu()
 
     # -- members as single-seed modules ----------------------------------------------
     def member_state_dict(self, k: int) -> dict[str, torch.Tensor]:
@@ -276,9 +302,9 @@ class Population:
 
     # -- checkpoint ----------------------------------------------------------------
     def get_state(self) -> dict[str, Any]:
-        """Every member's weights, targets, generator and the active mask."""
-        return {"nets": {n: [p.detach().clone() for p in net.parameters()] for n, net in self.nets.items()},
-                "targets": {n: [p.clone() for p in net.parameters()] for n, net in self.targets.items()},
+        """Every member's weights and targets (on the CPU), generator and the active mask."""
+        return {"nets": {n: [p.detach().cpu().clone() for p in net.parameters()] for n, net in self.nets.items()},
+                "targets": {n: [p.cpu().clone() for p in net.parameters()] for n, net in self.targets.items()},
                 "generators": [g.get_state() for g in self.generators],
                 "active": self.active.clone()}
 

@@ -85,9 +85,9 @@ def _column(skip_len: torch.Tensor, max_skip: int) -> torch.Tensor:
 
 def target_noise(pop: Population, members: list[int], batch_size: int, scale: float) -> torch.Tensor:
     """``[K, B, act_dim]``: ``scale · N(0, 1)`` from each member's generator (0 for others)."""
-    z = torch.zeros((pop.size, batch_size, pop.act_dim))
+    z = torch.zeros((pop.size, batch_size, pop.act_dim), device=pop.device)
     for k in members:
-        z[k] = torch.randn((batch_size, pop.act_dim), generator=pop.generators[k])
+        z[k] = torch.randn((batch_size, pop.act_dim), generator=pop.generators[k], device=pop.device)
     return z * scale
 
 
@@ -210,7 +210,9 @@ class PopulationLearner:
         """One gradient update of every active member in ``mask`` (``[K]`` bool; default all)
         on its own minibatch ``batch[col][k]``.
 
-        Returns each loss per member, ``{name: [K]}`` (NaN where a member did not take it).
+        ``batch`` may be on the CPU: it is moved to the population's device once, here.
+        Returns each loss per member, ``{name: [K]}`` on the CPU (NaN where a member did not
+        take it).
         Raises :class:`MemberLossError` naming the first member whose loss is non-finite,
         before any gradient is applied (no member steps in that call).
         """
@@ -219,6 +221,7 @@ class PopulationLearner:
         members = [k for k in range(pop.size) if take[k]]
         if not members:
             return {}
+        batch = {c: v.to(pop.device) for c, v in batch.items()}
         steps = {k: self.num_updates[k] + 1 for k in members}
         actor_members = [k for k in members if s.imitation or steps[k] % s.policy_delay == 0]
         for opt in self.optimizers.values():
@@ -252,7 +255,7 @@ class PopulationLearner:
         for k in members:
             self.num_updates[k] = steps[k]
         nan = torch.full((pop.size,), float("nan"))
-        return {name: nan.index_put((torch.tensor(list(per)),), torch.stack(list(per.values())))
+        return {name: nan.index_put((torch.tensor(list(per)),), torch.stack(list(per.values())).cpu())
                 for name, per in losses.items()}
 
     def _raise_nonfinite(self, k: int, losses: dict[str, torch.Tensor], step: int) -> None:

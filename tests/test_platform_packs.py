@@ -349,6 +349,12 @@ def test_a_learner_without_packs_or_gpus_is_refused_before_ray_starts(monkeypatc
     with pytest.raises(SweepError, match="--gpus-per-trial needs build_config"):
         runner.check_inputs(spec)
     monkeypatch.setattr(runner, "learner_takes", lambda keyword: True)
+    monkeypatch.delenv("RAY_ADDRESS", raising=False)
+    monkeypatch.setattr(runner, "cuda_available", lambda: False)
+    with pytest.raises(SweepError, match="--gpus-per-trial needs a CUDA device") as refused:
+        runner.check_inputs(spec)
+    assert "\n" not in str(refused.value)
+    monkeypatch.setattr(runner, "cuda_available", lambda: True)
     runner.check_inputs(spec)
     monkeypatch.undo()
     assert not runner.learner_takes("no_such_keyword") and runner.learner_takes("batch_size")

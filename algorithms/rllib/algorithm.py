@@ -226,8 +226,12 @@ class TTE(Algorithm):
         """The current low-level policy π (a torch module ``obs [B, d] -> a [B, k]``)."""
         learner = compat.local_learner(self.learner_group)
         if learner is not None:
-            return learner.module[DEFAULT_MODULE_ID].unwrapped().pi
-        weights = self.learner_group.get_weights()[DEFAULT_MODULE_ID]
+            pi = learner.module[DEFAULT_MODULE_ID].unwrapped().pi
+            if next(pi.parameters()).device.type == "cpu":
+                return pi
+            weights = {f"pi.{k}": v.cpu() for k, v in pi.state_dict().items()}  # a CPU copy
+        else:
+            weights = self.learner_group.get_weights()[DEFAULT_MODULE_ID]
         obs_dim = self._eval_env.observation_space.shape[0]
         act_dim = self._eval_env.action_space.shape[0]
         pi = Actor(obs_dim, act_dim, self.config.model_config["hidden"])

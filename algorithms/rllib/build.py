@@ -28,6 +28,7 @@ def build_config(
     max_skip: int | None = None,
     env_kwargs: dict | None = None,
     member_seeds: Sequence[int] | None = None,
+    device: str = "cpu",
     **settings: Any,
 ) -> TTEConfig:
     """A ready ``TTEConfig`` for ``method`` on ``env`` with ``expert`` (see docs/interfaces.md).
@@ -39,7 +40,12 @@ def build_config(
     (Table 2 and the learner's other settings); the rest keep their defaults.
     ``member_seeds``: K seeds for a pack of K members in one trial (``rllib/pack.py``);
     None or one seed is the single-seed trial (one seed: ``seed`` is that seed).
+    ``device``: where the update runs, ``"cpu"`` or ``"cuda"`` (refused where torch sees no
+    CUDA device); the envs, the replay buffers and the expert stay on the CPU, and each
+    learner call moves its minibatches to the device once.  A single-seed trial's learner
+    takes one GPU (``num_gpus_per_learner=1``), a pack puts its population there.
     """
+    device = check_device(device)
     if member_seeds is not None:
         member_seeds = tuple(int(s) for s in member_seeds)
         if not member_seeds:
@@ -85,7 +91,7 @@ def build_config(
         .framework("torch")
         .env_runners(num_env_runners=0, num_envs_per_env_runner=1,
                      rollout_fragment_length=hp.sample_chunk)
-        .learners(num_learners=0)
+        .learners(num_learners=0, num_gpus_per_learner=1 if device == "cuda" else 0)
         .rl_module(model_config={"hidden": tuple(hp.hidden),
                                  "exploration_noise": hp.exploration_noise,
                                  "skip_epsilon": hp.skip_epsilon,
@@ -93,5 +99,18 @@ def build_config(
                                  "zero_actor_output": row.residual})
         .debugging(seed=seed)
         .training(gamma=hp.gamma, train_batch_size_per_learner=hp.batch_size, member_seeds=member_seeds,
-                  **learner)
+                  learner_device=device, **learner)
     )
+
+
+def check_device(device: str) -> str:
+    """``device`` if the learner can update there (``"cpu"``, or ``"cuda"`` where torch sees a
+    CUDA device); ``ValueError`` (one line) otherwise."""
+    import torch
+
+    if device not in ("cpu", "cuda"):
+        raise ValueError(f"device must be 'cpu' or 'cuda', got {device!r}")
+    if device == "cuda" and not torch.cuda.is_available():
+        raise ValueError("device 'cuda' was asked for, but torch sees no CUDA device here "
+                         f"(torch {torch.__version__}, torch.cuda.is_available() is False)")
+    return device

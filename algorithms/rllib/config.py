@@ -63,6 +63,8 @@ class TTEConfig(AlgorithmConfig):
         # (make bench-pack, one core of an AMD EPYC, Ours on LunarLander, K = 10: 4.6 real
         # steps/s per member in groups of one against 2.9 with all 10 in one batch)
         self.member_group_size = 1
+        # where the update runs ("cpu" or "cuda"; build_config's device); envs act on the CPU
+        self.learner_device = "cpu"
         # RLlib plumbing: one CPU per trial, the skip env's own lean EnvRunner
         self.env_runner_cls = TTEEnvRunner
         self.num_env_runners = 0
@@ -78,7 +80,8 @@ class TTEConfig(AlgorithmConfig):
 
     def training(self, **kwargs: Any) -> TTEConfig:
         """RLlib's ``training(...)``, plus the learner's own :data:`LEARNER_SETTINGS`."""
-        own = {k: kwargs.pop(k) for k in list(kwargs) if k in (*LEARNER_SETTINGS, "member_seeds", "member_group_size")}
+        own = {k: kwargs.pop(k) for k in list(kwargs) if k in (*LEARNER_SETTINGS, "member_seeds", "member_group_size",
+                                                                     "learner_device")}
         super().training(**kwargs)
         for key, value in own.items():
             setattr(self, key, value)

@@ -91,15 +91,16 @@ class TTEEnvRunner(EnvRunner, Checkpointable):
         n = num_decisions or int(self.config.rollout_fragment_length)
         infos: list[dict] = []
         steps = 0
+        device = next(self.module.parameters()).device  # the learner's, when it is shared
         for _ in range(n):
             if max_steps is not None and steps >= max_steps:
                 break
             if self._obs is None:
                 self._obs, _ = self.env.reset(seed=self._seed if self._first_reset else None)
                 self._first_reset = False
-            obs = torch.from_numpy(np.asarray(self._obs, dtype=np.float32)[None])
+            obs = torch.from_numpy(np.asarray(self._obs, dtype=np.float32)[None]).to(device)
             a, j = compat.explore(self.module, obs)
-            next_obs, _, terminated, truncated, info = self.env.step((a[0].numpy(), int(j[0])))
+            next_obs, _, terminated, truncated, info = self.env.step((a[0].cpu().numpy(), int(j[0])))
             self._obs = None if (terminated or truncated) else next_obs
             infos.append(info)
             n = len(info[SKIP_INFO_KEY])

@@ -82,7 +82,8 @@ class TTETorchLearner(TorchLearner):
         step = self._num_updates.get(module_id, 0) + 1
         self._num_updates[module_id] = step
         losses: dict[str, torch.Tensor] = {}
-        with torch.autocast("cpu", dtype=torch.bfloat16, enabled=config.bf16_autocast):
+        device_type = next(m.pi.parameters()).device.type  # the learner's device (cpu or cuda)
+        with torch.autocast(device_type, dtype=torch.bfloat16, enabled=config.bf16_autocast):
             self._losses_into(losses, self._loss_fns, m, config, batch, step)
         self._pending[module_id] = losses
         return sum(losses.values())

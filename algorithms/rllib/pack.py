@@ -130,7 +130,7 @@ class Pack:
         mc = cfg.model_config
         pop = Population(modules, self.seeds, generators=generators,
                          exploration_noise=mc.get("exploration_noise", 0.1),
-                         skip_epsilon=mc.get("skip_epsilon", 0.1))
+                         skip_epsilon=mc.get("skip_epsilon", 0.1), device=cfg.learner_device)
         self.learner = PopulationLearner(pop, UpdateSettings.of(cfg), cfg.member_group_size)
         self.obs_dim = int(obs_space.shape[0])
 

@@ -74,7 +74,7 @@ class TTETorchRLModule(TorchRLModule, TargetNetworkAPI, InferenceOnlyAPI):
     # -- acting ------------------------------------------------------------------
     def _skip_choice(self, obs: torch.Tensor, act: torch.Tensor) -> torch.Tensor:
         if self.skip_q is None:
-            return torch.zeros(obs.shape[0], dtype=torch.long)
+            return torch.zeros(obs.shape[0], dtype=torch.long, device=obs.device)
         if isinstance(self.skip_q, TwinSkipCritic):
             return self.skip_q.pessimistic(obs, act).argmax(dim=-1)
         return self.skip_q(obs, act).argmax(dim=-1)
@@ -92,8 +92,8 @@ class TTETorchRLModule(TorchRLModule, TargetNetworkAPI, InferenceOnlyAPI):
             a = (a + self.exploration_noise * torch.randn_like(a)).clamp(-1.0, 1.0)
             j = self._skip_choice(obs, a)
             if self.max_skip > 1:
-                explore = torch.rand(j.shape) < self.skip_epsilon
-                j = torch.where(explore, torch.randint(0, self.max_skip, j.shape), j)
+                explore = torch.rand(j.shape, device=j.device) < self.skip_epsilon
+                j = torch.where(explore, torch.randint(0, self.max_skip, j.shape, device=j.device), j)
             return {Columns.ACTIONS: (a, j)}
 
     def choose_proposal(self, obs, proposals) -> int:

@@ -207,7 +207,8 @@ def run_sweep(spec: SweepSpec, resume: bool = False, trainable: type | None = No
 def check_inputs(spec: SweepSpec) -> None:
     """What the trials need from ``spec`` beyond its grid's own checks, before Ray starts:
     valid learner overrides, a learner that takes what seed packs and GPUs pass it
-    (``member_seeds``, ``device``), and envs that build with the spaces the skip MDP needs;
+    (``member_seeds``, ``device``), a CUDA device for ``--gpus-per-trial`` (on this machine,
+    unless ``RAY_ADDRESS`` names a cluster), and envs that build with the spaces the skip MDP needs;
     :class:`SweepError` (one line) otherwise."""
     try:
         check_overrides(spec.overrides)
@@ -220,11 +221,21 @@ def check_inputs(spec: SweepSpec) -> None:
         if not learner_takes(keyword):
             raise SweepError(f"sweep {spec.name!r}: {option} needs build_config(..., "
                              f"{keyword}=...), which this learner does not take")
+    if getattr(spec, "gpus_per_trial", 0) > 0 and not os.environ.get("RAY_ADDRESS") and not cuda_available():
+        raise SweepError(f"sweep {spec.name!r}: --gpus-per-trial needs a CUDA device, and torch "
+                         "sees none on this machine (set RAY_ADDRESS to run on a cluster that has one)")
     for env in {id(e): e for e in spec.envs}.values():
         try:
             check_env(env)
         except ValueError as exc:
             raise SweepError(f"sweep {spec.name!r}: {exc}") from None
+
+
+def cuda_available() -> bool:
+    """Whether torch sees a CUDA device on this machine (the trials' learners update there)."""
+    import torch
+
+    return bool(torch.cuda.is_available())
 
 
 def learner_takes(keyword: str) -> bool:

@@ -135,8 +135,14 @@ def measure(device: str, mode: str = "eager", updates: int = 50, warmup: int = 5
 
 
 def device_name(device: str) -> str:
+    """The GPU's name, or the CPU's model name (``/proc/cpuinfo`` where there is one)."""
     if device.startswith("cuda"):
         return torch.cuda.get_device_name(torch.device(device))
+    cpuinfo = Path("/proc/cpuinfo")
+    if cpuinfo.exists():
+        for line in cpuinfo.read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
     return platform.processor() or platform.machine()
 
 

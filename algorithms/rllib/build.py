@@ -99,7 +99,9 @@ def build_config(
                                  "zero_actor_output": row.residual})
         .debugging(seed=seed)
         .training(gamma=hp.gamma, train_batch_size_per_learner=hp.batch_size, member_seeds=member_seeds,
-                  learner_device=device, **learner)
+                  learner_device=device, **learner,
+                  # on a GPU a pack's K members update in one batch (the CPU's default is 1)
+                  **({"member_group_size": len(member_seeds)} if device == "cuda" and member_seeds else {}))
     )
 
 

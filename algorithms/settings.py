@@ -16,6 +16,7 @@ from typing import Any
 
 import gymnasium as gym
 
+from tte.algorithms.degradation import Degradation, degrade
 from tte.algorithms.methods import Method
 from tte.algorithms.schedules import make_beta_schedule
 from tte.algorithms.skip_env import SkipMDPWrapper
@@ -35,7 +36,9 @@ class SkipEnvSettings:
     ``expert_timeout_s``, ``expert_failure_fraction``, ``drop_nonfinite_episodes``: how the
     env meets a slow or failing expert and non-finite values
     (:class:`~tte.algorithms.skip_env.SkipMDPWrapper`).  ``residual_scale``: the agent's share
-    of the executed action in ``add_to_expert`` mode.
+    of the executed action in ``add_to_expert`` mode.  ``degradation``: the expert's (and with
+    ``obs_noise`` the training env's) degradation (:mod:`tte.algorithms.degradation`); the
+    evaluation env is built without it.
     """
 
     env: str | Callable[..., gym.Env]
@@ -51,12 +54,13 @@ class SkipEnvSettings:
     expert_failure_fraction: float = 0.05
     drop_nonfinite_episodes: bool = False
     residual_scale: float = 0.3
+    degradation: Degradation | None = None
 
     @classmethod
     def for_method(cls, method: Method, env: Any, *, expert: Any, max_skip: int,
                    beta_horizon: int, learning_starts: int, beta_schedule: str | None = None,
                    beta_kwargs: dict | None = None, env_kwargs: dict | None = None,
-                   **faults: Any) -> SkipEnvSettings:
+                   degradation: Degradation | None = None, **faults: Any) -> SkipEnvSettings:
         """The settings of ``method`` (a row of the method table) on ``env``; ``faults``:
         ``expert_timeout_s``, ``expert_failure_fraction``, ``drop_nonfinite_episodes`` (and
         ``residual_scale``)."""
@@ -72,6 +76,7 @@ class SkipEnvSettings:
             expert=expert if method.uses_expert else None,
             env_kwargs=dict(env_kwargs or {}),
             random_steps=0 if method.imitation else int(learning_starts),
+            degradation=degradation if method.uses_expert else None,
             **faults,
         )
 
@@ -163,12 +168,15 @@ def check_env(env: str | Callable[..., gym.Env], env_kwargs: dict | None = None)
 
 
 def make_skip_env(settings: SkipEnvSettings | Any) -> SkipMDPWrapper:
-    """The base env inside the skip-MDP wrapper; takes the settings or an ``env_config``."""
+    """The base env inside the skip-MDP wrapper, the expert and env degraded by the
+    settings' ``degradation``; takes the settings or an ``env_config``."""
     if not isinstance(settings, SkipEnvSettings):
         settings = SkipEnvSettings.from_env_config(settings)
+    expert, env = degrade(settings.expert, make_base_env(settings.env, settings.env_kwargs),
+                          settings.degradation)
     return SkipMDPWrapper(
-        make_base_env(settings.env, settings.env_kwargs),
-        expert=settings.expert,
+        env,
+        expert=expert,
         mode=settings.mode,
         max_skip=settings.max_skip,
         beta=settings.beta(),

@@ -19,9 +19,11 @@ DEFINITIONS_DIR = Path(__file__).resolve().parent
 
 _TOP_KEYS = {"name", "description", "grid", "seeds", "threshold", "scales", "beta_kwargs",
              "plot", "service", "max_failures", "max_skip", "beta_horizon"}
-_GRID_KEYS = {"method", "expert", "env", "beta_schedule"}
+_GRID_KEYS = {"method", "expert", "env", "beta_schedule", "degrade"}
+_CELL_KEYS = {"kind", "sigma"}
 _SCALE_KEYS = {"steps", "seeds", "eval_interval", "eval_episodes", "steps_per_iteration",
-               "checkpoint_every", "max_skip", "overrides", "beta_horizon", "seeds_per_trial"}
+               "checkpoint_every", "max_skip", "overrides", "beta_horizon", "seeds_per_trial",
+               "methods"}
 _SERVICE_KEYS = {"experts", "replicas", "num_cpus"}
 _PLOT_KEYS = {"panels", "lines", "labels"}
 
@@ -68,6 +70,8 @@ def read_definition(name: str) -> dict[str, Any]:
     for key, values in raw["grid"].items():
         if not isinstance(values, list):
             raise SweepError(f"{where}: grid.{key} must be a list, got {values!r}")
+        if key == "degrade":
+            continue
         if key != "beta_schedule" and not all(isinstance(v, str) for v in values):
             raise SweepError(f"{where}: grid.{key} must be a list of names, got {values!r}")
     for scale, body in raw["scales"].items():
@@ -90,6 +94,36 @@ def _check_keys(mapping: dict, allowed: set[str], where: str) -> None:
     unknown = sorted(set(map(str, mapping)) - allowed)
     if unknown:
         raise SweepError(f"{where}: unknown key {unknown[0]!r}; allowed: {', '.join(sorted(allowed))}")
+
+
+def scale_methods(methods: list[str], body: dict[str, Any], where: str) -> list[str]:
+    """The grid's methods, or the subset a scale's ``methods:`` names (in the grid's order)."""
+    subset = body.get("methods")
+    if subset is None:
+        return list(methods)
+    if not isinstance(subset, list) or not subset or not set(subset) <= set(methods):
+        raise SweepError(f"{where}: a scale's methods must be a non-empty subset of grid.method "
+                         f"{methods!r}, got {subset!r}")
+    return [m for m in methods if m in subset]
+
+
+def degrade_cells(cells: list | None, where: str) -> list[tuple[str, float] | None]:
+    """``grid.degrade`` (``[{kind: bias, sigma: 0.25}, ...]``) as ``(kind, sigma)`` cells;
+    absent: ``[None]``, no degradation axis.  The cells' values are checked by the spec."""
+    if cells is None:
+        return [None]
+    out: list[tuple[str, float] | None] = []
+    for cell in cells:
+        if not isinstance(cell, dict) or "kind" not in cell:
+            raise SweepError(f"{where}: a grid.degrade cell must be a mapping with 'kind' "
+                             f"(and 'sigma'), got {cell!r}")
+        _check_keys(cell, _CELL_KEYS, f"{where}: grid.degrade cell")
+        sigma = cell.get("sigma", 0.0)
+        if isinstance(sigma, bool) or not isinstance(sigma, int | float):
+            raise SweepError(f"{where}: grid.degrade {cell['kind']!r}: sigma must be a number "
+                             f">= 0, got {sigma!r}")
+        out.append((str(cell["kind"]), float(sigma)))
+    return out
 
 
 def scales(name: str) -> list[str]:
@@ -116,6 +150,7 @@ def load(name: str, scale: str = "smoke", seeds: int | None = None,
             raise SweepError(f"{label} must be a positive integer, got {value!r}")
     body = raw["scales"][scale]
     grid = raw["grid"]
+    degrade = degrade_cells(raw["grid"].get("degrade"), path.name)
     service = raw.get("service", {})
     plot = raw.get("plot", {})
     steps_ = steps if steps is not None else body["steps"]
@@ -123,9 +158,10 @@ def load(name: str, scale: str = "smoke", seeds: int | None = None,
     if steps is not None and is_int(eval_interval):
         eval_interval = min(eval_interval, steps)
     kwargs: dict[str, Any] = dict(
-        name=path.stem, scale=scale, methods=list(grid["method"]), envs=list(grid["env"]),
+        name=path.stem, scale=scale, methods=scale_methods(grid["method"], body, path.name),
+        envs=list(grid["env"]),
         experts=list(grid.get("expert", [])),
-        beta_schedules=list(grid.get("beta_schedule", [None])),
+        beta_schedules=list(grid.get("beta_schedule", [None])), degrade=degrade,
         beta_kwargs=raw.get("beta_kwargs", {}) or {},
         seeds=seeds if seeds is not None else body.get("seeds", raw.get("seeds", 10)),
         steps=steps_, eval_interval=eval_interval,

@@ -11,11 +11,13 @@ This module is light (no Ray, no torch): the CLI validates a sweep before anythi
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 from typing import Any
 
+from tte.algorithms import degradation as degradations
 from tte.algorithms import methods as method_table
 from tte.algorithms.defaults import TABLE2
 from tte.algorithms.schedules import SCHEDULES
@@ -64,6 +66,7 @@ class TrialPoint:
     overrides: dict[str, Any] = field(default_factory=dict)
     beta_horizon: int | None = None  # T of the β schedule (None: steps)
     seeds_per_trial: int = 1  # the sweep's seed packs (:mod:`tte.sweeps.packs`); 1: none
+    degrade: tuple[str, float] | None = None  # (kind, sigma) of the expert's degradation
 
     @property
     def horizon(self) -> int:
@@ -80,11 +83,14 @@ class TrialPoint:
 
     @property
     def name(self) -> str:
-        """``method-expert-env[-beta]-s<seed>``: the trial's name in Tune and MLflow."""
+        """``method-expert-env[-degradation][-beta]-s<seed>``: the trial's name in Tune and
+        MLflow (``ours-mpc-cartpole-bias0.25-s0``)."""
         parts = [self.method]
         if self.expert is not None:
             parts.append(self.expert_name)
         parts.append(self.env_name)
+        if self.degrade is not None and self.degrade[0] != "none":
+            parts.append(f"{self.degrade[0]}{self.degrade[1]:g}")
         if self.beta_schedule is not None:
             parts.append(self.beta_schedule)
         parts.append(f"s{self.seed}")
@@ -106,6 +112,8 @@ class TrialPoint:
             out["max_skip"] = str(self.max_skip)
         for k, v in sorted(self.overrides.items()):
             out[f"override.{k}"] = str(v)
+        if self.degrade is not None:  # the degradation sweep's cell
+            out["degrade_kind"], out["degrade_sigma"] = self.degrade[0], f"{self.degrade[1]:g}"
         if self.seeds_per_trial > 1:  # a member of a seed pack: its single-seed params + K
             out[PACK_PARAM] = str(self.seeds_per_trial)
         return out | self.learner_options()
@@ -177,6 +185,9 @@ class SweepSpec:
     skip: tuple[str, ...] = ()  # trial names that finished earlier (the archive): not run
     seeds_per_trial: int = 1  # seeds trained together in one trial (tte.sweeps.packs)
     gpus_per_trial: float = 0.0  # GPUs Tune gives each trial (> 0: the learner on "cuda")
+    #: cells (kind, sigma) of the expert's degradation (:mod:`tte.algorithms.degradation`);
+    #: [None]: no degradation axis.  A ``mismatch`` cell swaps the MPC for its mismatched one.
+    degrade: list[tuple[str, float] | None] = field(default_factory=lambda: [None])
 
     def __post_init__(self) -> None:
         validate(self)
@@ -204,24 +215,26 @@ class SweepSpec:
             row = method_table.get(method)
             experts = self.experts if row.uses_expert else [None]
             betas = self.beta_schedules if row.beta_axis else [None]
-            for env in self.envs:
-                for expert in experts:
-                    for beta in betas:
-                        for seed in self.seed_list:
-                            p = TrialPoint(
-                                sweep=self.name, scale=self.scale, method=method, env=env,
-                                expert=expert, beta_schedule=beta,
-                                beta_kwargs=dict(self.beta_kwargs.get(beta or "", {})),
-                                seed=seed, steps=self.steps,
-                                eval_interval=self.eval_interval,
-                                eval_episodes=self.eval_episodes,
-                                steps_per_iteration=self.steps_per_iteration,
-                                max_skip=self.max_skip, overrides=dict(self.overrides),
-                                beta_horizon=self.beta_horizon,
-                                seeds_per_trial=getattr(self, "seeds_per_trial", 1))
-                            if p.name not in seen:
-                                seen.add(p.name)
-                                out.append(p)
+            cells = self.degrade if row.uses_expert else [None]
+            for env, expert_, cell, beta, seed in itertools.product(
+                    self.envs, experts, cells, betas, self.seed_list):
+                expert = expert_
+                if cell is not None and cell[0] == "mismatch":
+                    expert = degradations.mismatch_expert(cell[1])
+                p = TrialPoint(
+                    sweep=self.name, scale=self.scale, method=method, env=env,
+                    expert=expert, beta_schedule=beta, degrade=cell,
+                    beta_kwargs=dict(self.beta_kwargs.get(beta or "", {})),
+                    seed=seed, steps=self.steps,
+                    eval_interval=self.eval_interval,
+                    eval_episodes=self.eval_episodes,
+                    steps_per_iteration=self.steps_per_iteration,
+                    max_skip=self.max_skip, overrides=dict(self.overrides),
+                    beta_horizon=self.beta_horizon,
+                    seeds_per_trial=getattr(self, "seeds_per_trial", 1))
+                if p.name not in seen:
+                    seen.add(p.name)
+                    out.append(p)
         # Seed-major order (Tune starts trials in this order): a sweep stopped part-way has
         # every method on its first seeds rather than every seed of its first method; within
         # a seed, the first env's and then the first expert's trials (and the expert-free
@@ -246,6 +259,9 @@ class SweepSpec:
         axes = [f"methods={','.join(self.methods)}",
                 f"experts={','.join(label_of(e) for e in self.experts) or '-'}",
                 f"envs={','.join(label_of(e) for e in self.envs)}"]
+        if self.degrade != [None]:
+            axes.append("degrade=" + ",".join("none" if c is None or c[0] == "none"
+                                              else f"{c[0]}{c[1]:g}" for c in self.degrade))
         if self.beta_schedules != [None]:
             axes.append(f"beta={','.join(str(b) for b in self.beta_schedules)}")
         skipped = len(self.points(include_skipped=True)) - len(pts)
@@ -328,12 +344,34 @@ def validate(spec: SweepSpec) -> None:
     if spec.threshold is not None and not (isinstance(spec.threshold, int | float)
                                            and math.isfinite(spec.threshold)):
         raise SweepError(f"{where}: threshold must be a number, got {spec.threshold!r}")
+    _check_degrade(spec, where)
     if not (isinstance(spec.skip, tuple) and all(isinstance(n, str) for n in spec.skip)):
         raise SweepError(f"{where}: skip must be a tuple of trial names, got {spec.skip!r}")
     for axis in (spec.plot.panels, spec.plot.lines):
         for k in axis:
             if k not in GROUP_KEYS:
                 raise SweepError(f"{where}: plot groups by {k!r}; known: {', '.join(GROUP_KEYS)}")
+
+
+def _check_degrade(spec: SweepSpec, where: str) -> None:
+    """Each cell of the degradation axis is None or a known ``(kind, sigma)``; a ``mismatch``
+    cell replaces the MPC, so it needs the expert axis to be ``[mpc]``."""
+    if not isinstance(spec.degrade, list | tuple) or not spec.degrade:
+        raise SweepError(f"{where}: degrade must be a non-empty list of cells, got {spec.degrade!r}")
+    for cell in spec.degrade:
+        if cell is None:
+            continue
+        if not (isinstance(cell, tuple) and len(cell) == 2):
+            raise SweepError(f"{where}: a degrade cell must be (kind, sigma), got {cell!r}")
+        try:
+            degradations.check(*cell)
+        except ValueError as exc:
+            raise SweepError(f"{where}: {exc}") from None
+        if cell[0] == "mismatch" and list(spec.experts) != ["mpc"]:
+            raise SweepError(f"{where}: a mismatch cell swaps the MPC for a mismatched one; "
+                             f"it needs experts [mpc], got {spec.experts!r}")
+    if len(set(spec.degrade)) != len(spec.degrade):
+        raise SweepError(f"{where}: degrade lists a cell twice: {spec.degrade!r}")
 
 
 def _check_schedule_kwargs(schedule: str, kwargs: dict[str, Any], where: str) -> None:

@@ -10,6 +10,7 @@ import gymnasium as gym
 
 from tte.algorithms import methods
 from tte.algorithms.defaults import TABLE2, Hyperparameters
+from tte.algorithms.degradation import Degradation
 from tte.algorithms.rllib.algorithm import TTE
 from tte.algorithms.rllib.config import LEARNER_SETTINGS, SKIP_ENV, TTEConfig
 from tte.algorithms.schedules import SCHEDULES
@@ -27,6 +28,7 @@ def build_config(
     beta_kwargs: dict | None = None,
     max_skip: int | None = None,
     env_kwargs: dict | None = None,
+    degrade: tuple[str, float] | None = None,
     **settings: Any,
 ) -> TTEConfig:
     """A ready ``TTEConfig`` for ``method`` on ``env`` with ``expert`` (see docs/interfaces.md).
@@ -34,7 +36,8 @@ def build_config(
     ``expert``: an expert name (``tte.experts.make``), an object with ``act``, or a picklable
     zero-arg factory returning one.  ``beta_horizon``: T of the β schedule in real env steps
     (independent of how long the run trains).  ``max_skip``: J (default: 10 on LunarLander,
-    4 otherwise).  ``settings``: any field of :class:`~tte.algorithms.defaults.Hyperparameters`
+    4 otherwise).  ``degrade``: ``(kind, sigma)`` of the expert's degradation during training
+    (:mod:`tte.algorithms.degradation`), drawn from ``seed``.  ``settings``: any field of :class:`~tte.algorithms.defaults.Hyperparameters`
     (Table 2 and the learner's other settings); the rest keep their defaults.
     """
     row = methods.get(method)
@@ -52,13 +55,14 @@ def build_config(
     unknown = sorted(set(settings) - known)
     if unknown:
         raise ValueError(f"unknown learner setting {unknown[0]!r}; known: {', '.join(sorted(known))}")
+    degradation = Degradation(degrade[0], degrade[1], int(seed)) if degrade else None
     hp = replace(TABLE2, **settings)
     hp.validate()
     skip_env = SkipEnvSettings.for_method(
         row, env, expert=expert, max_skip=max_skip if max_skip is not None else default_max_skip(env),
         beta_horizon=beta_horizon, learning_starts=hp.learning_starts,
         beta_schedule=beta_schedule, beta_kwargs=beta_kwargs, env_kwargs=env_kwargs,
-        expert_timeout_s=hp.expert_timeout_s, expert_failure_fraction=hp.expert_failure_fraction,
+        degradation=degradation, expert_timeout_s=hp.expert_timeout_s, expert_failure_fraction=hp.expert_failure_fraction,
         drop_nonfinite_episodes=hp.drop_nonfinite_episodes, residual_scale=hp.residual_scale)
     actor_critic = actor_critic_of(row, hp.actor_critic, skip_env.max_skip)
     skip_target = hp.skip_target or row.skip_target

@@ -63,6 +63,7 @@ def point_config(point: TrialPoint, service_experts: set[str]) -> dict[str, Any]
         "eval_interval": point.eval_interval,
         "eval_episodes": point.eval_episodes, "steps_per_iteration": point.steps_per_iteration,
         "max_skip": point.max_skip, "overrides": dict(point.overrides),
+        "degrade": list(point.degrade) if point.degrade else None,
     }
 
 

@@ -69,6 +69,8 @@ class TTETrainable(tune.Trainable):
             **p["overrides"])
         if p["max_skip"] is not None:
             kwargs["max_skip"] = p["max_skip"]
+        if p.get("degrade"):  # the degradation sweep: (kind, sigma)
+            kwargs["degrade"] = tuple(p["degrade"])
         self.member_seeds = member_seeds(p)
         if self.member_seeds is not None:  # a seed pack: one Algorithm trains every member
             kwargs["member_seeds"] = self.member_seeds

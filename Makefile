@@ -21,7 +21,7 @@ SWEEP_ARGS = --scale $(SCALE) $(if $(SEEDS),--seeds $(SEEDS)) $(if $(STEPS),--st
              $(if $(RESUME),--resume) \
              $(foreach o,$(OVERRIDES),--override $(o))
 
-.PHONY: help install test lint sweep report report-check repro repro-cartpole repro-ablation repro-lunarlander repro-wind repro-beta plot skipmap mlflow-ui expert band-configs experts-table \
+.PHONY: help install test lint sweep report benchmark report-check repro repro-cartpole repro-ablation repro-lunarlander repro-wind repro-beta plot skipmap mlflow-ui expert band-configs experts-table \
         bench bench-expert bench-expert-calls bench-guided bench-learner bench-services bench-tracking clean
 
 help:  ## list the targets
@@ -77,6 +77,9 @@ plot: $(STAMP)  ## figures + markdown table from the tracked runs: make plot EXP
 
 report: $(STAMP)  ## regenerate every number of docs/results.md (and results/report/) from results/
 	$(PY) -m tte.platform.report.document
+
+benchmark: $(STAMP)  ## regenerate docs/benchmark.md (the degradation sweep) from results/degrade/trials/paper
+	$(PY) -m tte.platform.report.degrade_report
 
 report-check: $(STAMP)  ## fail if docs/results.md is out of date with results/
 	$(PY) -m tte.platform.report.document --check

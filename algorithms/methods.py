@@ -161,6 +161,10 @@ def labels() -> dict[str, str]:
 #: The baselines of the summary table's speed-up columns, in column order.
 SPEEDUP_BASELINES = ("td3", "temporl")
 
+#: The method the paper proposes: the degradation report's probability of improvement
+#: compares it with each other method.
+PROPOSED = "ours"
+
 #: The methods a custom sweep (``tte.sweeps.run_custom``) compares unless told otherwise.
 CUSTOM_DEFAULT = ("ours", "td3")
 

@@ -44,6 +44,6 @@ scales:
 service:
   experts: [mpc, mpc_mismatched, mpc_mismatched_strong]
   replicas: 1
-plot:
-  panels: [env, expert]
-  lines: [method]
+plot:                                  # tte plot's curves: one panel per kind (td3, temporl: none)
+  panels: [degrade_kind]
+  lines: [method, degrade_sigma]

@@ -24,8 +24,10 @@ def plot_sweep(name: str, scale: str | None = None, run_id: str | None = None,
                experts_json: Path | None = None, threshold: float | None = None,
                finished_only: bool = False, include: Sequence[str] = ()) -> list[Path]:
     """Write ``eval_return.png``, ``train_eval.png``, ``summary.md`` and ``curves.csv``
-    (every trial's curves, for one's own analysis), and ``beta_schedules.png`` for a sweep
-    that compares β schedules; returns the paths.
+    (every trial's curves, for one's own analysis), ``beta_schedules.png`` for a sweep
+    that compares β schedules, and for the degradation sweep its figures per axis and
+    ``benchmark.md`` (:mod:`~tte.platform.report.degrade_report`; at the paper scale
+    ``docs/benchmark.md``); returns the paths.
 
     ``threshold`` replaces the sweep's return threshold (steps to threshold, speed-ups, AUC
     normalisation), e.g. a lower bar while no method reaches the paper's yet.
@@ -68,6 +70,11 @@ def plot_sweep(name: str, scale: str | None = None, run_id: str | None = None,
     md.write_text(summary_markdown(data, scores, notes))
     paths.append(md)
     paths.append(write_curves_csv(data, out / "curves.csv"))
+    if any("degrade_kind" in r.params for r in data.runs):  # the degradation sweep
+        from tte.platform.report import degrade_report
+
+        doc = degrade_report.DOC if data.scale == "paper" and out_dir is None else None
+        paths += degrade_report.write_report(data.runs, data.scale, out, doc=doc)
     if data.parent_id != ARCHIVE_ONLY:
         _attach(data, paths, tracking_uri)
     for n in sorted(set(notes)):

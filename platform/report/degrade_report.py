@@ -1,0 +1,250 @@
+"""The degradation sweep's report: a figure per axis and ``docs/benchmark.md``.
+
+``tte plot degrade`` calls :func:`write_report` beside its usual curves; ``python -m
+tte.platform.report.degrade_report`` (``make benchmark``) regenerates the generated blocks
+of ``docs/benchmark.md`` from the paper scale's trial archive alone (``--check``: fail while
+the page is out of date).  The numbers are those of :mod:`tte.platform.report.degrade_scores`
+(normalised score, ``J_ref``) and :mod:`tte.platform.report.degrade_experts` (``J_expert``);
+statistics across seeds come from :mod:`tte.platform.report.stats` (``rliable``: IQM with
+stratified-bootstrap CIs from 5 seeds, the range below; probability of improvement).
+Residual RL is evaluated with the clean expert and carries the flag "uses expert at
+deployment" wherever it is shown; it is never ranked among the act-alone methods.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import sys
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+
+import numpy as np
+
+from tte.algorithms import methods as method_table
+from tte.platform.locations import REPO_ROOT, RESULTS_DIR
+from tte.platform.report import archive, stats
+from tte.platform.report.data import RunData, is_finished
+from tte.platform.report.degrade_experts import expert_returns
+from tte.platform.report.degrade_scores import (
+    AXES,
+    CLEAN,
+    Cell,
+    acts_alone,
+    axis_cells,
+    cell_of,
+    final_return,
+    reference_return,
+    scores_by_line,
+    seed_of,
+)
+from tte.platform.report.document import BLOCK
+from tte.platform.report.style import deployment_note
+
+SWEEP = "degrade"
+DOC = REPO_ROOT / "docs" / "benchmark.md"
+EXPERT_EPISODES = 5  # episodes of each degraded expert per training seed (J_expert)
+NOT_RUN = ("Not yet run at budget: the archive holds no paper-scale trial of every method in "
+           "every cell (`make sweep EXP=degrade SCALE=paper`), so this question has no answer "
+           "here yet.")
+
+
+def cell_name(cell: Cell) -> str:
+    """``clean``, ``bias 0.25``, ``obs_noise 0.3``, ``mismatch 0.15``."""
+    return "clean" if cell == CLEAN else f"{cell[0]} {cell[1]:g}"
+
+
+def label(method: str) -> str:
+    """The method's label with the deployment flag where it needs the expert there."""
+    return method_table.get(method).label + deployment_note(method)
+
+
+class Report:
+    """A degradation sweep's trials with every number its figures and tables need."""
+
+    def __init__(self, runs: Sequence[RunData], j_expert: Mapping[tuple[str, float, int], float]):
+        self.runs = list(runs)
+        self.j_expert = dict(j_expert)
+        self.ref_method, self.j_ref = reference_return(self.runs)
+        self.scores = scores_by_line(self.runs, self.j_expert, self.j_ref)
+        self.methods = sorted({m for m, _ in self.scores}, key=method_table.order)
+        self.cells = sorted({c for _, c in self.scores}, key=lambda c: (c != CLEAN, c))
+
+    def iqm(self, method: str, cell: Cell) -> stats.Estimate:
+        """IQM of the normalised score over the line's seeds (NaN scores left out)."""
+        values = [s for s in self.scores.get((method, cell), []) if math.isfinite(s)]
+        return stats.iqm(np.asarray(values, dtype=np.float64))
+
+    def improvement(self, method: str, cell: Cell) -> stats.Estimate | None:
+        """P(Ours > ``method``) on the normalised scores of ``cell``; None where either has
+        no finite score or ``method`` is Ours."""
+        ours = [s for s in self.scores.get((method_table.PROPOSED, cell), []) if math.isfinite(s)]
+        other = [s for s in self.scores.get((method, cell), []) if math.isfinite(s)]
+        if method == method_table.PROPOSED or not ours or not other:
+            return None
+        return stats.probability_of_improvement(np.asarray(ours), np.asarray(other))
+
+    def cell_expert(self, cell: Cell) -> float:
+        """Mean J_expert of a cell over the seeds measured."""
+        values = [v for (k, s, _), v in self.j_expert.items() if (k, s) == cell]
+        return float(np.mean(values)) if values else math.nan
+
+
+def _finals(report: Report, method: str, cell: Cell) -> str:
+    js = [final_return(r) for r in report.runs if r.get("method") == method and cell_of(r) == cell]
+    return f"{np.mean(js):.1f}" if js else "–"
+
+
+def scores_table(report: Report) -> list[str]:
+    """Per cell and method: seeds, mean final return, IQM normalised score, P(Ours > it)."""
+    rows = ["| cell | J_expert | method | seeds | final return (mean) | normalised score (IQM) | "
+            "P(Ours > method) |", "|---|---|---|---|---|---|---|"]
+    for cell in report.cells:
+        for method in report.methods:
+            if (method, cell) not in report.scores:
+                continue
+            poi = report.improvement(method, cell)
+            rows.append(f"| {cell_name(cell)} | {report.cell_expert(cell):.1f} | {label(method)} | "
+                        f"{len(report.scores[(method, cell)])} | {_finals(report, method, cell)} | "
+                        f"{report.iqm(method, cell).cell(2)} | "
+                        f"{'–' if poi is None else poi.cell(2)} |")
+    return rows
+
+
+def setup_text(report: Report, scale: str) -> list[str]:
+    """What the scores are measured against, in numbers."""
+    n = len(report.runs)
+    return [f"Scale `{scale}`: {n} trial(s). J_ref = {report.j_ref:.1f}, the mean final return "
+            f"of {label(report.ref_method) if report.ref_method != 'none' else 'no method'} in "
+            "the clean cell (the best act-alone method there, references included). J_expert: "
+            f"the degraded expert alone on the clean env, {EXPERT_EPISODES} evaluation-seeded "
+            "episodes per training seed, each trial scored against its own seed's expert. "
+            "A score is undefined (–) where J_ref = J_expert."]
+
+
+def answer_text(report: Report, scale: str, all_ran: bool) -> list[str]:
+    """The plain-words answer, stated from the numbers only at the paper scale with every
+    line present; else the not-yet-run statement."""
+    if scale != "paper" or not all_ran:
+        return [NOT_RUN]
+    out = []
+    alone = [m for m in report.methods if acts_alone(m) and method_table.get(m).uses_expert]
+    for kind in AXES:
+        points = [c for _, c in axis_cells(report.cells, kind) if c != CLEAN]
+        if not points:
+            continue
+        worst = points[-1] if kind != "mismatch" else points[0]
+        ranked = sorted(alone, key=lambda m: -_point(report.iqm(m, worst)))
+        beats = [m for m in alone if _point(report.iqm(m, worst)) > 0]
+        out.append(f"- {kind} at its strongest ({cell_name(worst)}): highest IQM "
+                   f"{label(ranked[0])} ({report.iqm(ranked[0], worst).cell(2)}); above the "
+                   f"degraded expert (score > 0): {', '.join(label(m) for m in beats) or 'none'}.")
+    return out
+
+
+def _point(e: stats.Estimate) -> float:
+    return e.point if math.isfinite(e.point) else -math.inf
+
+
+def plot_axes(report: Report, out: Path) -> list[Path]:
+    """``degrade_<kind>.png``: IQM normalised score against σ, one line per expert-using
+    method (band: the CI, or the range below 5 seeds), the references as dashed levels."""
+    import matplotlib.pyplot as plt
+
+    paths = []
+    for kind, (xlabel, _) in AXES.items():
+        points = axis_cells(report.cells, kind)
+        if len(points) < 2:
+            continue
+        fig, ax = plt.subplots(figsize=(5.5, 3.8))
+        for method in report.methods:
+            row = method_table.get(method)
+            if not row.uses_expert:
+                e = report.iqm(method, CLEAN)
+                if math.isfinite(e.point):
+                    ax.axhline(e.point, color=row.color, ls=":", label=f"{label(method)} (no expert)")
+                continue
+            est = [report.iqm(method, c) for _, c in points]
+            xs = [x for x, _ in points]
+            style = "--" if row.needs_expert_at_deployment else "-"
+            ax.plot(xs, [e.point for e in est], style, marker="o", color=row.color, label=label(method))
+            ax.fill_between(xs, [e.lo for e in est], [e.hi for e in est], color=row.color, alpha=0.15)
+        ax.axhline(0.0, color="0.5", lw=0.8)
+        ax.axhline(1.0, color="0.5", lw=0.8, ls="--")
+        ax.set(xlabel=xlabel, ylabel="normalised score (IQM)",
+               title=f"CartPole, {kind} (0: degraded expert, 1: J_ref)")
+        ax.legend(fontsize=7)
+        fig.tight_layout()
+        path = out / f"degrade_{kind}.png"
+        fig.savefig(path, dpi=120)
+        plt.close(fig)
+        paths.append(path)
+    return paths
+
+
+def build(runs: Sequence[RunData], out: Path, episodes: int = EXPERT_EPISODES) -> Report:
+    """The report of ``runs``, J_expert measured (or read from ``out/expert_returns.json``)."""
+    needed = [(*cell_of(r), seed_of(r)) for r in runs if method_table.get(r.get("method")).uses_expert]
+    needed += [(*CLEAN, seed_of(r)) for r in runs]
+    j_expert = expert_returns(needed, episodes, out / "expert_returns.json")
+    return Report(runs, j_expert)
+
+
+def complete(report: Report, scale: str) -> bool:
+    """Every grid point of the sweep at ``scale`` has a finished trial in the report."""
+    from tte.sweeps.definitions import load
+
+    names = {r.name for r in report.runs}
+    return bool(names) and all(p.name in names for p in load(SWEEP, scale).points())
+
+
+def blocks(report: Report, scale: str, figures: Sequence[str]) -> dict[str, str]:
+    """The generated blocks of ``benchmark.md``: ``setup``, ``scores``, ``figures``, ``answer``."""
+    return {"setup": "\n".join(setup_text(report, scale)) + "\n",
+            "scores": "\n".join(scores_table(report)) + "\n",
+            "figures": "".join(f"![{Path(f).stem}]({f})\n" for f in figures),
+            "answer": "\n".join(answer_text(report, scale, complete(report, scale))) + "\n"}
+
+
+def fill(text: str, bodies: Mapping[str, str]) -> str:
+    """``text`` with each generated block's body replaced by ``bodies[name]``."""
+    return BLOCK.sub(lambda m: m.group(1) + bodies.get(m.group("name"), m.group("body"))
+                     + m.group(4), text)
+
+
+def write_report(runs: Sequence[RunData], scale: str, out: Path, doc: Path | None = None) -> list[Path]:
+    """Figures and ``benchmark.md`` for the finished ``runs``: into ``doc`` (default:
+    ``out/benchmark.md``, a copy of the page's blocks), returns the paths written."""
+    finished = [r for r in runs if is_finished(r)]
+    out.mkdir(parents=True, exist_ok=True)
+    report = build(finished, out)
+    figures = plot_axes(report, out)
+    doc = doc or out / "benchmark.md"
+    rel = [os.path.relpath(p, doc.parent) for p in figures]
+    template = DOC.read_text() if DOC.is_file() else ""
+    doc.write_text(fill(template, blocks(report, scale, rel)))
+    return [*figures, doc]
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``docs/benchmark.md`` from the paper scale's archive (``--check``: exit 1 if stale)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    parser = argparse.ArgumentParser(prog="python -m tte.platform.report.degrade_report")
+    parser.add_argument("--check", action="store_true")
+    args = parser.parse_args(argv)
+    before = DOC.read_text()
+    runs = archive.load(SWEEP, "paper")
+    write_report(runs, "paper", RESULTS_DIR / SWEEP, doc=DOC)
+    if args.check and DOC.read_text() != before:
+        DOC.write_text(before)
+        print("docs/benchmark.md is out of date: run `make benchmark`", file=sys.stderr)
+        return 1
+    print(f"[tte] {DOC.relative_to(REPO_ROOT)}: {len(runs)} paper-scale trial(s)")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,232 @@
+"""The degradation sweep: a trial's degraded expert and env, the YAML grid, bad cells
+rejected before Ray starts, the normalised score and the report on a synthetic archive."""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import json
+import math
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+from tte.algorithms.degradation import Degradation, degrade
+from tte.algorithms.methods import METHODS
+from tte.algorithms.settings import SkipEnvSettings, make_base_env, make_skip_env
+from tte.experts.degrade import BiasedExpert, NoisyObservation, action_bias
+from tte.platform.report.data import RunData
+from tte.platform.report.degrade_scores import (
+    CLEAN,
+    axis_cells,
+    normalised_score,
+    reference_return,
+    scores_by_line,
+)
+from tte.sweeps import SweepError
+from tte.sweeps.definitions import load
+from tte.sweeps.spec import SweepSpec
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+class RecordingExpert:
+    """Answers 0.1 and remembers every observation it was asked about."""
+
+    name = "recording"
+
+    def __init__(self) -> None:
+        self.seen: list[np.ndarray] = []
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        self.seen.append(np.array(obs, dtype=np.float32))
+        return np.array([0.1], dtype=np.float32)
+
+
+def _settings(expert, kind: str, sigma: float, seed: int, method: str = "residual"):
+    return SkipEnvSettings.for_method(
+        METHODS[method], "cartpole", expert=expert, max_skip=4, beta_horizon=1000,
+        learning_starts=0, degradation=Degradation(kind, sigma, seed))
+
+
+def _chain(env: gym.Env) -> list[gym.Env]:
+    out = [env]
+    while hasattr(out[-1], "env"):
+        out.append(out[-1].env)
+    return out
+
+
+def test_bias_drawn_from_the_trial_seed_the_same_for_every_env():
+    expert = RecordingExpert()
+    first = make_skip_env(_settings(expert, "bias", 0.5, seed=3))
+    again = make_skip_env(_settings(expert, "bias", 0.5, seed=3))
+    other = make_skip_env(_settings(expert, "bias", 0.5, seed=4))
+    biased = first._expert_or_factory
+    assert isinstance(biased, BiasedExpert) and biased.base is expert
+    np.testing.assert_array_equal(biased.bias, action_bias(0.5, 1, 3))
+    np.testing.assert_array_equal(again._expert_or_factory.bias, biased.bias)
+    assert not np.array_equal(other._expert_or_factory.bias, biased.bias)
+    assert abs(float(biased.bias[0])) <= 0.5
+    # clip(a* + b): 0.1 + b, within [-1, 1]
+    np.testing.assert_allclose(biased.act(np.zeros(4, np.float32)),
+                               np.clip(0.1 + biased.bias, -1, 1))
+
+
+def test_observation_noise_seen_by_agent_and_expert_clean_eval_env_untouched():
+    expert = RecordingExpert()
+    settings = _settings(expert, "obs_noise", 0.3, seed=1)
+    skip = make_skip_env(settings)
+    noisy = [e for e in _chain(skip) if isinstance(e, NoisyObservation)]
+    assert len(noisy) == 1 and noisy[0].sigma == 0.3
+    assert np.all(noisy[0].std > 0)  # measured by the warm-up pass of the clean expert
+    assert skip._expert_or_factory is expert  # the expert itself is not changed
+    obs, _ = skip.reset(seed=5)
+    expert.seen.clear()
+    skip.step((np.zeros(1, np.float32), 0))
+    np.testing.assert_array_equal(expert.seen[0], obs)  # the expert saw the agent's obs
+    clean_obs, _ = gym.make("tte/ConstrainedCartPole-v0").unwrapped.reset(seed=5)
+    assert not np.allclose(obs, clean_obs)  # ... and it is noisy
+    # the evaluation env is built from the clean settings, without the degradation
+    eval_env = make_base_env(settings.env, settings.env_kwargs)
+    assert not any(isinstance(e, NoisyObservation) for e in _chain(eval_env))
+    np.testing.assert_array_equal(eval_env.reset(seed=5)[0], clean_obs)
+
+
+def test_none_and_mismatch_leave_the_expert_and_env_as_given():
+    expert, env = RecordingExpert(), make_base_env("cartpole")
+    for d in (None, Degradation(), Degradation("mismatch", 0.3, 0)):
+        assert degrade(expert, env, d) == (expert, env)
+    assert _settings(expert, "bias", 0.25, 0, method="td3").degradation is None
+
+
+def test_yaml_grid_cells_times_methods_plus_two_references():
+    spec = load("degrade", "paper")
+    points = spec.points()
+    guided = ["ours", "dagger", "jsrl", "ibrl", "residual"]
+    assert len(points) == (7 * len(guided) + 2) * 3
+    names = {p.name for p in points}
+    for m in guided:
+        for s in range(3):
+            assert {f"{m}-mpc-cartpole-s{s}", f"{m}-mpc-cartpole-bias0.25-s{s}",
+                    f"{m}-mpc-cartpole-bias0.5-s{s}", f"{m}-mpc-cartpole-obs_noise0.15-s{s}",
+                    f"{m}-mpc-cartpole-obs_noise0.3-s{s}",
+                    f"{m}-mpc_mismatched-cartpole-mismatch0.3-s{s}",
+                    f"{m}-mpc_mismatched_strong-cartpole-mismatch0.15-s{s}"} <= names
+    assert {f"{m}-cartpole-s{s}" for m in ("td3", "temporl") for s in range(3)} <= names
+    by_name = {p.name: p.params() for p in points}
+    expected = {"degrade_kind": "bias", "degrade_sigma": "0.5", "seed": "2", "steps": "100000",
+                "beta_horizon": "100000", "eval_interval": "5000", "eval_episodes": "10"}
+    assert by_name["ibrl-mpc-cartpole-bias0.5-s2"].items() >= expected.items()
+    assert by_name["ours-mpc-cartpole-s0"]["degrade_kind"] == "none"
+    assert by_name["ours-mpc_mismatched-cartpole-mismatch0.3-s0"]["expert"] == "mpc_mismatched"
+    assert "degrade_kind" not in by_name["td3-cartpole-s0"]
+    smoke = load("degrade", "smoke")
+    assert smoke.seed_list == [0] and smoke.steps < 1000
+    assert len(smoke.points()) == 7 * (len(smoke.methods) - 1) + 1
+
+
+@pytest.mark.parametrize("cell, message", [
+    (("blur", 0.1), "unknown degradation kind 'blur'"),
+    (("bias", -0.25), "sigma must be a number >= 0"),
+    (("mismatch", 0.2), "model pole half-length"),
+    (("none", 0.5), "takes sigma 0"),
+])
+def test_bad_cells_rejected_by_the_spec(cell, message):
+    with pytest.raises(SweepError, match=message):
+        SweepSpec(name="d", methods=["ours"], envs=["cartpole"], experts=["mpc"], degrade=[cell])
+
+
+def test_bad_cell_in_a_definition_exit_2_before_ray(tmp_path):
+    bad = tmp_path / "bad_degrade.yaml"
+    bad.write_text("name: bad_degrade\ngrid: {method: [ours], expert: [mpc], env: [cartpole], "
+                   "degrade: [{kind: bias, sigma: -0.5}]}\nscales: {smoke: {steps: 100}}\n")
+    script = ("import contextlib, io, sys; from tte.platform.cli import main\n"
+              "err = io.StringIO()\n"
+              "with contextlib.redirect_stderr(err): rc = main(['sweep', sys.argv[1], "
+              "'--no-dashboard'])\n"
+              "ray = sys.modules.get('ray')\n"
+              "print(rc, bool(ray and ray.is_initialized()), repr(err.getvalue()))\n")
+    env = {**os.environ, "TTE_RUNS_DIR": str(tmp_path / "runs")}
+    res = subprocess.run([sys.executable, "-c", script, str(bad)], cwd=REPO, env=env,
+                         capture_output=True, text=True, timeout=120)
+    rc, started, err = res.stdout.strip().split(" ", 2)
+    assert (rc, started) == ("2", "False"), res.stderr[-2000:]
+    assert err.count("\\n") == 1 and "sigma must be a number >= 0" in err
+    assert not (tmp_path / "runs" / "ray_results").exists()
+
+
+def _run(method: str, cell, seed: int, finals: list[float], steps: int = 1000) -> RunData:
+    params = {"method": method, "seed": str(seed), "steps": str(steps), "env": "cartpole",
+              "expert": "mpc" if method not in ("td3", "temporl") else "none"}
+    if cell is not None:
+        params |= {"degrade_kind": cell[0], "degrade_sigma": f"{cell[1]:g}"}
+    xs = list(range(0, steps + 1, steps // (len(finals) - 1)))
+    return RunData(params=params, eval=(xs, finals), train=([], []), steps_done=float(steps),
+                   name=f"{method}-{cell}-s{seed}")
+
+
+def test_normalised_score_on_hand_computed_numbers():
+    assert normalised_score(400.0, 300.0, 500.0) == 0.5
+    assert normalised_score(300.0, 300.0, 500.0) == 0.0
+    assert normalised_score(200.0, 300.0, 500.0) == -0.5
+    assert math.isnan(normalised_score(500.0, 500.0, 500.0))  # J_ref = J_expert: undefined
+    assert math.isnan(normalised_score(math.nan, 300.0, 500.0))
+    runs = [_run("td3", None, 0, [10, 420]), _run("td3", None, 1, [10, 380]),   # mean 400
+            _run("ours", CLEAN, 0, [10, 450]), _run("ours", CLEAN, 1, [10, 410]),  # mean 430
+            _run("residual", CLEAN, 0, [10, 500]),  # needs the expert: never J_ref
+            _run("ours", ("bias", 0.5), 0, [10, 999])]  # not the clean cell
+    assert reference_return(runs) == ("ours", 430.0)
+    j_expert = {("bias", 0.5, 0): 230.0, ("none", 0.0, 0): 330.0}
+    scores = scores_by_line(runs, j_expert, 430.0)
+    assert scores[("ours", ("bias", 0.5))] == [pytest.approx((999 - 230) / 200)]
+    assert scores[("td3", CLEAN)][0] == pytest.approx((420 - 330) / 100)
+    assert math.isnan(scores[("td3", CLEAN)][1])  # no J_expert for seed 1
+    assert axis_cells([CLEAN, ("mismatch", 0.3), ("mismatch", 0.15), ("bias", 0.5)],
+                      "mismatch") == [(0.15, ("mismatch", 0.15)), (0.3, ("mismatch", 0.3)),
+                                      (0.5, CLEAN)]
+
+
+def test_report_on_a_synthetic_archive(tmp_path, monkeypatch):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from tte.platform.report import archive, degrade_report
+
+    monkeypatch.setenv("TTE_ARCHIVE_DIR", str(tmp_path / "archive"))
+    runs = [_run("td3", None, s, [0, 400 + 10 * s]) for s in range(2)]
+    runs += [_run("ours", CLEAN, s, [0, 450]) for s in range(2)]
+    runs += [_run("ours", ("bias", 0.5), s, [0, 300 + 50 * s]) for s in range(2)]
+    runs += [_run("dagger", ("bias", 0.5), s, [0, 200]) for s in range(2)]
+    runs += [_run("residual", ("bias", 0.5), s, [0, 480]) for s in range(2)]
+    runs.append(_run("ours", CLEAN, 2, [0, 100], steps=2000))  # unfinished: left out
+    runs[-1].steps_done = 500.0
+    for run in runs:
+        path = archive.record_path(run, "degrade", "paper")
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(json.dumps(archive.to_record(run)))
+    loaded = archive.load("degrade", "paper")
+    assert len(loaded) == len(runs)
+    out = tmp_path / "out"
+    out.mkdir()
+    cache = {f"{k}/{s:g}/s{seed}/{degrade_report.EXPERT_EPISODES}ep": v
+             for (k, s), v in {("none", 0.0): 400.0, ("bias", 0.5): 250.0}.items()
+             for seed in range(3)}
+    (out / "expert_returns.json").write_text(json.dumps(cache))  # no MPC rollout here
+    with contextlib.redirect_stdout(io.StringIO()):
+        paths = degrade_report.write_report(loaded, "paper", out)
+    assert (out / "degrade_bias.png") in paths and (out / "degrade_bias.png").stat().st_size > 0
+    text = (out / "benchmark.md").read_text()
+    assert "J_ref = 450.0" in text and "Ours" in text  # ours 450 > td3 405 in the clean cell
+    # bias 0.5, Ours: scores (300-250)/(450-250) = 0.25 and 0.5; IQM of two = their mean
+    assert "| bias 0.5 | 250.0 | Ours | 2 | 325.0 | 0.38 (range 0.25 to 0.50) | – |" in text
+    # DAgger: -0.25 both seeds; P(Ours > DAgger) = 1
+    assert "| bias 0.5 | 250.0 | DAgger | 2 | 200.0 | -0.25 (range -0.25 to -0.25) | " \
+           "1.00 (no interval) |" in text
+    assert "Residual (uses expert at deployment)" in text
+    assert "| clean | 400.0 | Ours | 2 |" in text  # the unfinished third seed left out
+    assert degrade_report.NOT_RUN in text  # not every grid point: no answer

@@ -186,3 +186,12 @@ def make_skip_env(settings: SkipEnvSettings | Any) -> SkipMDPWrapper:
         drop_nonfinite_episodes=settings.drop_nonfinite_episodes,
         residual_scale=settings.residual_scale,
     )
+
+
+def make_noisy_eval_env(settings: SkipEnvSettings) -> gym.Env | None:
+    """The noisy env of an ``obs_noise`` trial, for a second evaluation beside the clean one
+    (the same ``std_o`` warm-up and noise seed as training); None for any other trial."""
+    d = settings.degradation
+    if d is None or d.kind != "obs_noise":
+        return None
+    return degrade(settings.expert, make_base_env(settings.env, settings.env_kwargs), d)[1]

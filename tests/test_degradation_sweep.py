@@ -230,3 +230,23 @@ def test_report_on_a_synthetic_archive(tmp_path, monkeypatch):
     assert "Residual (uses expert at deployment)" in text
     assert "| clean | 400.0 | Ours | 2 |" in text  # the unfinished third seed left out
     assert degrade_report.NOT_RUN in text  # not every grid point: no answer
+
+
+def test_an_obs_noise_trial_is_evaluated_on_the_clean_and_the_noisy_env():
+    from tte.algorithms import build_config
+
+    config = build_config("ours", "cartpole", expert=RecordingExpert(), seed=2,
+                          degrade=("obs_noise", 0.3), beta_horizon=100, steps_per_iteration=50,
+                          learning_starts=50, eval_interval=50, eval_episodes=1, batch_size=16,
+                          hidden=(8, 8))
+    assert config.skip_env_settings.degradation == Degradation("obs_noise", 0.3, 2)
+    algo = config.build_algo()
+    try:
+        assert not any(isinstance(e, NoisyObservation) for e in _chain(algo._eval_env))
+        assert any(isinstance(e, NoisyObservation) for e in _chain(algo._noisy_eval_env))
+        tte = algo.train()["tte"]
+        assert math.isfinite(tte["eval_return_mean"]) and math.isfinite(tte["eval_noisy_return_mean"])
+    finally:
+        algo.stop()
+    clean = build_config("ours", "cartpole", expert=RecordingExpert(), beta_horizon=100)
+    assert clean.skip_env_settings.degradation is None

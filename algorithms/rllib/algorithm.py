@@ -33,7 +33,7 @@ from tte.algorithms.rllib import compat
 from tte.algorithms.rllib.config import TTEConfig
 from tte.algorithms.rllib.env_runner import TTEEnvRunner
 from tte.algorithms.rllib.guidance import ExpertGuidance
-from tte.algorithms.settings import make_base_env
+from tte.algorithms.settings import make_base_env, make_noisy_eval_env
 from tte.algorithms.skip_env import SKIP_INFO_KEY, SkipMDPWrapper, unit_action_env
 
 STATE_KEY = "tte"
@@ -88,6 +88,8 @@ class TTE(Algorithm):
         self._beta = skip_env.beta()
         self._eval_env = unit_action_env(make_base_env(skip_env.env, skip_env.env_kwargs))
         self._eval_seed = 10_000 + 1000 * int(config.seed or 0)
+        noisy = make_noisy_eval_env(skip_env)  # obs_noise trials: also evaluated on the noisy env
+        self._noisy_eval_env = unit_action_env(noisy) if noisy is not None else None
         self._drop_nonfinite = skip_env.drop_nonfinite_episodes
         self._guidance = ExpertGuidance(config, self._eval_env, self._eval_seed)  # JSRL, IBRL, residual
         self.real_steps = 0
@@ -230,6 +232,11 @@ class TTE(Algorithm):
                            "eval_return_min": float(kept.min()) if kept.size else math.nan,
                            "eval_return_max": float(kept.max()) if kept.size else math.nan,
                            "eval_at_steps": self.real_steps}
+        if self._noisy_eval_env is not None:  # the reported score stays the clean env's
+            noisy = evaluate_policy(self._guidance.deployed_policy(self.actor()),
+                                    self._noisy_eval_env, self.config.eval_episodes,
+                                    self._eval_seed, self._drop_nonfinite)
+            self._last_eval["eval_noisy_return_mean"] = float(np.nanmean(noisy))
         self._evaluations.append(dict(self._last_eval))
         self._guidance.after_evaluation(self, self.actor())
         interval = self.config.eval_interval  # on a fixed grid: 0, K, 2K, ... real steps

@@ -63,6 +63,8 @@ def expert_returns(cells_and_seeds: Iterable[tuple[str, float, int]], episodes: 
         if key not in known:
             known[key] = expert_return(kind, sigma, seed, episodes)
         out[(kind, sigma, seed)] = float(known[key])
+    if not out:
+        return out
     cache.parent.mkdir(parents=True, exist_ok=True)
     cache.write_text(json.dumps(known, indent=1, sort_keys=True) + "\n")
     return out

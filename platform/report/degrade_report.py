@@ -114,13 +114,19 @@ def scores_table(report: Report) -> list[str]:
 
 def setup_text(report: Report, scale: str) -> list[str]:
     """What the scores are measured against, in numbers."""
-    n = len(report.runs)
-    return [f"Scale `{scale}`: {n} trial(s). J_ref = {report.j_ref:.1f}, the mean final return "
-            f"of {label(report.ref_method) if report.ref_method != 'none' else 'no method'} in "
-            "the clean cell (the best act-alone method there, references included). J_expert: "
-            f"the degraded expert alone on the clean env, {EXPERT_EPISODES} evaluation-seeded "
-            "episodes per training seed, each trial scored against its own seed's expert. "
-            "A score is undefined (–) where J_ref = J_expert."]
+    if not report.runs:
+        return [f"Scale `{scale}`: no finished trial in the archive yet."]
+    out = [f"Scale `{scale}`: {len(report.runs)} finished trial(s). J_ref = {report.j_ref:.1f}, "
+           f"the mean final return of {label(report.ref_method)} in the clean cell (the best "
+           "act-alone method there, references included). J_expert: the degraded expert alone "
+           f"on the clean env, {EXPERT_EPISODES} evaluation-seeded episodes per training seed, "
+           "each trial scored against its own seed's expert. A score is undefined (–) where "
+           "J_ref = J_expert."]
+    above = [cell_name(c) for c in report.cells if report.cell_expert(c) > report.j_ref]
+    if above:
+        out.append(f"J_expert > J_ref in {', '.join(above)}: there the score's sign flips "
+                   "(1 is J_ref, 0 the expert, and a return above the expert's scores below 0).")
+    return out
 
 
 def answer_text(report: Report, scale: str, all_ran: bool) -> list[str]:

@@ -33,7 +33,7 @@ CLEAN: Cell = ("none", 0.0)
 #: The axes of the figures, each drawn against σ with the clean cell at its σ = 0 (mismatch:
 #: at the env's own pole half-length, 0.5 m).
 AXES: dict[str, tuple[str, float]] = {
-    "bias": ("action bias σ (of the action range)", 0.0),
+    "bias": ("action bias σ (action units; actions in [-1, 1])", 0.0),
     "obs_noise": ("observation noise σ (× std of the observation)", 0.0),
     "mismatch": ("MPC model pole half-length (m; the env's is 0.5)", 0.5),
 }

@@ -250,3 +250,29 @@ def test_an_obs_noise_trial_is_evaluated_on_the_clean_and_the_noisy_env():
         algo.stop()
     clean = build_config("ours", "cartpole", expert=RecordingExpert(), beta_horizon=100)
     assert clean.skip_env_settings.degradation is None
+
+
+def test_the_answer_is_stated_from_the_numbers_once_every_paper_point_ran(tmp_path):
+    from tte.platform.report import degrade_report
+
+    finals = {"ours": 480.0, "dagger": 300.0, "jsrl": 350.0, "ibrl": 420.0, "residual": 500.0,
+              "td3": 400.0, "temporl": 380.0}
+    runs = []
+    for p in load("degrade", "paper").points():
+        run = _run(p.method, p.degrade, p.seed, [0, finals[p.method]], steps=p.steps)
+        run.name = p.name
+        runs.append(run)
+    j_expert = {(k, s, seed): 250.0 for k, s in [CLEAN, ("bias", 0.25), ("bias", 0.5),
+                                                ("obs_noise", 0.15), ("obs_noise", 0.3),
+                                                ("mismatch", 0.3), ("mismatch", 0.15)]
+                for seed in range(3)}
+    report = degrade_report.Report(runs, j_expert)
+    assert (report.ref_method, report.j_ref) == ("ours", 480.0)  # residual is not J_ref
+    answer = degrade_report.blocks(report, "paper", [])["answer"]
+    assert degrade_report.NOT_RUN not in answer
+    # bias 0.5: Ours (480 - 250) / 230 = 1 is the highest; every method above 250 scores > 0
+    assert "bias at its strongest (bias 0.5): highest IQM Ours (1.00" in answer
+    assert "mismatch at its strongest (mismatch 0.15)" in answer
+    assert "Residual" not in answer  # never ranked among the act-alone methods
+    short = degrade_report.Report(runs[:-1], j_expert)
+    assert degrade_report.NOT_RUN in degrade_report.blocks(short, "paper", [])["answer"]

@@ -210,7 +210,8 @@ def blocks(report: Report, scale: str, figures: Sequence[str]) -> dict[str, str]
     return {"setup": "\n".join(setup_text(report, scale)) + "\n",
             "scores": "\n".join(scores_table(report)) + "\n",
             "figures": "".join(f"![{Path(f).stem}]({f})\n" for f in figures),
-            "answer": "\n".join(answer_text(report, scale, complete(report, scale))) + "\n"}
+            "answer": "\n".join(answer_text(report, scale, scale == "paper" and complete(report, scale)))
+            + "\n"}
 
 
 def fill(text: str, bodies: Mapping[str, str]) -> str:

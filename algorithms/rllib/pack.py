@@ -28,6 +28,7 @@ every member has failed, the iteration raises :class:`~tte.algorithms.faults.Tri
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 from typing import Any
@@ -42,7 +43,12 @@ from tte.algorithms.expert_calls import REASONS
 from tte.algorithms.faults import TrialFault, one_line
 from tte.algorithms.population import Population
 from tte.algorithms.population_update import MemberLossError, PopulationLearner, UpdateSettings
-from tte.algorithms.settings import make_base_env, make_skip_env
+from tte.algorithms.settings import (
+    SkipEnvSettings,
+    make_base_env,
+    make_noisy_eval_env,
+    make_skip_env,
+)
 from tte.algorithms.skip_env import SKIP_INFO_KEY, SkipMDPWrapper, unit_action_env
 
 #: result["tte"] key of each fallback reason's lifetime count (as the single-seed trial's)
@@ -62,6 +68,7 @@ class Member:
     buffer: SkipReplayBuffer
     eval_env: Any
     label: str  # "env <env>, expert <expert>" for error lines
+    noisy_eval_env: Any = None  # an obs_noise trial's noisy env, evaluated beside the clean one
     status: str = "running"
     error: str | None = None
     obs: np.ndarray | None = None
@@ -105,6 +112,21 @@ def build_member_modules(config: Any, spaces: tuple, seeds: list[int]) -> tuple[
     return modules, generators
 
 
+def member_settings(settings: SkipEnvSettings, seed: int) -> SkipEnvSettings:
+    """The skip env settings of the member with ``seed``: a degraded expert's bias and
+    observation noise are drawn from the member's own seed, as its single-seed trial's are."""
+    d = settings.degradation
+    if d is None:
+        return settings
+    return dataclasses.replace(settings, degradation=dataclasses.replace(d, seed=int(seed)))
+
+
+def noisy_eval_env(settings: SkipEnvSettings) -> Any:
+    """An ``obs_noise`` member's noisy evaluation env in ``[-1, 1]`` actions, else None."""
+    noisy = make_noisy_eval_env(settings)
+    return unit_action_env(noisy) if noisy is not None else None
+
+
 class Pack:
     """K members in lockstep; :meth:`train_iteration` is one ``train()`` of the trial."""
 
@@ -120,11 +142,12 @@ class Pack:
         expert = getattr(settings.expert, "name", None) or type(settings.expert).__name__
         label = f"env {env_name}, expert {expert if settings.expert is not None else 'none'}"
         self.members = [
-            Member(seed=s, env=make_skip_env(settings), label=label,
+            Member(seed=s, env=make_skip_env(member_settings(settings, s)), label=label,
                    buffer=SkipReplayBuffer(cfg.buffer_capacity, obs_space.shape[0], act_space[0].shape[0],
                                            self.max_skip, cfg.gamma, with_labels=cfg.imitation,
                                            terminal_subskips=cfg.terminal_subskips, seed=s),
-                   eval_env=unit_action_env(make_base_env(settings.env, settings.env_kwargs)))
+                   eval_env=unit_action_env(make_base_env(settings.env, settings.env_kwargs)),
+                   noisy_eval_env=noisy_eval_env(member_settings(settings, s)))
             for s in self.seeds]
         modules, generators = build_member_modules(cfg, spaces, self.seeds)
         mc = cfg.model_config
@@ -264,6 +287,9 @@ class Pack:
             try:
                 returns = evaluate_policy(self.pop.member_actor(k), m.eval_env, self.config.eval_episodes,
                                           10_000 + 1000 * m.seed, self._drop_nonfinite)
+                noisy = None if m.noisy_eval_env is None else evaluate_policy(
+                    self.pop.member_actor(k), m.noisy_eval_env, self.config.eval_episodes,
+                    10_000 + 1000 * m.seed, self._drop_nonfinite)
             except Exception as exc:  # noqa: BLE001 - the member's evaluation env
                 self._fail(k, exc)
                 continue
@@ -272,6 +298,8 @@ class Pack:
                            "eval_return_min": float(kept.min()) if kept.size else math.nan,
                            "eval_return_max": float(kept.max()) if kept.size else math.nan,
                            "eval_at_steps": m.real_steps}
+            if noisy is not None:  # the reported score stays the clean env's
+                m.last_eval["eval_noisy_return_mean"] = float(np.nanmean(noisy))
             m.evaluations.append(dict(m.last_eval))
             interval = self.config.eval_interval
             m.next_eval = (m.real_steps // interval + 1) * interval

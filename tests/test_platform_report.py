@@ -179,3 +179,17 @@ def test_compute_runs_whole_trials_in_waves_of_one_per_core():
     assert hours_on(60, 100_000, 25, 16) == pytest.approx(4 * one)  # 16 + 16 + 16 + 12
     assert hours_on(60, 100_000, 25, 128) == pytest.approx(one)  # a trial is never split
     assert math.isnan(hours_on(60, 100_000, math.nan, 2))
+
+
+def test_bench_rows_mark_a_ratio_not_measured_and_a_pack_row_per_member():
+    from tte.platform.report.compute import bench_rows
+
+    rows = bench_rows({"results": {
+        "sb3_td3": {"steps_per_s": 50.0, "vs_sb3": 1.0},
+        "pack10_ours": {"steps_per_s": 4.62, "vs_sb3": None, "per": "member"}}})
+    assert rows[2] == "| sb3_td3 | 50.0 | 1.00 |"
+    assert rows[3] == "| pack10_ours | 4.6 per member | — |"
+    rows = bench_rows({"rows_of_this_run": ["b"], "timed_steps": 300, "results": {
+        "a": {"steps_per_s": 50.0, "vs_sb3": 1.0}, "b": {"steps_per_s": 40.0, "vs_sb3": None}}})
+    assert rows[2:4] == ["| a | 50.0 | 1.00 |", "| b ‡ | 40.0 | — |"]
+    assert "300 timed steps" in rows[-1]

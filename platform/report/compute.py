@@ -92,8 +92,16 @@ def _hours(h: float) -> str:
 
 def bench_rows(bench: Mapping[str, Any]) -> list[str]:
     """``make bench-learner`` (``results/bench.json``): steps/s of each learner path on one
-    pinned core, and against SB3's TD3."""
+    pinned core, and against SB3's TD3 where SB3 ran beside it ("—" otherwise); a seed
+    pack's row counts each member's real steps (its ``per``)."""
+    latest = bench.get("rows_of_this_run")  # rows the last run re-measured (None: all of them)
     rows = ["| learner path (one pinned core) | real steps/s | × SB3's TD3 |", "|---|---|---|"]
     for name, r in bench.get("results", {}).items():
-        rows.append(f"| {name} | {r['steps_per_s']:.1f} | {r['vs_sb3']:.2f} |")
+        ratio = "—" if r.get("vs_sb3") is None else f"{r['vs_sb3']:.2f}"
+        per = " per member" if r.get("per") else ""
+        mark = " ‡" if latest and name in latest else ""
+        rows.append(f"| {name}{mark} | {r['steps_per_s']:.1f}{per} | {ratio} |")
+    if latest:
+        rows += ["", f"‡ re-measured by the last run ({bench.get('timed_steps')} timed steps per "
+                     "entry, without SB3: compare these rows with each other only)."]
     return rows

@@ -86,8 +86,8 @@ def _compute(spec: Mapping, ev: Evidence) -> str:
               for row in compute.projection_rows(protocols, costs, machines)]
     if (bench := ev.root / "bench.json").is_file():
         doc = json.loads(bench.read_text())
-        lines += ["", f"`make bench-learner` ({doc.get('env')}, {doc.get('timed_steps')} timed "
-                      "steps per entry, round-robin on one busy machine: the ratios count):", "",
+        lines += ["", f"`make bench-learner` ({doc.get('env')}, round-robin on one busy machine: "
+                      "the ratios within one run count):", "",
                   *compute.bench_rows(doc)]
     return "\n".join(lines) + "\n"
 

@@ -21,8 +21,8 @@ SWEEP_ARGS = --scale $(SCALE) $(if $(SEEDS),--seeds $(SEEDS)) $(if $(STEPS),--st
              $(if $(RESUME),--resume) \
              $(foreach o,$(OVERRIDES),--override $(o))
 
-.PHONY: help install test lint sweep report report-check repro repro-cartpole repro-ablation repro-lunarlander repro-wind repro-beta plot skipmap mlflow-ui expert band-configs experts-table \
-        bench bench-expert bench-expert-batch bench-expert-calls bench-guided bench-learner bench-pack bench-services bench-tracking clean
+.PHONY: help install test lint sweep report benchmark report-check repro repro-cartpole repro-ablation repro-lunarlander repro-wind repro-beta plot skipmap mlflow-ui expert band-configs experts-table \
+        bench bench-expert bench-expert-batch bench-expert-calls bench-gpu bench-guided bench-learner bench-pack bench-services bench-tracking clean
 
 help:  ## list the targets
 	@grep -E '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | sed -E 's/:.*## /\t/' | expand -t 18
@@ -78,6 +78,9 @@ plot: $(STAMP)  ## figures + markdown table from the tracked runs: make plot EXP
 report: $(STAMP)  ## regenerate every number of docs/results.md (and results/report/) from results/
 	$(PY) -m tte.platform.report.document
 
+benchmark: $(STAMP)  ## regenerate docs/benchmark.md (the degradation sweep) from results/degrade/trials/paper
+	$(PY) -m tte.platform.report.degrade_report
+
 report-check: $(STAMP)  ## fail if docs/results.md is out of date with results/
 	$(PY) -m tte.platform.report.document --check
 
@@ -113,6 +116,9 @@ bench-guided: $(STAMP)  ## what the expert's queries cost IBRL, residual RL and 
 
 bench-pack: $(VENV)/.installed-bench  ## a 10-seed pack vs single-seed (steps/s, roofline, memory) -> results/bench.json
 	$(PY) benchmarks/bench_learner.py --only rllib_td3 rllib_ours pack10_td3 pack10_ours pack10_ours_one_batch --steps 300
+
+bench-gpu:  ## a K = 10 pack's update throughput on the GPU (torch alone; no install) -> results/bench_gpu.json
+	$(if $(wildcard $(PY)),$(PY),python3) benchmarks/bench_gpu.py
 
 bench-services: $(STAMP)  ## expert-service queries/s and latency -> results/bench_services.json
 	$(PY) benchmarks/bench_services.py

@@ -193,3 +193,29 @@ def test_bench_rows_mark_a_ratio_not_measured_and_a_pack_row_per_member():
         "a": {"steps_per_s": 50.0, "vs_sb3": 1.0}, "b": {"steps_per_s": 40.0, "vs_sb3": None}}})
     assert rows[2:4] == ["| a | 50.0 | 1.00 |", "| b ‡ | 40.0 | — |"]
     assert "300 timed steps" in rows[-1]
+
+
+def test_an_earlier_runs_entry_of_the_same_trial_name_is_kept_and_joined_to_its_own_run(tmp_path):
+    from tte.platform.report.evaluate import earlier_entries
+    from tte.platform.report.evidence import _read_evaluations
+
+    old_ckpt = "runs/ray_results/cartpole/paper-20250101-000000/ours-mpc-cartpole-s1_a/checkpoint_000009"
+    new_ckpt = "runs/ray_results/cartpole/paper-20260101-000000/ours-mpc-cartpole-s1_b/checkpoint_000009"
+    entry = {"episodes": 2, "first_seed": 10000, "returns": [500.0, 400.0]}
+    path = tmp_path / "evaluation.json"
+    path.write_text(json.dumps({"ours-mpc-cartpole-s1": {**entry, "checkpoint": old_ckpt},
+                                "td3-cartpole-s1": {**entry, "checkpoint": old_ckpt}}))
+    now = {"ours-mpc-cartpole-s1": {**entry, "checkpoint": new_ckpt, "returns": [500.0, 500.0]}}
+    kept = earlier_entries(path, now, episodes=2, seed=10000)
+    assert set(kept) == {"td3-cartpole-s1", "ours-mpc-cartpole-s1 @ paper-20250101-000000"}
+    assert earlier_entries(path, {"ours-mpc-cartpole-s1": {**entry, "checkpoint": old_ckpt}},
+                           episodes=2, seed=10000) == {"td3-cartpole-s1": {**entry, "checkpoint": old_ckpt}}
+    path.write_text(json.dumps({**kept, **now}))
+
+    class Ev:
+        agents: dict = {}
+        experts: dict = {}
+
+    _read_evaluations(Ev, path)  # each entry joined to the trial of its own run
+    assert Ev.agents[("ours-mpc-cartpole-s1", "paper-20250101-000000")].returns == (500.0, 400.0)
+    assert Ev.agents[("ours-mpc-cartpole-s1", "paper-20260101-000000")].returns == (500.0, 500.0)

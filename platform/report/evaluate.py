@@ -35,6 +35,7 @@ import numpy as np
 from tte.algorithms.policy import SkipPolicy
 from tte.platform.locations import results_dir
 from tte.platform.report.data import PlotError
+from tte.platform.report.evidence import RUN_MARK, run_of
 from tte.platform.report.metrics import paired_difference_ci
 from tte.platform.report.trials import (
     agents,
@@ -228,5 +229,14 @@ def earlier_entries(path: Path, now: dict[str, Any], episodes: int, seed: int) -
         old = json.loads(path.read_text())
     except ValueError:
         return {}
-    return {k: v for k, v in old.items() if k not in now and isinstance(v, dict)
-            and v.get("episodes") == episodes and v.get("first_seed") == seed}
+    kept = {}
+    for k, v in old.items():
+        if not (isinstance(v, dict) and v.get("episodes") == episodes and v.get("first_seed") == seed):
+            continue
+        if k not in now:
+            kept[k] = v
+        elif "checkpoint" in v and run_of(v["checkpoint"]) != run_of(now[k].get("checkpoint", "")):
+            # the same trial name in another sweep run (e.g. a seed run again with other
+            # learner options): both stay, the earlier under its run's name
+            kept[f"{k}{RUN_MARK}{run_of(v['checkpoint'])}"] = v
+    return kept

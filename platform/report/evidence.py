@@ -23,6 +23,8 @@ from tte.platform.report.metrics import paired_difference_ci
 from tte.platform.report.summary import LineStats, sweep_stats
 
 SCALE = "paper"
+#: ``evaluation.json`` keeps an earlier run's entry of a trial name as ``"<name> @ <run>"``
+RUN_MARK = " @ "
 
 
 def archived(name: str, include: Sequence[str] = (), root: Path | None = None) -> SweepData | None:
@@ -114,7 +116,7 @@ class Evidence:
         return paired_difference_ci(mine.returns, theirs.returns)
 
 
-def _run_of(checkpoint: str) -> str:
+def run_of(checkpoint: str) -> str:
     """The sweep run a checkpoint path belongs to (``.../<scale>-<date>-<time>/trial/...``)."""
     for part in Path(checkpoint).parts:
         if part.startswith(f"{SCALE}-") and part.count("-") == 2:
@@ -133,7 +135,7 @@ def _read_evaluations(ev: Evidence, path: Path) -> None:
             expert, env = title[len("expert "):].split(" on ")
             ev.experts[(expert, env, episodes.first_seed, len(episodes.returns))] = episodes
         elif "checkpoint" in entry:
-            ev.agents[(title, _run_of(entry["checkpoint"]))] = episodes
+            ev.agents[(title.split(RUN_MARK)[0], run_of(entry["checkpoint"]))] = episodes
 
 
 def gather(claims: Sequence[Mapping[str, Any]], root: Path | None = None) -> Evidence:

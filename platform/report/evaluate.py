@@ -14,7 +14,9 @@ comparison for "beats the expert"), and each agent gets a paired comparison with
 evaluation or in a kept entry of an earlier one.  Writes
 ``results/<sweep>/evaluation.json``, keeping the entries of trials not evaluated in this call
 that ran on the same episodes (e.g. an entry whose checkpoint is gone), and warning of a
-kept entry whose trial has since written a newer checkpoint.
+kept entry whose trial has since written a newer checkpoint.  An earlier entry of the same
+trial name from another sweep run (a seed run again with other learner options) is kept as
+``"<name> @ <run>"``; the report joins each entry to the trial of its own run.
 
 The agents are read from their checkpoints without RLlib
 (:func:`tte.algorithms.checkpoint.load_policy`); a seed pack's trial gives one entry per

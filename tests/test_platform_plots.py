@@ -373,6 +373,11 @@ def test_trials_of_other_learner_options_never_share_a_median():
     assert list(lines_of(new, ["method"], {}, {"ours": "Ours"})) == ["Ours"]  # one setting
     assert list(lines_of(old + new, ["method"], {}, {"ours": "Ours"})) == [
         "Ours", "Ours [earlier learner]"]  # the current learner's line first
+    # a method whose trials all ran the earlier learner says so beside the current learner's
+    labels = {"ours": "Ours", "ours_o": "Ours_O"}
+    ours_o = [_trial("ours_o", s) for s in range(2)]
+    assert list(lines_of(new + ours_o, ["method"], {}, labels)) == ["Ours", "Ours_O [earlier learner]"]
+    assert list(lines_of(old + ours_o, ["method"], {}, labels)) == ["Ours", "Ours_O"]  # all earlier
 
 
 def test_the_ablation_includes_the_other_sweeps_trials_that_differ_only_in_its_line_key():

@@ -130,15 +130,19 @@ def lines_of(runs: Sequence[RunData], keys: Sequence[str], labels: Mapping[str, 
              method_labels: Mapping[str, str]) -> dict[str, list[RunData]]:
     """Runs per line label, methods in the paper's order.  Trials of one label that ran other
     learner options (``LEARNER_OPTIONS``: the critic layout, β horizon and floor, ...) are
-    never pooled: each set gets its own line, labelled by the options that differ."""
+    never pooled: each set gets its own line, labelled by the options that differ.  Where
+    ``runs`` hold trials of the current learner, every line of the earlier learner's trials
+    says so (``[earlier learner]``), also a line that has no current trial beside it."""
     out: dict[str, list[RunData]] = {}
     for r in sorted(runs, key=sort_key):
         out.setdefault(line_label(r, keys, labels, method_labels), []).append(r)
+    current = any(_options(r) != _UNRECORDED for r in runs)
     split: dict[str, list[RunData]] = {}
     for label, rs in out.items():
         options = {_options(r) for r in rs}
         if len(options) == 1:
-            split[label] = rs
+            earlier = current and options == {_UNRECORDED}
+            split[f"{label} [earlier learner]" if earlier else label] = rs
             continue
         recorded = {o for o in options if o != _UNRECORDED}
         differ = [k for i, k in enumerate(LEARNER_OPTIONS) if len({o[i] for o in recorded}) > 1]

@@ -350,7 +350,7 @@ class SkipMDPWrapper(gym.Wrapper):
         is asked at and takes back the answer, in [-1, 1] or None (a fallback), as
         :meth:`_expert_action` returns it; it returns what :meth:`step` returns.  Several
         envs stepped in lockstep answer their asks in one batch
-        (:func:`tte.algorithms.lockstep.step_lockstep`)."""
+        (:meth:`tte.algorithms.lockstep.Lockstep.step`)."""
         a0 = np.asarray(action[0], dtype=np.float32).reshape(self.action_space[0].shape)
         j = int(action[1]) + 1
         fallbacks_before = self.expert_fallbacks

@@ -181,6 +181,9 @@ class SweepSpec:
     service_replicas: int = 1
     service_num_cpus: float = 1.0
     threshold: float | None = None  # "solved" return for steps-to-threshold
+    #: episodes of each finished trial's final policy evaluated as it finishes, its expert on
+    #: the same episodes (``tte evaluate --with-experts``, kept beside the archive); 0: none
+    held_out_episodes: int = 0
     description: str = ""
     plot: PlotSpec = field(default_factory=PlotSpec)
     skip: tuple[str, ...] = ()  # trial names that finished earlier (the archive): not run
@@ -327,6 +330,9 @@ def validate(spec: SweepSpec) -> None:
     for name in ("steps", "eval_interval", "eval_episodes", "steps_per_iteration",
                  "checkpoint_every", "service_replicas", "seeds_per_trial"):
         _check_positive_int(name, getattr(spec, name), where)
+    if not (is_int(spec.held_out_episodes) and spec.held_out_episodes >= 0):
+        raise SweepError(f"{where}: held_out_episodes must be a non-negative integer, "
+                         f"got {spec.held_out_episodes!r}")
     if spec.max_skip is not None:
         _check_positive_int("max_skip", spec.max_skip, where)
     if spec.beta_horizon is not None:

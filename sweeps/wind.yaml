@@ -17,6 +17,7 @@ scales:
   paper:
     steps: 1000000
     eval_interval: 10000
+    held_out_episodes: 20              # as each trial finishes: its final policy and its expert on 20 shared episodes
     checkpoint_every: 10                # every 10k steps: a stopped run loses < 10k steps
     overrides: {sample_chunk: 1}        # updates never lag acting by more than one skip
   smoke:                               # plumbing check: minutes on 2 cores

@@ -199,3 +199,59 @@ def test_fig4_is_redrawn_from_its_json_with_one_panel_per_expert(tmp_path):
     (tmp_path / "old.json").write_text(json.dumps({"a": {"env": "x", "expert": "half"}}))
     with pytest.raises(PlotError, match="no trajectories"):
         redraw(tmp_path / "old.json")
+
+
+def test_a_finished_trial_is_evaluated_held_out_beside_the_archive(ray_local, tmp_path, monkeypatch, capsys):
+    """``held_out_episodes``: as a trial finishes, its final policy and its expert run on the
+    shared episodes into the archive's ``evaluation.json``; the expert runs once per sweep."""
+    import tte.platform.report.evaluate as evaluation
+    import tte.platform.report.load as load
+    from tte.platform.run.runner import ArchiveFinishedCallback
+
+    class Trial:  # what the callback reads of a Tune trial
+        def __init__(self, path):
+            self.path = str(path)
+
+        def __str__(self):
+            return self.path.rsplit("/", 1)[-1]
+
+    monkeypatch.setenv("TTE_ARCHIVE_DIR", str(tmp_path / "archive"))
+    monkeypatch.setattr(load, "save_tracked", lambda *a, **k: [])
+    first = trained_trial(tmp_path, "ours", "ours-s0", "point_reach")
+    second = tmp_path / "second"
+    shutil.copytree(first, second)
+    (second / "params.json").write_text(json.dumps(
+        {"tte": {"name": "ours-s1", "env": "pointreach", "params": {"expert": "point_reach"}}}))
+    cb = ArchiveFinishedCallback("demo", "paper", tmp_path, held_out_episodes=3)
+    cb.on_trial_complete(0, [], Trial(first))
+    path = tmp_path / "archive" / "demo" / "evaluation.json"
+    out = json.loads(path.read_text())
+    assert sorted(out) == ["expert point_reach on pointreach", "ours-s0"]
+    assert out["ours-s0"]["episodes"] == 3 and out["ours-s0"]["first_seed"] == 10_000
+    assert out["ours-s0"]["checkpoint"].endswith("checkpoint_000000")
+    assert "vs_expert" in out["ours-s0"]
+    expert = out["expert point_reach on pointreach"]
+
+    calls = []
+    run_expert = evaluation.evaluate_expert
+    monkeypatch.setattr(evaluation, "evaluate_expert", lambda *a: calls.append(a) or run_expert(*a))
+    cb.on_trial_complete(0, [], Trial(second))  # the expert's entry on these episodes is kept
+    out = json.loads(path.read_text())
+    assert calls == [] and sorted(out) == ["expert point_reach on pointreach", "ours-s0", "ours-s1"]
+    assert out["expert point_reach on pointreach"] == expert
+    assert out["ours-s1"]["vs_expert"]["episodes"] == 3
+
+    # another scale writes beside its own archive; a trial that cannot be evaluated is a
+    # warning that says how to run it again, and the sweep goes on
+    smoke = ArchiveFinishedCallback("demo", "smoke", tmp_path, held_out_episodes=2)
+    smoke.on_trial_complete(0, [], Trial(first))
+    assert len(calls) == 1  # other episodes: the expert runs on them
+    assert (tmp_path / "archive" / "demo" / "smoke" / "evaluation.json").is_file()
+    (tmp_path / "empty").mkdir()
+    smoke.on_trial_complete(0, [], Trial(tmp_path / "empty"))
+    err = capsys.readouterr().err
+    assert "held-out evaluation of empty failed" in err and "tte evaluate" in err
+    # off by default: nothing evaluated
+    before = path.read_text()
+    ArchiveFinishedCallback("demo", "paper", tmp_path).on_trial_complete(0, [], Trial(second))
+    assert path.read_text() == before

@@ -137,6 +137,8 @@ scales:
     (("method: [ours, td3]", "method: ours"), "grid.method must be a list"),
     (("{steps: 1000, eval_interval: 500}", "{steps: -5}"), "steps must be a positive integer"),
     (("{steps: 1000, eval_interval: 500}", "{steps: 1000.5}"), "steps must be a positive"),
+    (("{steps: 1000, eval_interval: 500}", "{steps: 1000, held_out_episodes: -1}"),
+     "held_out_episodes must be a non-negative integer"),
     (("  env: [lunarlander-nowind]", "  env: [lunarlander-nowind]\n  beta_schedule: [cosine]"),
      "unknown beta schedule 'cosine'"),
     (("  expert: [heuristic]\n", ""), "need an expert"),
@@ -153,6 +155,17 @@ def test_malformed_definitions_give_one_line(tmp_path, edit, message):
         sweeps.load(str(path), "smoke")
     assert message in str(err.value)
     assert "\n" not in str(err.value)
+
+
+def test_paper_scales_evaluate_each_finished_trial_held_out_and_it_is_no_trial_param():
+    """Every paper scale evaluates its finished trials on 20 shared episodes (issue: the
+    held-out comparison survives the checkpoints); smoke scales do not; the setting is not a
+    trial param, so it never makes an archived trial look like another experiment."""
+    for name in sweeps.names():
+        assert sweeps.load(name, "paper").held_out_episodes == 20, name
+        assert sweeps.load(name, "smoke").held_out_episodes == 0, name
+    spec = sweeps.load("cartpole", "paper")
+    assert not any("held" in k for p in spec.points() for k in p.params())
 
 
 def test_beta_horizon_is_the_sweeps_not_the_runs_and_options_are_recorded():

@@ -35,7 +35,7 @@ from typing import Any
 import numpy as np
 
 from tte.algorithms.policy import SkipPolicy
-from tte.platform.locations import results_dir
+from tte.platform.locations import REPO_ROOT, results_dir
 from tte.platform.report.data import PlotError
 from tte.platform.report.evidence import RUN_MARK, run_of
 from tte.platform.report.metrics import paired_difference_ci
@@ -61,6 +61,13 @@ def evaluate_policy(policy: SkipPolicy, env_name: str, episodes: int, seed: int,
     env.close()
     return {**_stats(res.returns, seed), "ran_to_time_limit": res.ran_to_time_limit,
             "terminations": res.terminations}
+
+
+def in_repo(path: Path) -> str:
+    """``path`` relative to the repository where it lies inside it (``runs/ray_results/...``:
+    the same in every clone), else absolute."""
+    path = Path(path).resolve()
+    return str(path.relative_to(REPO_ROOT)) if path.is_relative_to(REPO_ROOT) else str(path)
 
 
 def with_its_expert(policy: SkipPolicy, params: dict[str, Any], env_name: str) -> Any:
@@ -125,10 +132,13 @@ def _print_versus(agent: str, expert: str, v: dict[str, Any]) -> None:
 
 
 def evaluate(targets: Sequence[str], episodes: int = 20, seed: int = 10_000, scale: str | None = None,
-             env: str | None = None, out_dir: str | None = None,
-             with_experts: bool = False) -> Path:
+             env: str | None = None, out_dir: str | Path | None = None,
+             with_experts: bool = False, reuse_experts: bool = False) -> Path:
     """Every trial of ``targets`` (sweep names or trial/checkpoint dirs), and with
-    ``with_experts`` every expert they used (key ``expert <name> on <env>``); returns the JSON."""
+    ``with_experts`` every expert they used (key ``expert <name> on <env>``); returns the JSON.
+    ``reuse_experts``: an expert whose entry the JSON already holds on the same episodes is
+    not run again (an expert is a fixed controller: its returns on given episodes do not
+    change; used when each trial of a sweep is evaluated as it finishes)."""
     dirs, name = trial_dirs(targets, scale)
     out: dict[str, Any] = {}
     experts: list[tuple[str, str]] = []
@@ -153,7 +163,7 @@ def evaluate(targets: Sequence[str], episodes: int = 20, seed: int = 10_000, sca
             deployed = with_its_expert(policy, params, env_name)
             res = evaluate_policy(policy, env_name, episodes, seed, deployed)
             _print(title, res)
-            out[title] = {"checkpoint": str(ckpt), "env": env_name, **res}
+            out[title] = {"checkpoint": in_repo(ckpt), "env": env_name, **res}
             if deployed is not None:
                 out[title]["uses_expert_at_deployment"] = True
             if isinstance(expert, str) and expert != "none":
@@ -164,19 +174,23 @@ def evaluate(targets: Sequence[str], episodes: int = 20, seed: int = 10_000, sca
         raise PlotError(f"no trial of {', '.join(map(str, targets))} has a checkpoint yet")
     from tte.experts import names as registered
 
-    for expert, env_name in experts if with_experts else []:
-        if expert not in registered():  # an object of a custom sweep: nothing to rebuild it from
-            print(f"[evaluate] expert {expert!r} is not registered: not evaluated", flush=True)
-            continue
-        title = f"expert {expert} on {env_name}"
-        res = evaluate_expert(expert, env_name, episodes, seed)
-        _print(title, res)
-        out[title] = {"env": env_name, **res}
     scales = set(scale_of.values())
     trials_scale = scales.pop() if len(scales) == 1 else None
     out_path = Path(out_dir) if out_dir else results_dir(name or "evaluate", trials_scale)
     path = out_path / "evaluation.json"
     path.parent.mkdir(parents=True, exist_ok=True)
+    on_file = earlier_entries(path, out, episodes, seed) if reuse_experts else {}
+    for expert, env_name in experts if with_experts else []:
+        if expert not in registered():  # an object of a custom sweep: nothing to rebuild it from
+            print(f"[evaluate] expert {expert!r} is not registered: not evaluated", flush=True)
+            continue
+        title = f"expert {expert} on {env_name}"
+        if title in on_file:
+            print(f"[evaluate] {title}: its entry on the same episodes is kept", flush=True)
+            continue
+        res = evaluate_expert(expert, env_name, episodes, seed)
+        _print(title, res)
+        out[title] = {"env": env_name, **res}
     kept = earlier_entries(path, out, episodes, seed)
     entries = {**kept, **out}
     for agent in [t for t in out if not t.startswith("expert ")]:

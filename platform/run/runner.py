@@ -40,7 +40,7 @@ from ray import tune
 from tte.algorithms.defaults import check_overrides
 from tte.algorithms.faults import one_line
 from tte.algorithms.settings import check_env
-from tte.platform.locations import sweep_root
+from tte.platform.locations import archive_root, sweep_root
 from tte.platform.run import tune_compat
 from tte.platform.run.grid import (
     param_space,
@@ -70,13 +70,20 @@ class ArchiveFinishedCallback(tune.Callback):
     soon as it finishes, not only when the sweep ends, so that a hard kill or a lost machine
     later loses no finished trial. Reads the MLflow store, so it goes after
     :class:`~tte.platform.track.callback.MLflowTrackingCallback` (which logs each result before Tune calls
-    ``on_trial_complete``). A failure is a warning: the sweep goes on."""
+    ``on_trial_complete``). A failure is a warning: the sweep goes on.
+
+    With ``held_out_episodes`` > 0 the finished trial's final policy (each member of a seed
+    pack) is then evaluated on that many shared episodes, its expert on the same ones
+    (:func:`tte.platform.report.evaluate.evaluate`), into ``evaluation.json`` beside the
+    archive, so that the held-out comparison does not depend on checkpoints, which stay in
+    the git-ignored ``runs/``."""
 
     def __init__(self, sweep: str, scale: str, experiment_dir: str | Path,
-                 tracking_uri: str | None = None) -> None:
+                 tracking_uri: str | None = None, held_out_episodes: int = 0) -> None:
         self.sweep, self.scale = sweep, scale
         self.experiment_dir = str(experiment_dir)
         self.tracking_uri = tracking_uri
+        self.held_out_episodes = held_out_episodes
 
     def on_trial_complete(self, iteration: int, trials: list, trial: Any, **info: Any) -> None:
         try:
@@ -87,9 +94,29 @@ class ArchiveFinishedCallback(tune.Callback):
         except Exception as exc:  # noqa: BLE001 - archiving must never stop the sweep
             print(f"[tte] warning: {trial} finished but was not archived: {exc}",
                   file=sys.stderr, flush=True)
-            return
-        for path in written:
-            print(f"[tte] finished trial archived: {path}", flush=True)
+        else:
+            for path in written:
+                print(f"[tte] finished trial archived: {path}", flush=True)
+        if getattr(self, "held_out_episodes", 0):  # a callback restored from an older run: 0
+            self.evaluate_held_out(trial)
+
+    def evaluate_held_out(self, trial: Any) -> Path | None:
+        """The held-out evaluation of ``trial`` (its final checkpoint); a warning on failure."""
+        from tte.platform.report.evaluate import evaluate
+
+        out_dir = archive_root() / self.sweep
+        if self.scale != "paper":  # as results_dir: a smoke run never touches the reported files
+            out_dir = out_dir / self.scale
+        print(f"[tte] held-out evaluation of {trial}: {self.held_out_episodes} episodes, "
+              "its expert on the same episodes", flush=True)
+        try:
+            return evaluate([str(trial.path)], episodes=self.held_out_episodes,
+                            out_dir=out_dir, with_experts=True, reuse_experts=True)
+        except Exception as exc:  # noqa: BLE001 - the trial is archived; the sweep goes on
+            print(f"[tte] warning: held-out evaluation of {trial} failed: {exc}; run it again "
+                  f"with: tte evaluate {trial.path} --episodes {self.held_out_episodes} "
+                  f"--with-experts --out {out_dir}", file=sys.stderr, flush=True)
+            return None
 
 
 def run_sweep(spec: SweepSpec, resume: bool = False, trainable: type | None = None,
@@ -176,7 +203,8 @@ def run_sweep(spec: SweepSpec, resume: bool = False, trainable: type | None = No
                 parent_params=parent_params(spec), parent_tags=parent_tags(spec),
                 tracking_uri=tracking_uri, service_metrics=service_metrics,
                 checkpointed_only=True)
-            archiver = ArchiveFinishedCallback(spec.name, spec.scale, exp_dir, tracking_uri)
+            archiver = ArchiveFinishedCallback(spec.name, spec.scale, exp_dir, tracking_uri,
+                                               getattr(spec, "held_out_episodes", 0))
             tuner = tune.Tuner(
                 resources,
                 param_space=param_space(spec),

@@ -124,6 +124,8 @@ def build_parser() -> argparse.ArgumentParser:
     sm.add_argument("--expert", help="expert name (default: from the trial's params.json)")
     sm.add_argument("--scale", help="with a sweep name: its newest run at this scale")
     sm.add_argument("--out", help="output directory (default results/<sweep>)")
+    sm.add_argument("--keep-earlier", action="store_true",
+                    help="keep the agents of the existing skip_map.json that these targets do not replace")
 
     ev = sub.add_parser("evaluate", help="trained agents without the expert, on N seeded episodes")
     ev.add_argument("targets", nargs="+", help="a sweep name (its most recently active run) or trial/checkpoint dirs")
@@ -345,7 +347,7 @@ def cmd_skipmap(args: argparse.Namespace) -> int:
     from tte.platform.report.skipmap import skipmap
 
     for path in skipmap(args.targets, out_dir=args.out, episodes=args.episodes, env=args.env,
-                        expert=args.expert, scale=args.scale):
+                        expert=args.expert, scale=args.scale, keep_earlier=args.keep_earlier):
         print(path)
     return 0
 

@@ -77,3 +77,10 @@ def latest_experiment(name: str, scale: str | None = None) -> Path | None:
     """The most recently active experiment directory of sweep ``name`` (see
     :func:`experiments`), or None."""
     return next(iter(experiments(name, scale)), None)
+
+
+def in_repo(path: str | Path) -> str:
+    """``path`` relative to the repository where it lies inside it (``runs/ray_results/...``:
+    the same in every clone), else absolute."""
+    path = Path(path).resolve()
+    return str(path.relative_to(REPO_ROOT)) if path.is_relative_to(REPO_ROOT) else str(path)

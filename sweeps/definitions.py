@@ -23,7 +23,7 @@ _GRID_KEYS = {"method", "expert", "env", "beta_schedule", "degrade"}
 _CELL_KEYS = {"kind", "sigma"}
 _SCALE_KEYS = {"steps", "seeds", "eval_interval", "eval_episodes", "steps_per_iteration",
                "checkpoint_every", "max_skip", "overrides", "beta_horizon", "seeds_per_trial",
-               "methods", "held_out_episodes"}
+               "methods", "held_out_episodes", "skipmap_episodes"}
 _SERVICE_KEYS = {"experts", "replicas", "num_cpus"}
 _PLOT_KEYS = {"panels", "lines", "labels"}
 
@@ -169,6 +169,7 @@ def load(name: str, scale: str = "smoke", seeds: int | None = None,
         steps_per_iteration=body.get("steps_per_iteration", TABLE2.steps_per_iteration),
         checkpoint_every=body.get("checkpoint_every", 10),
         held_out_episodes=body.get("held_out_episodes", 0),
+        skipmap_episodes=body.get("skipmap_episodes", 0),
         seeds_per_trial=seeds_per_trial if seeds_per_trial is not None
         else body.get("seeds_per_trial", 1),
         max_skip=body.get("max_skip", raw.get("max_skip")),

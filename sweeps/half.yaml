@@ -15,6 +15,7 @@ scales:
     steps: 1000000
     eval_interval: 10000
     held_out_episodes: 20              # as each trial finishes: its final policy and its expert on 20 shared episodes
+    skipmap_episodes: 5                # and 5 episodes with its expert for Fig. 4 (results/half/skip_map.json, .png)
     checkpoint_every: 10                # every 10k steps: a stopped run loses < 10k steps
     overrides: {sample_chunk: 1}        # updates never lag acting by more than one skip
   smoke:                               # plumbing check: minutes on 2 cores

@@ -184,6 +184,9 @@ class SweepSpec:
     #: episodes of each finished trial's final policy evaluated as it finishes, its expert on
     #: the same episodes (``tte evaluate --with-experts``, kept beside the archive); 0: none
     held_out_episodes: int = 0
+    #: episodes of each finished trial rolled out with its expert for Fig. 4 (``tte skipmap``,
+    #: into ``skip_map.json`` beside the archive, each trial added as it finishes); 0: none
+    skipmap_episodes: int = 0
     description: str = ""
     plot: PlotSpec = field(default_factory=PlotSpec)
     skip: tuple[str, ...] = ()  # trial names that finished earlier (the archive): not run
@@ -330,9 +333,10 @@ def validate(spec: SweepSpec) -> None:
     for name in ("steps", "eval_interval", "eval_episodes", "steps_per_iteration",
                  "checkpoint_every", "service_replicas", "seeds_per_trial"):
         _check_positive_int(name, getattr(spec, name), where)
-    if not (is_int(spec.held_out_episodes) and spec.held_out_episodes >= 0):
-        raise SweepError(f"{where}: held_out_episodes must be a non-negative integer, "
-                         f"got {spec.held_out_episodes!r}")
+    for name in ("held_out_episodes", "skipmap_episodes"):
+        value = getattr(spec, name)
+        if not (is_int(value) and value >= 0):
+            raise SweepError(f"{where}: {name} must be a non-negative integer, got {value!r}")
     if spec.max_skip is not None:
         _check_positive_int("max_skip", spec.max_skip, where)
     if spec.beta_horizon is not None:

@@ -255,3 +255,38 @@ def test_a_finished_trial_is_evaluated_held_out_beside_the_archive(ray_local, tm
     before = path.read_text()
     ArchiveFinishedCallback("demo", "paper", tmp_path).on_trial_complete(0, [], Trial(second))
     assert path.read_text() == before
+
+
+def test_a_finished_trial_is_added_to_the_sweeps_skip_map(ray_local, tmp_path, monkeypatch, capsys):
+    """``skipmap_episodes``: each trial, as it finishes, joins the sweep's ``skip_map.json``
+    (with its trajectories) and the figure is drawn again with every agent so far."""
+    import tte.platform.report.load as load
+    from tte.platform.run.runner import ArchiveFinishedCallback
+
+    class Trial:  # what the callback reads of a Tune trial
+        def __init__(self, path):
+            self.path = str(path)
+
+        def __str__(self):
+            return self.path.rsplit("/", 1)[-1]
+
+    monkeypatch.setenv("TTE_ARCHIVE_DIR", str(tmp_path / "archive"))
+    monkeypatch.setattr(load, "save_tracked", lambda *a, **k: [])
+    first = trained_trial(tmp_path, "ours", "ours-s0", "point_reach")
+    second = tmp_path / "second"
+    shutil.copytree(first, second)
+    (second / "params.json").write_text(json.dumps(
+        {"tte": {"name": "ours-s1", "env": "pointreach", "params": {"expert": "point_reach"}}}))
+    cb = ArchiveFinishedCallback("demo", "paper", tmp_path, skipmap_episodes=1)
+    cb.on_trial_complete(0, [], Trial(first))
+    js = tmp_path / "archive" / "demo" / "skip_map.json"
+    assert list(json.loads(js.read_text())) == ["ours-s0"]
+    cb.on_trial_complete(0, [], Trial(second))
+    stats = json.loads(js.read_text())
+    assert sorted(stats) == ["ours-s0", "ours-s1"] and all(len(s["trajectories"]) == 1 for s in stats.values())
+    assert (tmp_path / "archive" / "demo" / "skip_map.png").stat().st_size > 10_000
+    assert not (tmp_path / "archive" / "demo" / "evaluation.json").exists()  # held-out is off
+    (tmp_path / "empty").mkdir()
+    cb.on_trial_complete(0, [], Trial(tmp_path / "empty"))
+    assert "--keep-earlier" in capsys.readouterr().err
+    assert sorted(json.loads(js.read_text())) == ["ours-s0", "ours-s1"]  # nothing lost

@@ -164,8 +164,9 @@ def test_paper_scales_evaluate_each_finished_trial_held_out_and_it_is_no_trial_p
     for name in sweeps.names():
         assert sweeps.load(name, "paper").held_out_episodes == 20, name
         assert sweeps.load(name, "smoke").held_out_episodes == 0, name
-    spec = sweeps.load("cartpole", "paper")
-    assert not any("held" in k for p in spec.points() for k in p.params())
+        assert sweeps.load(name, "paper").skipmap_episodes == (5 if name == "half" else 0), name
+    spec = sweeps.load("half", "paper")
+    assert not any("held" in k or "skipmap" in k for p in spec.points() for k in p.params())
 
 
 def test_beta_horizon_is_the_sweeps_not_the_runs_and_options_are_recorded():

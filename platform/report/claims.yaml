@@ -129,9 +129,10 @@ claims:
       where the expert is knowledgeable (x > 0).
     sweep: half
     figures: [half/skip_map.png]
-    command: [make sweep EXP=half SCALE=paper, make skipmap EXP=half]
+    command: [make sweep EXP=half SCALE=paper]
     note: >-
-      The skip map needs the trained agents' checkpoints; the figure is that of the short run.
+      Each trial of the half sweep adds itself to the skip map as it finishes; the figure is
+      that of the short run until the paper-scale trials replace it.
     tests:
       - {kind: skip_side, name: longer skips where the half expert is good, needs_steps: paper,
          subject: {method: ours, expert: half}}

@@ -35,7 +35,7 @@ from typing import Any
 import numpy as np
 
 from tte.algorithms.policy import SkipPolicy
-from tte.platform.locations import REPO_ROOT, results_dir
+from tte.platform.locations import in_repo, results_dir
 from tte.platform.report.data import PlotError
 from tte.platform.report.evidence import RUN_MARK, run_of
 from tte.platform.report.metrics import paired_difference_ci
@@ -61,13 +61,6 @@ def evaluate_policy(policy: SkipPolicy, env_name: str, episodes: int, seed: int,
     env.close()
     return {**_stats(res.returns, seed), "ran_to_time_limit": res.ran_to_time_limit,
             "terminations": res.terminations}
-
-
-def in_repo(path: Path) -> str:
-    """``path`` relative to the repository where it lies inside it (``runs/ray_results/...``:
-    the same in every clone), else absolute."""
-    path = Path(path).resolve()
-    return str(path.relative_to(REPO_ROOT)) if path.is_relative_to(REPO_ROOT) else str(path)
 
 
 def with_its_expert(policy: SkipPolicy, params: dict[str, Any], env_name: str) -> Any:

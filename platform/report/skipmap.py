@@ -27,7 +27,7 @@ from typing import Any
 import numpy as np
 
 from tte.algorithms.policy import SkipPolicy
-from tte.platform.locations import results_dir
+from tte.platform.locations import in_repo, results_dir
 from tte.platform.report.data import PlotError
 from tte.platform.report.trials import (
     agents,
@@ -201,12 +201,15 @@ def redraw(json_path: str | Path, out_dir: str | Path | None = None) -> Path:
                           axis_names=axes_for(env)[1], note=caption(stats))
 
 
-def skipmap(targets: Sequence[str], out_dir: str | None = None, episodes: int = 5,
+def skipmap(targets: Sequence[str], out_dir: str | Path | None = None, episodes: int = 5,
             env: str | None = None, expert: str | None = None, seed: int = 0,
-            scale: str | None = None) -> list[Path]:
+            scale: str | None = None, keep_earlier: bool = False) -> list[Path]:
     """Fig. 4 for a sweep name (its newest experiment at ``scale``: every trial that has an
     expert) or for trial/checkpoint dirs.  ``env`` / ``expert`` (names) override what the
-    trial's ``params.json`` says.  Returns the PNG and JSON written."""
+    trial's ``params.json`` says.  ``keep_earlier``: the agents of an existing
+    ``skip_map.json`` that this call does not replace stay in it and in the figure (those
+    with trajectories: a sweep adds each trial as it finishes).  Returns the PNG and JSON
+    written."""
     import tte.experts
 
     dirs, name = trial_dirs(targets, scale)
@@ -229,7 +232,7 @@ def skipmap(targets: Sequence[str], out_dir: str | None = None, episodes: int = 
             trajs = rollout(policy, env_name, tte.experts.make(expert_name), episodes, seed)
             drawn = axes_for(env_name)[0]
             own = members[member]["params"] if member is not None else params.get("params", {})
-            info = {"checkpoint": str(ckpt), "env": env_name, "expert": expert_name,
+            info = {"checkpoint": in_repo(ckpt), "env": env_name, "expert": expert_name,
                     "steps": own.get("steps"), "seed": own.get("seed"),
                     **skip_stats(trajs, index=drawn[0]),
                     "trajectories": [to_json(t, drawn) for t in trajs]}
@@ -240,6 +243,11 @@ def skipmap(targets: Sequence[str], out_dir: str | None = None, episodes: int = 
     trials_scale = scales.pop() if len(scales) == 1 else None
     out = Path(out_dir) if out_dir else results_dir(name or "skipmap", trials_scale)
     out.mkdir(parents=True, exist_ok=True)
+    if keep_earlier and (out / "skip_map.json").is_file():
+        earlier = json.loads((out / "skip_map.json").read_text())
+        trials = {title: (info, [from_json(e) for e in info["trajectories"]])
+                  for title, info in earlier.items()
+                  if title not in trials and info.get("trajectories")} | trials
     stats = {title: info for title, (info, _) in trials.items()}
     env_name = next(iter(stats.values()))["env"]
     png = plot_skip_maps(_panels_by_expert(trials), out, axes=(0, 1),

@@ -76,14 +76,18 @@ class ArchiveFinishedCallback(tune.Callback):
     pack) is then evaluated on that many shared episodes, its expert on the same ones
     (:func:`tte.platform.report.evaluate.evaluate`), into ``evaluation.json`` beside the
     archive, so that the held-out comparison does not depend on checkpoints, which stay in
-    the git-ignored ``runs/``."""
+    the git-ignored ``runs/``.  With ``skipmap_episodes`` > 0 it is also rolled out with its
+    expert for Fig. 4 (:func:`tte.platform.report.skipmap.skipmap`), added to the sweep's
+    ``skip_map.json`` and figure."""
 
     def __init__(self, sweep: str, scale: str, experiment_dir: str | Path,
-                 tracking_uri: str | None = None, held_out_episodes: int = 0) -> None:
+                 tracking_uri: str | None = None, held_out_episodes: int = 0,
+                 skipmap_episodes: int = 0) -> None:
         self.sweep, self.scale = sweep, scale
         self.experiment_dir = str(experiment_dir)
         self.tracking_uri = tracking_uri
         self.held_out_episodes = held_out_episodes
+        self.skipmap_episodes = skipmap_episodes
 
     def on_trial_complete(self, iteration: int, trials: list, trial: Any, **info: Any) -> None:
         try:
@@ -99,14 +103,36 @@ class ArchiveFinishedCallback(tune.Callback):
                 print(f"[tte] finished trial archived: {path}", flush=True)
         if getattr(self, "held_out_episodes", 0):  # a callback restored from an older run: 0
             self.evaluate_held_out(trial)
+        if getattr(self, "skipmap_episodes", 0):
+            self.add_to_skipmap(trial)
+
+    @property
+    def out_dir(self) -> Path:
+        """``<archive>/<sweep>/`` (``<scale>/`` below it but at the paper scale, as
+        :func:`~tte.platform.locations.results_dir`: a smoke run never touches the reported files)."""
+        out_dir = archive_root() / self.sweep
+        return out_dir if self.scale == "paper" else out_dir / self.scale
+
+    def add_to_skipmap(self, trial: Any) -> list[Path]:
+        """Fig. 4's rollouts of ``trial`` added to the sweep's skip map; a warning on failure."""
+        from tte.platform.report.skipmap import skipmap
+
+        print(f"[tte] skip map of {trial}: {self.skipmap_episodes} episodes with its expert", flush=True)
+        try:
+            return skipmap([str(trial.path)], out_dir=self.out_dir, episodes=self.skipmap_episodes,
+                           keep_earlier=True)
+        except Exception as exc:  # noqa: BLE001 - the trial is archived; the sweep goes on
+            print(f"[tte] warning: skip map of {trial} failed: {exc}; add it with: "
+                  f"tte skipmap {trial.path} --episodes {self.skipmap_episodes} --out {self.out_dir} "
+                  "--keep-earlier",
+                  file=sys.stderr, flush=True)
+            return []
 
     def evaluate_held_out(self, trial: Any) -> Path | None:
         """The held-out evaluation of ``trial`` (its final checkpoint); a warning on failure."""
         from tte.platform.report.evaluate import evaluate
 
-        out_dir = archive_root() / self.sweep
-        if self.scale != "paper":  # as results_dir: a smoke run never touches the reported files
-            out_dir = out_dir / self.scale
+        out_dir = self.out_dir
         print(f"[tte] held-out evaluation of {trial}: {self.held_out_episodes} episodes, "
               "its expert on the same episodes", flush=True)
         try:
@@ -204,7 +230,8 @@ def run_sweep(spec: SweepSpec, resume: bool = False, trainable: type | None = No
                 tracking_uri=tracking_uri, service_metrics=service_metrics,
                 checkpointed_only=True)
             archiver = ArchiveFinishedCallback(spec.name, spec.scale, exp_dir, tracking_uri,
-                                               getattr(spec, "held_out_episodes", 0))
+                                               getattr(spec, "held_out_episodes", 0),
+                                               getattr(spec, "skipmap_episodes", 0))
             tuner = tune.Tuner(
                 resources,
                 param_space=param_space(spec),

@@ -92,6 +92,13 @@ class Method:
         return self.mode in ("propose", "add_to_expert")
 
     @property
+    def packable(self) -> bool:
+        """Its seeds can train together in a seed pack (``tte.algorithms.rllib.pack``); a jump
+        start, IBRL's choice between proposals and a residual on the expert train one seed
+        per trial, whatever the sweep's ``seeds_per_trial``."""
+        return self.jump_start is None and not self.expert_target and not self.residual
+
+    @property
     def residual(self) -> bool:
         """The agent's action is a correction added to the expert's (residual RL)."""
         return self.mode == "add_to_expert"

@@ -7,6 +7,10 @@ member of a pack is the grid point a single-seed sweep would run (:class:`TrialP
 its name and its params plus ``seeds_per_trial``): every member is tracked and archived
 as that trial, so packed and unpacked seeds read alike.
 
+A method that cannot train in a pack (:attr:`tte.algorithms.methods.Method.packable`:
+JSRL, IBRL, residual RL) keeps one seed per trial, its grid points' ``seeds_per_trial``
+at 1.
+
 A member the archive holds as finished (``SweepSpec.skip``) leaves its pack: the pack
 runs for its other members only, and a pack with none left is not run.  Packs are cut
 before the finished members leave, so the other packs keep their members.
@@ -80,10 +84,15 @@ def packs(spec: SweepSpec) -> list[Pack]:
     if k == 1:
         return [Pack((p,), packed=False) for p in spec.points()]
     by_config: dict[str, list[TrialPoint]] = {}
+    singles: list[Pack] = []
     for p in spec.points(include_skipped=True):  # seed order within a configuration
+        if p.seeds_per_trial == 1:  # a method that trains one seed per trial
+            if p.name not in spec.skip:
+                singles.append(Pack((p,), packed=False))
+            continue
         by_config.setdefault(_configuration(p), []).append(p)
     rank = {p.name: i for i, p in enumerate(spec.points(include_skipped=True))}
-    out: list[Pack] = []
+    out: list[Pack] = singles
     for points in by_config.values():
         ordered = sorted(points, key=lambda p: spec.seed_list.index(p.seed))
         for i in range(0, len(ordered), k):
@@ -97,4 +106,8 @@ def describe(spec: SweepSpec) -> str:
     """:meth:`SweepSpec.describe`, and with seed packs how many Tune trials they make."""
     k = pack_size(spec)
     text = spec.describe()
-    return f"{text} in {len(packs(spec))} packs of up to {k} seeds" if k > 1 else text
+    if k == 1:
+        return text
+    alone = sorted({p.method for p in spec.points() if p.seeds_per_trial == 1})
+    return (f"{text} in {len(packs(spec))} packs of up to {k} seeds"
+            + (f" ({', '.join(alone)}: one seed per trial)" if alone else ""))

@@ -238,7 +238,7 @@ class SweepSpec:
                     steps_per_iteration=self.steps_per_iteration,
                     max_skip=self.max_skip, overrides=dict(self.overrides),
                     beta_horizon=self.beta_horizon,
-                    seeds_per_trial=getattr(self, "seeds_per_trial", 1))
+                    seeds_per_trial=getattr(self, "seeds_per_trial", 1) if row.packable else 1)
                 if p.name not in seen:
                     seen.add(p.name)
                     out.append(p)

@@ -62,6 +62,26 @@ def test_one_seed_per_trial_is_the_grid_without_packs():
     assert not any("members" in c or "seeds_per_trial" in c["params"] for c in got)
 
 
+def test_methods_that_cannot_pack_keep_one_seed_per_trial():
+    """JSRL, IBRL and residual RL do not run in a pack (the learner refuses them): in a
+    packed sweep (the degradation sweep's paper scale) each of their seeds is its own trial,
+    with the single-seed params, and the other methods are packed."""
+    spec = sweeps.load("degrade", "paper")
+    assert spec.seeds_per_trial == 3
+    by_method: dict[str, list] = {}
+    for pack in packs(spec):
+        by_method.setdefault(pack.lead.method, []).append(pack)
+    for method in ("jsrl", "ibrl", "residual"):
+        assert all(not p.packed and len(p.members) == 1 for p in by_method[method])
+        assert len(by_method[method]) == 7 * 3  # every cell, every seed
+        assert all("seeds_per_trial" not in p.lead.params() for p in by_method[method])
+        assert all("members" not in c for c in _configs(spec) if c["params"]["method"] == method)
+    for method in ("ours", "dagger", "td3", "temporl"):
+        assert all(p.packed and p.seeds == [0, 1, 2] for p in by_method[method])
+    assert len(packs(spec)) == 4 * 7 - 2 * 6 + 3 * 7 * 3  # td3, temporl: one cell
+    assert "(ibrl, jsrl, residual: one seed per trial)" in describe(spec)
+
+
 def test_pack_names_say_their_seeds():
     assert seeds_label([3]) == "s3"
     assert seeds_label([0, 1, 2]) == "s0-s2"

@@ -191,6 +191,9 @@ class SweepSpec:
     plot: PlotSpec = field(default_factory=PlotSpec)
     skip: tuple[str, ...] = ()  # trial names that finished earlier (the archive): not run
     seeds_per_trial: int = 1  # seeds trained together in one trial (tte.sweeps.packs)
+    #: a method that cannot pack (``Method.packable``) keeps one seed per trial; False in a
+    #: spec saved before the rule (its resumed run keeps the trial list it saved)
+    split_unpackable: bool = True
     gpus_per_trial: float = 0.0  # GPUs Tune gives each trial (> 0: the learner on "cuda")
     #: cells (kind, sigma) of the expert's degradation (:mod:`tte.algorithms.degradation`);
     #: [None]: no degradation axis.  A ``mismatch`` cell swaps the MPC for its mismatched one.
@@ -238,7 +241,8 @@ class SweepSpec:
                     steps_per_iteration=self.steps_per_iteration,
                     max_skip=self.max_skip, overrides=dict(self.overrides),
                     beta_horizon=self.beta_horizon,
-                    seeds_per_trial=getattr(self, "seeds_per_trial", 1) if row.packable else 1)
+                    seeds_per_trial=getattr(self, "seeds_per_trial", 1)
+                    if row.packable or not getattr(self, "split_unpackable", False) else 1)
                 if p.name not in seen:
                     seen.add(p.name)
                     out.append(p)

@@ -80,6 +80,22 @@ def test_methods_that_cannot_pack_keep_one_seed_per_trial():
         assert all(p.packed and p.seeds == [0, 1, 2] for p in by_method[method])
     assert len(packs(spec)) == 4 * 7 - 2 * 6 + 3 * 7 * 3  # td3, temporl: one cell
     assert "(ibrl, jsrl, residual: one seed per trial)" in describe(spec)
+    # a spec saved before the rule (a run resumed from it) keeps the trials it saved
+    assert len(packs(replace(spec, split_unpackable=False))) == 4 * 7 - 2 * 6 + 3 * 7
+
+
+def test_only_the_members_that_did_not_fail_are_evaluated_as_a_pack_finishes():
+    from types import SimpleNamespace
+
+    from tte.platform.run.runner import ArchiveFinishedCallback
+
+    members = [{"seed": s, "name": f"ours-s{s}"} for s in (0, 1, 2)]
+    trial = SimpleNamespace(config={"tte": {"members": members}}, last_result={"tte_pack": [
+        {"seed": 0, "status": "running"}, {"seed": 1, "status": "failed"},
+        {"seed": 2, "status": "running"}]})
+    assert ArchiveFinishedCallback.finished_agents(trial) == ["ours-s0", "ours-s2"]
+    single = SimpleNamespace(config={"tte": {"name": "ours-s0"}}, last_result={})
+    assert ArchiveFinishedCallback.finished_agents(single) is None
 
 
 def test_pack_names_say_their_seeds():

@@ -27,17 +27,17 @@ expert, as it is deployed, and its entry says so (``uses_expert_at_deployment``)
 
 from __future__ import annotations
 
-import json
-from collections.abc import Sequence
+from collections.abc import Collection, Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from tte.algorithms.policy import SkipPolicy
-from tte.platform.locations import in_repo, results_dir
+from tte.platform.locations import REPO_ROOT, in_repo, results_dir
 from tte.platform.report.data import PlotError
 from tte.platform.report.evidence import RUN_MARK, run_of
+from tte.platform.report.json_files import read_json, write_json
 from tte.platform.report.metrics import paired_difference_ci
 from tte.platform.report.trials import (
     agents,
@@ -126,12 +126,14 @@ def _print_versus(agent: str, expert: str, v: dict[str, Any]) -> None:
 
 def evaluate(targets: Sequence[str], episodes: int = 20, seed: int = 10_000, scale: str | None = None,
              env: str | None = None, out_dir: str | Path | None = None,
-             with_experts: bool = False, reuse_experts: bool = False) -> Path:
+             with_experts: bool = False, reuse_experts: bool = False,
+             only: Collection[str] | None = None) -> Path:
     """Every trial of ``targets`` (sweep names or trial/checkpoint dirs), and with
     ``with_experts`` every expert they used (key ``expert <name> on <env>``); returns the JSON.
     ``reuse_experts``: an expert whose entry the JSON already holds on the same episodes is
     not run again (an expert is a fixed controller: its returns on given episodes do not
-    change; used when each trial of a sweep is evaluated as it finishes)."""
+    change; used when each trial of a sweep is evaluated as it finishes).  ``only``: the
+    agents (trial names) to evaluate, e.g. a seed pack's members that did not fail."""
     dirs, name = trial_dirs(targets, scale)
     out: dict[str, Any] = {}
     experts: list[tuple[str, str]] = []
@@ -152,6 +154,8 @@ def evaluate(targets: Sequence[str], episodes: int = 20, seed: int = 10_000, sca
             raise PlotError(f"{d}: cannot tell the env; pass --env")
         expert = params.get("params", {}).get("expert", params.get("expert"))
         for title, member in agents(params, d.name):  # a seed pack: each member by its name
+            if only is not None and title not in only:
+                continue
             policy, ckpt = newest_policy(checkpoints, member)
             deployed = with_its_expert(policy, params, env_name)
             res = evaluate_policy(policy, env_name, episodes, seed, deployed)
@@ -164,6 +168,8 @@ def evaluate(targets: Sequence[str], episodes: int = 20, seed: int = 10_000, sca
                 if (expert, env_name) not in experts:
                     experts.append((expert, env_name))
     if not out:
+        if only is not None:
+            raise PlotError(f"none of {', '.join(only) or 'no agents'} is in {', '.join(map(str, targets))}")
         raise PlotError(f"no trial of {', '.join(map(str, targets))} has a checkpoint yet")
     from tte.experts import names as registered
 
@@ -198,7 +204,7 @@ def evaluate(targets: Sequence[str], episodes: int = 20, seed: int = 10_000, sca
         print(f"[evaluate] warning: kept entry {title} is of {Path(kept[title]['checkpoint']).name}, "
               f"but its trial now has {newest.name}; to replace it: tte evaluate {newest.parent} "
               f"--episodes {episodes} --seed {seed} --out {path.parent}", flush=True)
-    path.write_text(json.dumps({**kept, **out}, indent=2))
+    write_json(path, {**kept, **out})
     return path
 
 
@@ -220,6 +226,7 @@ def outdated_entries(entries: dict[str, Any]) -> dict[str, Path]:
         if "checkpoint" not in entry:
             continue  # an expert's entry
         ckpt = Path(entry["checkpoint"])
+        ckpt = ckpt if ckpt.is_absolute() else REPO_ROOT / ckpt  # stored relative to the repository
         try:
             newest = find_checkpoints(ckpt.parent)[0]
         except PlotError:
@@ -232,12 +239,7 @@ def outdated_entries(entries: dict[str, Any]) -> dict[str, Path]:
 def earlier_entries(path: Path, now: dict[str, Any], episodes: int, seed: int) -> dict[str, Any]:
     """The entries of an existing ``evaluation.json`` that ``now`` does not replace and that
     ran on the same episodes (``episodes`` from seed ``seed``)."""
-    if not path.is_file():
-        return {}
-    try:
-        old = json.loads(path.read_text())
-    except ValueError:
-        return {}
+    old = read_json(path)
     kept = {}
     for k, v in old.items():
         if not (isinstance(v, dict) and v.get("episodes") == episodes and v.get("first_seed") == seed):

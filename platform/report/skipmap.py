@@ -19,7 +19,7 @@ so :func:`redraw` draws the figure again without the checkpoints.
 from __future__ import annotations
 
 import json
-from collections.abc import Sequence
+from collections.abc import Collection, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -29,6 +29,7 @@ import numpy as np
 from tte.algorithms.policy import SkipPolicy
 from tte.platform.locations import in_repo, results_dir
 from tte.platform.report.data import PlotError
+from tte.platform.report.json_files import read_json, write_json
 from tte.platform.report.trials import (
     agents,
     find_checkpoints,
@@ -203,13 +204,15 @@ def redraw(json_path: str | Path, out_dir: str | Path | None = None) -> Path:
 
 def skipmap(targets: Sequence[str], out_dir: str | Path | None = None, episodes: int = 5,
             env: str | None = None, expert: str | None = None, seed: int = 0,
-            scale: str | None = None, keep_earlier: bool = False) -> list[Path]:
+            scale: str | None = None, keep_earlier: bool = False,
+            only: Collection[str] | None = None) -> list[Path]:
     """Fig. 4 for a sweep name (its newest experiment at ``scale``: every trial that has an
     expert) or for trial/checkpoint dirs.  ``env`` / ``expert`` (names) override what the
     trial's ``params.json`` says.  ``keep_earlier``: the agents of an existing
     ``skip_map.json`` that this call does not replace stay in it and in the figure (those
-    with trajectories: a sweep adds each trial as it finishes).  Returns the PNG and JSON
-    written."""
+    with trajectories: a sweep adds each trial as it finishes).  ``only``: the agents
+    (trial names) to roll out, e.g. a seed pack's members that did not fail.  Returns the
+    PNG and JSON written."""
     import tte.experts
 
     dirs, name = trial_dirs(targets, scale)
@@ -226,6 +229,8 @@ def skipmap(targets: Sequence[str], out_dir: str | Path | None = None, episodes:
             continue
         members = params.get("members") or []
         for title, member in agents(params, d.name):  # a seed pack: each member by its name
+            if only is not None and title not in only:
+                continue
             policy, ckpt = newest_policy(checkpoints, member)
             print(f"[skipmap] {title}: {episodes} episodes with expert {expert_name!r}",
                   flush=True)
@@ -243,8 +248,8 @@ def skipmap(targets: Sequence[str], out_dir: str | Path | None = None, episodes:
     trials_scale = scales.pop() if len(scales) == 1 else None
     out = Path(out_dir) if out_dir else results_dir(name or "skipmap", trials_scale)
     out.mkdir(parents=True, exist_ok=True)
-    if keep_earlier and (out / "skip_map.json").is_file():
-        earlier = json.loads((out / "skip_map.json").read_text())
+    if keep_earlier:
+        earlier = read_json(out / "skip_map.json")
         trials = {title: (info, [from_json(e) for e in info["trajectories"]])
                   for title, info in earlier.items()
                   if title not in trials and info.get("trajectories")} | trials
@@ -253,5 +258,5 @@ def skipmap(targets: Sequence[str], out_dir: str | Path | None = None, episodes:
     png = plot_skip_maps(_panels_by_expert(trials), out, axes=(0, 1),
                          axis_names=axes_for(env_name)[1], note=caption(stats))
     js = out / "skip_map.json"
-    js.write_text(json.dumps(stats, indent=1))
+    write_json(js, stats, indent=1)
     return [png, js]

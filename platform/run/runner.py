@@ -106,6 +106,17 @@ class ArchiveFinishedCallback(tune.Callback):
         if getattr(self, "skipmap_episodes", 0):
             self.add_to_skipmap(trial)
 
+    @staticmethod
+    def finished_agents(trial: Any) -> list[str] | None:
+        """The trial names of a seed pack's members that did not fail (None: a single-seed
+        trial, whose one agent finished since Tune completed it)."""
+        members = (getattr(trial, "config", None) or {}).get("tte", {}).get(MEMBERS_KEY)
+        if not members:
+            return None
+        status = {int(m.get("seed", -1)): m.get("status")
+                  for m in (getattr(trial, "last_result", None) or {}).get(PACK_KEY, [])}
+        return [m["name"] for m in members if status.get(int(m["seed"])) != MEMBER_FAILED]
+
     @property
     def out_dir(self) -> Path:
         """``<archive>/<sweep>/`` (``<scale>/`` below it but at the paper scale, as
@@ -120,7 +131,7 @@ class ArchiveFinishedCallback(tune.Callback):
         print(f"[tte] skip map of {trial}: {self.skipmap_episodes} episodes with its expert", flush=True)
         try:
             return skipmap([str(trial.path)], out_dir=self.out_dir, episodes=self.skipmap_episodes,
-                           keep_earlier=True)
+                           keep_earlier=True, only=self.finished_agents(trial))
         except Exception as exc:  # noqa: BLE001 - the trial is archived; the sweep goes on
             print(f"[tte] warning: skip map of {trial} failed: {exc}; add it with: "
                   f"tte skipmap {trial.path} --episodes {self.skipmap_episodes} --out {self.out_dir} "
@@ -137,7 +148,8 @@ class ArchiveFinishedCallback(tune.Callback):
               "its expert on the same episodes", flush=True)
         try:
             return evaluate([str(trial.path)], episodes=self.held_out_episodes,
-                            out_dir=out_dir, with_experts=True, reuse_experts=True)
+                            out_dir=out_dir, with_experts=True, reuse_experts=True,
+                            only=self.finished_agents(trial))
         except Exception as exc:  # noqa: BLE001 - the trial is archived; the sweep goes on
             print(f"[tte] warning: held-out evaluation of {trial} failed: {exc}; run it again "
                   f"with: tte evaluate {trial.path} --episodes {self.held_out_episodes} "
@@ -164,6 +176,10 @@ def run_sweep(spec: SweepSpec, resume: bool = False, trainable: type | None = No
     trainable = trainable or TTETrainable
     if services is None:
         services = trainable is TTETrainable
+    # what each finished trial gets (the sweep's YAML now, also for a run resumed from an
+    # older spec); nothing for the dry run's synthetic checkpoints
+    at_trial_end = {k: getattr(spec, k, 0) if trainable is TTETrainable else 0
+                    for k in ("held_out_episodes", "skipmap_episodes")}
     if resume:
         exp_dir = resume_dir or experiment_to_resume(spec, required=True)
         saved = load_saved_spec(exp_dir)
@@ -221,6 +237,9 @@ def run_sweep(spec: SweepSpec, resume: bool = False, trainable: type | None = No
                              if isinstance(cb, MLflowTrackingCallback)), None)
             if callback is not None:
                 callback.checkpointed_only = True
+            for archiver in tune_compat.restored_callbacks(tuner) or []:
+                if isinstance(archiver, ArchiveFinishedCallback):
+                    vars(archiver).update(at_trial_end)
         else:
             if not resume:
                 save_spec(spec, exp_dir, parent_params(spec))
@@ -230,8 +249,7 @@ def run_sweep(spec: SweepSpec, resume: bool = False, trainable: type | None = No
                 tracking_uri=tracking_uri, service_metrics=service_metrics,
                 checkpointed_only=True)
             archiver = ArchiveFinishedCallback(spec.name, spec.scale, exp_dir, tracking_uri,
-                                               getattr(spec, "held_out_episodes", 0),
-                                               getattr(spec, "skipmap_episodes", 0))
+                                               **at_trial_end)
             tuner = tune.Tuner(
                 resources,
                 param_space=param_space(spec),

@@ -22,7 +22,7 @@ SWEEP_ARGS = --scale $(SCALE) $(if $(SEEDS),--seeds $(SEEDS)) $(if $(STEPS),--st
              $(foreach o,$(OVERRIDES),--override $(o))
 
 .PHONY: help install test lint sweep report benchmark report-check repro repro-cartpole repro-ablation repro-lunarlander repro-wind repro-beta plot skipmap mlflow-ui expert band-configs experts-table \
-        bench bench-expert bench-expert-batch bench-expert-calls bench-gpu bench-guided bench-learner bench-pack bench-services bench-tracking clean
+        bench bench-expert bench-expert-batch bench-expert-calls bench-gpu bench-guided bench-learner bench-pack bench-pack-update bench-services bench-tracking clean
 
 help:  ## list the targets
 	@grep -E '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | sed -E 's/:.*## /\t/' | expand -t 18
@@ -117,6 +117,9 @@ bench-guided: $(STAMP)  ## what the expert's queries cost IBRL, residual RL and 
 bench-pack: $(VENV)/.installed-bench  ## a 10-seed pack vs single-seed (steps/s, roofline, memory) -> results/bench.json
 	$(PY) benchmarks/bench_learner.py --only rllib_td3 rllib_ours pack10_td3 pack10_ours pack10_ours_one_batch --steps 300
 
+bench-pack-update: $(STAMP)  ## a 10-seed pack's update alone vs one seed's, eager and compiled, one core -> results/bench_pack_update.json
+	$(PY) benchmarks/bench_pack_update.py
+
 bench-gpu:  ## a K = 10 pack's update throughput on the GPU (torch alone; no install) -> results/bench_gpu.json
 	$(if $(wildcard $(PY)),$(PY),python3) benchmarks/bench_gpu.py
 
@@ -126,7 +129,7 @@ bench-services: $(STAMP)  ## expert-service queries/s and latency -> results/ben
 bench-tracking: $(STAMP)  ## MLflow tracking callback vs Ray's MLflowLoggerCallback (store calls, s per result)
 	$(PY) benchmarks/bench_tracking.py
 
-bench: bench-expert bench-expert-batch bench-expert-calls bench-guided bench-learner bench-pack bench-services  ## all benchmarks
+bench: bench-expert bench-expert-batch bench-expert-calls bench-guided bench-learner bench-pack bench-pack-update bench-services  ## all benchmarks
 
 clean:  ## remove local run data (MLflow DB, Ray results); keeps .venv and results/
 	rm -rf runs

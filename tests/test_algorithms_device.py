@@ -201,3 +201,17 @@ def test_a_single_seed_trial_trains_on_cuda(ray_local):
 def test_bench_gpu_measures_on_cuda():
     r = bench.measure("cuda", "eager", updates=2, warmup=1)
     assert r["member_updates_per_s"] > 0 and r["losses_finite"]
+
+
+def test_bench_pack_update_compares_a_packs_update_with_one_seeds(tmp_path):
+    spec = importlib.util.spec_from_file_location("bench_pack_update",
+                                                  REPO / "benchmarks" / "bench_pack_update.py")
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+    out = bench.main(["--rounds", "1", "--member-updates", "10", "--variants", "pack_groups_of_one",
+                      "--out", str(tmp_path / "b.json")])
+    assert sorted(out["member_updates_per_s"]) == ["pack_groups_of_one", "single"]
+    assert out["vs_single"]["single"] == 1.0 and out["vs_single"]["pack_groups_of_one"] > 0
+    assert json.loads((tmp_path / "b.json").read_text())["cpu"] == out["cpu"]
+    with pytest.raises(SystemExit, match="not 'nope'"):
+        bench.main(["--variants", "nope", "--out", str(tmp_path / "c.json")])

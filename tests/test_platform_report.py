@@ -171,6 +171,26 @@ def test_a_claim_takes_the_current_learners_trials_once_they_are_as_many(tmp_pat
     assert [ln.label for ln in ev.siblings(found)] == ["Ours", "Ours [earlier learner]"]
 
 
+def test_a_seed_packs_wall_time_is_counted_once_and_shared_by_its_members():
+    from tte.platform.report.compute import core_seconds, cost_of
+    from tte.platform.report.data import SweepData
+
+    def run(seed, wall, pack="2", method="ours", started="t0"):
+        params = {"sweep": "demo", "method": method, "seed": str(seed), "steps": "1000"}
+        if pack:
+            params["seeds_per_trial"] = pack
+        return RunData(params, ([1000], [1.0]), ([1000], [1.0]), steps_done=1000.0, wall_s=wall,
+                       parent_run="paper-1", provenance={"started": started, "finished": "t1"})
+
+    # one pack of two (same trial), another method's pack started the same second, a lone seed
+    runs = [run(0, 400.0), run(1, 400.0), run(0, 300.0, method="td3"), run(1, 300.0, method="td3"),
+            run(2, 250.0, pack="")]
+    assert core_seconds(runs) == [200.0, 200.0, 150.0, 150.0, 250.0]
+    cost = cost_of(SweepData("demo", "archive", "paper-1", "paper", runs=runs))
+    assert cost.trial_hours == pytest.approx((400 + 300 + 250) / 3600)
+    assert cost.steps_per_s == pytest.approx(1000 / 200)  # median of 5, 5, 6.67, 6.67, 4
+
+
 def test_compute_runs_whole_trials_in_waves_of_one_per_core():
     from tte.platform.report.compute import hours_on
 

@@ -5,6 +5,7 @@ second measured here, one trial per CPU core."""
 from __future__ import annotations
 
 import math
+from collections import Counter
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -12,12 +13,14 @@ from typing import Any
 from tte.platform.report import archive
 from tte.platform.report.data import RunData, SweepData
 from tte.platform.report.summary import finite_median
+from tte.sweeps.spec import PACK_PARAM
 
 
 @dataclass(frozen=True)
 class Cost:
-    """The archived trials of one sweep: how many, their real steps and trial-hours, the
-    median real steps per second of a trial, and how many have no wall time."""
+    """The archived trials of one sweep: how many, their real steps and core-hours (a seed
+    pack's wall time counted once, shared by its members), the median real steps per second
+    of a trial (a pack member: over its share), and how many have no wall time."""
 
     sweep: str
     trials: int
@@ -27,12 +30,31 @@ class Cost:
     untimed: int
 
 
+def _pack_of(run: RunData) -> tuple | None:
+    """What the members of one seed pack share (the trial's run, start, end, wall time and
+    every param but the seed); None for a trial that trained alone."""
+    if int(run.params.get(PACK_PARAM, "1") or 1) <= 1:
+        return None
+    p = run.provenance
+    return (run.parent_run, p.get("started"), p.get("finished"), run.wall_s,
+            tuple(sorted((k, v) for k, v in run.params.items() if k != "seed")))
+
+
+def core_seconds(runs: Sequence[RunData]) -> list[float]:
+    """Each run's share of the core time it trained on: its wall time, split evenly between
+    the members of a seed pack (one trial, one core, one wall time for all of them)."""
+    members = Counter(key for r in runs if (key := _pack_of(r)) is not None)
+    return [r.wall_s / members[key] if (key := _pack_of(r)) is not None else r.wall_s
+            for r in runs]
+
+
 def cost_of(data: SweepData) -> Cost:
     own = [r for r in data.runs if r.get("sweep") == data.name]
-    timed = [r for r in own if r.wall_s > 0 and not math.isnan(r.wall_s)]
+    timed = [(r, s) for r, s in zip(own, core_seconds(own), strict=True)
+             if r.wall_s > 0 and not math.isnan(r.wall_s)]
     return Cost(data.name, len(own), sum(r.steps_done for r in own),
-                sum(r.wall_s for r in timed) / 3600,
-                finite_median([r.steps_done / r.wall_s for r in timed]), len(own) - len(timed))
+                sum(s for _, s in timed) / 3600,
+                finite_median([r.steps_done / s for r, s in timed]), len(own) - len(timed))
 
 
 @dataclass(frozen=True)

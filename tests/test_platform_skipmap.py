@@ -201,19 +201,20 @@ def test_fig4_is_redrawn_from_its_json_with_one_panel_per_expert(tmp_path):
         redraw(tmp_path / "old.json")
 
 
-def test_a_finished_trial_is_evaluated_held_out_beside_the_archive(ray_local, tmp_path, monkeypatch, capsys):
-    """``held_out_episodes``: as a trial finishes, its final policy and its expert run on the
-    shared episodes into the archive's ``evaluation.json``; the expert runs once per sweep."""
-    import tte.platform.report.evaluate as evaluation
+class FinishedTrial:
+    """What ``ArchiveFinishedCallback`` reads of a Tune trial that finished: its directory."""
+
+    def __init__(self, path):
+        self.path = str(path)
+
+    def __str__(self):
+        return self.path.rsplit("/", 1)[-1]
+
+
+def two_finished_trials(tmp_path, monkeypatch):
+    """Two trained Ours trials (``ours-s0``, ``ours-s1``) on PointReach as finished Tune
+    trials, the archive under ``tmp_path / "archive"`` and MLflow's archiving left out."""
     import tte.platform.report.load as load
-    from tte.platform.run.runner import ArchiveFinishedCallback
-
-    class Trial:  # what the callback reads of a Tune trial
-        def __init__(self, path):
-            self.path = str(path)
-
-        def __str__(self):
-            return self.path.rsplit("/", 1)[-1]
 
     monkeypatch.setenv("TTE_ARCHIVE_DIR", str(tmp_path / "archive"))
     monkeypatch.setattr(load, "save_tracked", lambda *a, **k: [])
@@ -222,8 +223,18 @@ def test_a_finished_trial_is_evaluated_held_out_beside_the_archive(ray_local, tm
     shutil.copytree(first, second)
     (second / "params.json").write_text(json.dumps(
         {"tte": {"name": "ours-s1", "env": "pointreach", "params": {"expert": "point_reach"}}}))
+    return FinishedTrial(first), FinishedTrial(second)
+
+
+def test_a_finished_trial_is_evaluated_held_out_beside_the_archive(ray_local, tmp_path, monkeypatch, capsys):
+    """``held_out_episodes``: as a trial finishes, its final policy and its expert run on the
+    shared episodes into the archive's ``evaluation.json``; the expert runs once per sweep."""
+    import tte.platform.report.evaluate as evaluation
+    from tte.platform.run.runner import ArchiveFinishedCallback
+
+    first, second = two_finished_trials(tmp_path, monkeypatch)
     cb = ArchiveFinishedCallback("demo", "paper", tmp_path, held_out_episodes=3)
-    cb.on_trial_complete(0, [], Trial(first))
+    cb.on_trial_complete(0, [], first)
     path = tmp_path / "archive" / "demo" / "evaluation.json"
     out = json.loads(path.read_text())
     assert sorted(out) == ["expert point_reach on pointreach", "ours-s0"]
@@ -235,7 +246,7 @@ def test_a_finished_trial_is_evaluated_held_out_beside_the_archive(ray_local, tm
     calls = []
     run_expert = evaluation.evaluate_expert
     monkeypatch.setattr(evaluation, "evaluate_expert", lambda *a: calls.append(a) or run_expert(*a))
-    cb.on_trial_complete(0, [], Trial(second))  # the expert's entry on these episodes is kept
+    cb.on_trial_complete(0, [], second)  # the expert's entry on these episodes is kept
     out = json.loads(path.read_text())
     assert calls == [] and sorted(out) == ["expert point_reach on pointreach", "ours-s0", "ours-s1"]
     assert out["expert point_reach on pointreach"] == expert
@@ -244,49 +255,35 @@ def test_a_finished_trial_is_evaluated_held_out_beside_the_archive(ray_local, tm
     # another scale writes beside its own archive; a trial that cannot be evaluated is a
     # warning that says how to run it again, and the sweep goes on
     smoke = ArchiveFinishedCallback("demo", "smoke", tmp_path, held_out_episodes=2)
-    smoke.on_trial_complete(0, [], Trial(first))
+    smoke.on_trial_complete(0, [], first)
     assert len(calls) == 1  # other episodes: the expert runs on them
     assert (tmp_path / "archive" / "demo" / "smoke" / "evaluation.json").is_file()
     (tmp_path / "empty").mkdir()
-    smoke.on_trial_complete(0, [], Trial(tmp_path / "empty"))
+    smoke.on_trial_complete(0, [], FinishedTrial(tmp_path / "empty"))
     err = capsys.readouterr().err
     assert "held-out evaluation of empty failed" in err and "tte evaluate" in err
     # off by default: nothing evaluated
     before = path.read_text()
-    ArchiveFinishedCallback("demo", "paper", tmp_path).on_trial_complete(0, [], Trial(second))
+    ArchiveFinishedCallback("demo", "paper", tmp_path).on_trial_complete(0, [], second)
     assert path.read_text() == before
 
 
 def test_a_finished_trial_is_added_to_the_sweeps_skip_map(ray_local, tmp_path, monkeypatch, capsys):
     """``skipmap_episodes``: each trial, as it finishes, joins the sweep's ``skip_map.json``
     (with its trajectories) and the figure is drawn again with every agent so far."""
-    import tte.platform.report.load as load
     from tte.platform.run.runner import ArchiveFinishedCallback
 
-    class Trial:  # what the callback reads of a Tune trial
-        def __init__(self, path):
-            self.path = str(path)
-
-        def __str__(self):
-            return self.path.rsplit("/", 1)[-1]
-
-    monkeypatch.setenv("TTE_ARCHIVE_DIR", str(tmp_path / "archive"))
-    monkeypatch.setattr(load, "save_tracked", lambda *a, **k: [])
-    first = trained_trial(tmp_path, "ours", "ours-s0", "point_reach")
-    second = tmp_path / "second"
-    shutil.copytree(first, second)
-    (second / "params.json").write_text(json.dumps(
-        {"tte": {"name": "ours-s1", "env": "pointreach", "params": {"expert": "point_reach"}}}))
+    first, second = two_finished_trials(tmp_path, monkeypatch)
     cb = ArchiveFinishedCallback("demo", "paper", tmp_path, skipmap_episodes=1)
-    cb.on_trial_complete(0, [], Trial(first))
+    cb.on_trial_complete(0, [], first)
     js = tmp_path / "archive" / "demo" / "skip_map.json"
     assert list(json.loads(js.read_text())) == ["ours-s0"]
-    cb.on_trial_complete(0, [], Trial(second))
+    cb.on_trial_complete(0, [], second)
     stats = json.loads(js.read_text())
     assert sorted(stats) == ["ours-s0", "ours-s1"] and all(len(s["trajectories"]) == 1 for s in stats.values())
     assert (tmp_path / "archive" / "demo" / "skip_map.png").stat().st_size > 10_000
     assert not (tmp_path / "archive" / "demo" / "evaluation.json").exists()  # held-out is off
     (tmp_path / "empty").mkdir()
-    cb.on_trial_complete(0, [], Trial(tmp_path / "empty"))
+    cb.on_trial_complete(0, [], FinishedTrial(tmp_path / "empty"))
     assert "--keep-earlier" in capsys.readouterr().err
     assert sorted(json.loads(js.read_text())) == ["ours-s0", "ours-s1"]  # nothing lost

@@ -31,11 +31,11 @@ def runs_artifacts_dir() -> Path:
     return runs_dir() / "mlartifacts"
 
 
-def results_dir(name: str, scale: str | None = None) -> Path:
+def results_dir(name: str, scale: str | None = None, root: Path | None = None) -> Path:
     """Where a sweep's figures and tables go: ``results/<sweep>/`` for the paper scale (what
     the repository reports), ``results/<sweep>/<scale>/`` for any other (a smoke run never
-    overwrites the reported figures)."""
-    base = RESULTS_DIR / name
+    overwrites the reported figures); under ``root`` instead of ``results/`` if given."""
+    base = (root or RESULTS_DIR) / name
     return base if scale in (None, "paper") else base / scale
 
 

@@ -40,7 +40,7 @@ from ray import tune
 from tte.algorithms.defaults import check_overrides
 from tte.algorithms.faults import one_line
 from tte.algorithms.settings import check_env
-from tte.platform.locations import archive_root, sweep_root
+from tte.platform.locations import archive_root, results_dir, sweep_root
 from tte.platform.run import tune_compat
 from tte.platform.run.grid import (
     param_space,
@@ -119,10 +119,8 @@ class ArchiveFinishedCallback(tune.Callback):
 
     @property
     def out_dir(self) -> Path:
-        """``<archive>/<sweep>/`` (``<scale>/`` below it but at the paper scale, as
-        :func:`~tte.platform.locations.results_dir`: a smoke run never touches the reported files)."""
-        out_dir = archive_root() / self.sweep
-        return out_dir if self.scale == "paper" else out_dir / self.scale
+        """The sweep's :func:`~tte.platform.locations.results_dir` under the archive's root."""
+        return results_dir(self.sweep, self.scale, root=archive_root())
 
     def add_to_skipmap(self, trial: Any) -> list[Path]:
         """Fig. 4's rollouts of ``trial`` added to the sweep's skip map; a warning on failure."""
@@ -143,17 +141,16 @@ class ArchiveFinishedCallback(tune.Callback):
         """The held-out evaluation of ``trial`` (its final checkpoint); a warning on failure."""
         from tte.platform.report.evaluate import evaluate
 
-        out_dir = self.out_dir
         print(f"[tte] held-out evaluation of {trial}: {self.held_out_episodes} episodes, "
               "its expert on the same episodes", flush=True)
         try:
             return evaluate([str(trial.path)], episodes=self.held_out_episodes,
-                            out_dir=out_dir, with_experts=True, reuse_experts=True,
+                            out_dir=self.out_dir, with_experts=True, reuse_experts=True,
                             only=self.finished_agents(trial))
         except Exception as exc:  # noqa: BLE001 - the trial is archived; the sweep goes on
             print(f"[tte] warning: held-out evaluation of {trial} failed: {exc}; run it again "
                   f"with: tte evaluate {trial.path} --episodes {self.held_out_episodes} "
-                  f"--with-experts --out {out_dir}", file=sys.stderr, flush=True)
+                  f"--with-experts --out {self.out_dir}", file=sys.stderr, flush=True)
             return None
 
 

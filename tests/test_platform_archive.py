@@ -102,7 +102,7 @@ def test_plot_draws_the_archive_alone_and_with_new_tracked_trials(tmp_path):
     assert "No tracked run; 8 finished trials from the archive (`results/tiny/trials/smoke/`)" in md
     # the same figures as from the store (its labels too), less the unfinished trial
     assert ("| Ours (mpc) | 3 | 500.0 (range 500.0 to 500.0) | 500.0 (range 500.0 to 500.0) | "
-            "not reached (0/3) | 2,000 [2,000–3,000] (3/3) |") in md  # IQM, median, sustained, first
+            "not reached (0/3) | 2,000 (range 2,000–3,000; 3/3) |") in md  # IQM, median, sustained, first
     assert "| TD3 | 2 | 350.0 (range 200.0 to 500.0) |" in md
 
     new = f"sqlite:///{tmp_path / 'new.db'}"

@@ -190,10 +190,10 @@ def test_plot_and_summary_from_a_tiny_store(tmp_path):
     # Ours (mpc): finals 500, 500, 500 (3 seeds: the range, no interval); 500 reached at
     # 2000, 3000, 2000, but a crossing at one of the last two evaluations is not sustained
     assert ("| Ours (mpc) | 3 | 500.0 (range 500.0 to 500.0) | 500.0 (range 500.0 to 500.0) | "
-            "not reached (0/3) | 2,000 [2,000–3,000] (3/3) |") in md
+            "not reached (0/3) | 2,000 (range 2,000–3,000; 3/3) |") in md
     # Ours_M: finals 500, 500, 300; first crossings at 3000, 2000, never -> median 3000
     assert ("| Ours_M | 3 | 433.3 (range 300.0 to 500.0) | 500.0 (range 300.0 to 500.0) | "
-            "not reached (0/3) | 3,000 [2,000–3,000] (2/3) |") in md
+            "not reached (0/3) | 3,000 (range 2,000–3,000; 2/3) |") in md
     # TD3: reached only by seed 0 -> not reached; seed 2 stopped short of its budget
     assert "| TD3 | 3 | 333.3 (range 200.0 to 500.0) | 300.0 (range 200.0 to 500.0) | " \
         "not reached (0/3); 1 unfinished | not reached (1/3) |" in md
@@ -233,7 +233,7 @@ def test_plot_at_another_threshold(tmp_path):
     plot_sweep("tiny", out_dir=tmp_path / "t", tracking_uri=uri, threshold=300)
     md = (tmp_path / "t" / "summary.md").read_text()
     # TD3 reaches 300 at 3000 (seeds 0 and 2), never on seed 1 -> median 3000 over (3000, ∞, 3000)
-    assert "not reached (0/3); 1 unfinished | 3,000 [3,000–3,000] (2/3) |" in md
+    assert "not reached (0/3); 1 unfinished | 3,000 (range 3,000–3,000; 2/3) |" in md
     assert "steps to 300, sustained" in md
 
 

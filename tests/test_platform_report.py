@@ -73,6 +73,8 @@ def test_sooner(tmp_path, seeds, ours_at, td3_at, verdict):
     claim = _claim("sooner", reference={"method": "td3"})
     (outcome,) = run_tests(gather([claim], tmp_path), claim)
     assert outcome.verdict == verdict, outcome.measured
+    missed = "Ours does not hold 500 within the paper's budget" in outcome.measured
+    assert missed == (ours_at == 30)
 
 
 def test_a_short_budget_or_an_unconverged_baseline_is_not_tested(tmp_path):
@@ -115,7 +117,43 @@ def test_an_evaluation_of_another_run_of_the_trial_is_not_joined(tmp_path):
     path.write_text(path.read_text().replace(RUN, "paper-20250101-000000"))
     claim = _claim("above_expert")
     (outcome,) = run_tests(gather([claim], tmp_path), claim)
-    assert outcome.verdict == NOT_TESTED and "not every seed ran" in outcome.measured
+    assert outcome.verdict == NOT_TESTED and "no seed ran" in outcome.measured
+
+
+def test_a_seed_without_shared_episodes_is_left_out_and_counted(tmp_path):
+    from tte.platform.report.document_parts import lines_table
+
+    runs = [_trial(tmp_path, "cartpole", "ours", s, _curve(4), expert="mpc") for s in range(3)]
+    _evaluation(tmp_path, runs[1:], [480.0, 490.0], [450.0, 450.0])  # seed 0 has none
+    claim = _claim("above_expert")
+    ev = gather([claim], tmp_path)
+    (outcome,) = run_tests(ev, claim)
+    assert outcome.verdict == DIRECTION, outcome.measured  # +35 on both seeds, but 2 of 3
+    assert "per seed: – / +35.0 / +35.0" in outcome.measured
+    assert "(2 of 3 seeds: the others have no run on them)" in outcome.measured
+    row = lines_table(ev, [outcome.subject], "mpc")[2]
+    assert "| 3 | – / 485 / 485 | – / +35 / +35 |" in row
+
+
+def test_a_reference_of_the_subjects_learner_comes_before_one_with_more_seeds(tmp_path):
+    options = {"actor_critic": "skip", "beta_horizon": "100000", "beta_floor": "0.05",
+               "terminal_subskips": "True", "sample_chunk": "1"}
+
+    def trial(method: str, seed: int, reach_at: int, recorded: bool, **kw) -> None:
+        run = _trial(tmp_path, "cartpole", method, seed, _curve(reach_at), **kw)
+        if recorded:  # the current learner's options in the record
+            run.params.update({**options, "actor_critic": "separate" if method == "td3" else "skip"})
+            path = archive.record_path(run, "cartpole", "paper", tmp_path)
+            path.write_text(json.dumps(archive.to_record(run)))
+
+    for s in range(2):
+        trial("ours", s, 4, True, expert="mpc")
+        trial("td3", s, 12, True)  # the subject's learner, 2 seeds
+    for s in range(3):
+        trial("td3", s, 2, False)  # the earlier learner, 3 seeds: faster than Ours
+    claim = _claim("sooner", reference={"method": "td3"})
+    (outcome,) = run_tests(gather([claim], tmp_path), claim)
+    assert outcome.reference.n == 2 and outcome.verdict == DIRECTION, outcome.measured
 
 
 def test_the_claims_file_is_complete_and_its_notes_carry_no_numbers():

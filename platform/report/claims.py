@@ -80,7 +80,7 @@ def _lines(ev: Evidence, claim: Mapping, test: Mapping) -> tuple[LineStats | Non
         return subject, None
     ref_sweep = ref_spec.get("sweep", sweep)
     env = subject.env if ref_sweep == sweep else None
-    return subject, ev.find(ref_sweep, ref_spec, env)
+    return subject, ev.find(ref_sweep, ref_spec, env, like=subject)
 
 
 def _missing(test: Mapping, what: str) -> Outcome:
@@ -120,7 +120,8 @@ def _sooner(ev: Evidence, claim: Mapping, test: Mapping) -> Outcome:
         short = _budget_short(ev, claim, {**test, "needs_steps": "paper"}, s)
         if short is not None:
             return Outcome(test["name"], NOT_TESTED, f"{text}; {short}", s, r)
-        return Outcome(test["name"], NOT_REPRODUCED, text, s, r)
+        return Outcome(test["name"], NOT_REPRODUCED, f"{text}; {_name(s, r)} does not hold "
+                       f"{s.threshold:g} within the paper's budget", s, r)
     if kind == "sooner":
         factor = float(test.get("factor", 1.0))
         big_enough = sp is not None and sp.ratio >= factor
@@ -144,10 +145,15 @@ def _as_fast(test: Mapping, s: LineStats, r: LineStats) -> Outcome:
     return Outcome(test["name"], judge(mine >= theirs / factor, enough), text, s, r)
 
 
+def held_out_per_seed(ev: Evidence, line: LineStats) -> list[float | None]:
+    """Each seed's mean return on the shared evaluation episodes (None: that seed has none)."""
+    return [None if (g := ev.held_out(r)) is None else g.mean for r in line.runs]
+
+
 def held_out_means(ev: Evidence, line: LineStats) -> list[float] | None:
     """Each seed's mean return on the shared evaluation episodes (None: a seed lacks one)."""
-    got = [ev.held_out(r) for r in line.runs]
-    return None if not got or any(g is None for g in got) else [g.mean for g in got]
+    got = held_out_per_seed(ev, line)
+    return None if not got or any(g is None for g in got) else [g for g in got if g is not None]
 
 
 def _higher(ev: Evidence, claim: Mapping, test: Mapping) -> Outcome:
@@ -167,19 +173,21 @@ def _higher(ev: Evidence, claim: Mapping, test: Mapping) -> Outcome:
     return Outcome(test["name"], judge(p.point > 0.5, p.interval and p.lo > 0.5), text, s, r)
 
 
-def expert_differences(ev: Evidence, line: LineStats) -> list[float] | None:
-    """Each seed's mean difference to its expert on the shared episodes."""
-    got = [ev.versus_expert(r, line.expert) for r in line.runs]
-    return None if not got or any(g is None for g in got) else [g[0] for g in got]
+def expert_differences(ev: Evidence, line: LineStats, expert: str | None = None
+                       ) -> list[float | None]:
+    """Each seed's mean difference to ``expert`` (default: the line's) on the shared
+    episodes (None: that seed has no run on them)."""
+    got = [ev.versus_expert(r, expert or line.expert) for r in line.runs]
+    return [None if g is None else g[0] for g in got]
 
 
 def _saturated(ev: Evidence, line: LineStats) -> bool:
     """The expert scores the best return any policy reached on every shared episode."""
-    mine = [ev.held_out(r) for r in line.runs]
-    theirs = ev.expert_on(line.expert, line.env, mine[0]) if mine and mine[0] else None
+    mine = [m for r in line.runs if (m := ev.held_out(r)) is not None]
+    theirs = ev.expert_on(line.expert, line.env, mine[0]) if mine else None
     if theirs is None:
         return False
-    best = max(max(m.returns) for m in mine if m)
+    best = max(max(m.returns) for m in mine)
     return min(theirs.returns) >= max(best, max(theirs.returns))
 
 
@@ -187,13 +195,17 @@ def _versus_expert(ev: Evidence, claim: Mapping, test: Mapping) -> Outcome:
     s, _ = _lines(ev, claim, test)
     if s is None:
         return _missing(test, "trials")
-    diffs = expert_differences(ev, s)
-    if diffs is None:
-        return Outcome(test["name"], NOT_TESTED, f"{s.label}: not every seed ran on the shared "
+    per_seed = expert_differences(ev, s)
+    diffs = [d for d in per_seed if d is not None]
+    if not diffs:
+        return Outcome(test["name"], NOT_TESTED, f"{s.label}: no seed ran on the shared "
                        "evaluation episodes (`tte evaluate --with-experts`)", s)
     est = stats.iqm(np.asarray(diffs))
     text = (f"{s.label} − expert, shared episodes, per seed: "
-            f"{' / '.join(f'{d:+.1f}' for d in diffs)}; IQM {est.cell()}")
+            f"{' / '.join('–' if d is None else f'{d:+.1f}' for d in per_seed)}; "
+            f"IQM {est.cell()}")
+    if len(diffs) < len(per_seed):
+        text += f" ({len(diffs)} of {len(per_seed)} seeds: the others have no run on them)"
     if (short := _budget_short(ev, claim, test, s)) is not None:
         return Outcome(test["name"], NOT_TESTED, f"{text}; {short}", s)
     if test["kind"] == "above_expert":
@@ -201,7 +213,7 @@ def _versus_expert(ev: Evidence, claim: Mapping, test: Mapping) -> Outcome:
             return Outcome(test["name"], NOT_TESTED, f"{text}; the expert scores the maximum "
                            "on every shared episode", s)
         return Outcome(test["name"], judge(est.point > 0, est.interval and est.lo > 0), text, s)
-    first = ev.held_out(s.runs[0])
+    first = next(m for r in s.runs if (m := ev.held_out(r)) is not None)
     score = abs(ev.expert_on(s.expert, s.env, first).mean)
     band = float(test["tolerance"]) * score
     text += f" (near: within ±{band:.1f}, {test['tolerance']:.0%} of the expert's score)"

@@ -14,7 +14,8 @@
 # (S on the harder env reaches the threshold no later / later than R on the easier one),
 # skip_side (the skip policy's mean j where the half expert is good against where it is
 # random), table1 (the experts' scores against the paper's). `needs_steps`: the claim is
-# about training this long; a shorter budget is "not tested at budget".
+# about training this long; a shorter budget is "not tested at budget". A claim's `key`
+# names the test whose numbers the summary's "measured" cell shows (else its first test).
 
 claims:
   - id: "1"
@@ -29,6 +30,7 @@ claims:
     note: >-
       The nominal MPC is nearly optimal here, so the claim is about speed and about the
       policy acting alone, not about beating the expert.
+    key: Ours rises faster than TempoRL
     tests:
       - {kind: sooner, name: Ours holds 500 sooner than TD3,
          subject: {method: ours, expert: mpc}, reference: {method: td3}}
@@ -76,7 +78,9 @@ claims:
          subject: {method: ours}, reference: {method: td3}}
       - {kind: sooner, name: Ours sooner than TempoRL, factor: 2,
          subject: {method: ours}, reference: {method: temporl}}
-      - {kind: above_expert, name: Ours ends above the expert, needs_steps: 300000,
+      - {kind: near_expert, name: Ours matches the expert by 300k, tolerance: 0.1,
+         needs_steps: 300000, subject: {method: ours}}
+      - {kind: above_expert, name: Ours ends slightly above the expert, needs_steps: paper,
          subject: {method: ours}}
 
   - id: "4"
@@ -129,10 +133,11 @@ claims:
       where the expert is knowledgeable (x > 0).
     sweep: half
     figures: [half/skip_map.png]
-    command: [make sweep EXP=half SCALE=paper]
+    command: tte sweep half --scale paper --resume-or-start
     note: >-
-      Each trial of the half sweep adds itself to the skip map as it finishes; the figure is
-      that of the short run until the paper-scale trials replace it.
+      Each trial of the half sweep adds itself to the skip map as it finishes, and the
+      figure is drawn again from every agent in `results/half/skip_map.json`; the test names
+      the steps those agents trained.
     tests:
       - {kind: skip_side, name: longer skips where the half expert is good, needs_steps: paper,
          subject: {method: ours, expert: half}}

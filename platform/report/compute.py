@@ -124,6 +124,6 @@ def bench_rows(bench: Mapping[str, Any]) -> list[str]:
         mark = " ‡" if latest and name in latest else ""
         rows.append(f"| {name}{mark} | {r['steps_per_s']:.1f}{per} | {ratio} |")
     if latest:
-        rows += ["", f"‡ re-measured by the last run ({bench.get('timed_steps')} timed steps per "
-                     "entry, without SB3: compare these rows with each other only)."]
+        rows += ["", f"‡ measured in a run of their own ({bench.get('timed_steps')} timed steps "
+                     "per entry, without SB3: compare these rows with each other only)."]
     return rows

@@ -48,21 +48,27 @@ def _summary(spec: Mapping, ev: Evidence, outcomes: Mapping[str, list[Outcome]],
             lines.append(f"| {claim['id']}. {claim['title']} | {text} |")
     runs = list({(r.name, r.parent_run): r for d in ev.sweeps.values() for r in d.runs}.values())
     earlier = sum(1 for r in runs if r.get("actor_critic") == "none")
+    traced = sum(1 for r in runs if r.provenance.get("commit"))
     lines += ["", f"Of the {len(runs)} archived trials these parts draw on, {earlier} recorded no "
-                  "learner options (the earlier learner, below).", ""]
+                  f"learner options (the earlier learner, below) and {traced} carry their "
+                  "provenance (commit, CPU, start and end).", ""]
     lines += ["| # | claim | paper | measured | verdict |", "|---|---|---|---|---|"]
     for claim in spec["claims"]:
         tests = outcomes[claim["id"]]
         verdicts = " · ".join(f"*{o.verdict}* ({o.name})" for o in tests)
+        key = next((o for o in tests if o.name == claim.get("key")), tests[0])
         lines.append(f"| {claim['id']} | {claim['title']} | {claim['paper']} | "
-                     f"{tests[0].measured} | {verdicts} |")
+                     f"{key.measured} | {verdicts} |")
     lines.append("")
     p = pooled.pooled_scores(ev, spec["pooled"])
     if p is not None:
         pooled.plot_profile(p, out)
         lines += [f"Pooled over {len(p.tasks)} tasks ({'; '.join(p.tasks)}): each seed's last "
-                  "evaluation return over the expert's score on its task (P(> X): the chance "
-                  "that a run of the row's method scores higher than one of X on the same task):",
+                  "evaluation return over the expert's score on its task, "
+                  f"{p.seeds} seed{'s' if p.seeds != 1 else ''} of each method on each task "
+                  "(the first ones: rliable pools as many runs per task), each method's line of "
+                  "the same learner as Ours where there is one (P(> X): the chance that a run "
+                  "of the row's method scores higher than one of X on the same task):",
                   "", *pooled.pooled_table(p), "",
                   "![performance profile](../results/report/profile.png)", ""]
     return "\n".join(lines)

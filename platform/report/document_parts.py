@@ -9,15 +9,17 @@ from collections.abc import Mapping, Sequence
 from typing import Any
 
 from tte.platform.report import stats
-from tte.platform.report.claims import Outcome, held_out_means
+from tte.platform.report.claims import Outcome, expert_differences, held_out_per_seed
 from tte.platform.report.evidence import Evidence
 from tte.platform.report.figures import paper_budget
 from tte.platform.report.style import deployment_note, env_title, expert_title, steps_label
 from tte.platform.report.summary import LineStats, finite_median, reached_cell
 from tte.sweeps.spec import LEARNER_OPTIONS
 
-EARLIER = ("the earlier learner (options not recorded: the actor trained on a separate "
-           "one-step critic, TempoRL's layout; β over the run's own steps)")
+EARLIER = ("the earlier learner (options not recorded; the code that ran them: the actor "
+           "trained on a separate one-step critic, TempoRL's layout; β over the run's own "
+           "steps, a floor of 0.05 for the paper schedule and none for the others; 8 skip "
+           "decisions acted before their updates; no rows for skips cut by termination)")
 
 
 def _paper_fraction() -> float:
@@ -62,8 +64,11 @@ def runs_text(ev: Evidence, claim: Mapping, outcomes: Sequence[Outcome],
             f"{learner}.")
 
 
-def _per_seed(values: Sequence[float] | None, fmt: str = "{:.0f}") -> str:
-    return "–" if not values else " / ".join(fmt.format(v) for v in values)
+def _per_seed(values: Sequence[float | None], fmt: str = "{:.0f}") -> str:
+    """``a / b / ...`` (``–`` for a seed without a value; one ``–`` for none at all)."""
+    if all(v is None for v in values):
+        return "–"
+    return " / ".join("–" if v is None else fmt.format(v) for v in values)
 
 
 def _lines_of(ev: Evidence, outcomes: Sequence[Outcome]) -> list[LineStats]:
@@ -90,14 +95,12 @@ def lines_table(ev: Evidence, lines: Sequence[LineStats], expert: str) -> list[s
            f"steps to {thr}, sustained | first crossing | AUC (norm.) | last evaluation: IQM |",
            "|---|---|---|---|---|---|---|---|"]
     for ln in lines:
-        diffs = None
+        diffs: list[float | None] = []
         if ln.expert != "none" or expert:
-            got = [ev.versus_expert(r, ln.expert if ln.expert != "none" else expert)
-                   for r in ln.runs]
-            diffs = None if any(g is None for g in got) else [g[0] for g in got]
+            diffs = expert_differences(ev, ln, ln.expert if ln.expert != "none" else expert)
         name = f"{ln.label} ({env_title(ln.env)})" if several else ln.label
         out.append(f"| {name}{deployment_note(ln.method)} | {ln.n} | "
-                   f"{_per_seed(held_out_means(ev, ln))} | {_per_seed(diffs, '{:+.0f}')} | "
+                   f"{_per_seed(held_out_per_seed(ev, ln))} | {_per_seed(diffs, '{:+.0f}')} | "
                    f"{reached_cell(ln.sustained, steps_label)} | "
                    f"{reached_cell(ln.first, steps_label)} | {finite_median(ln.aucs):.3f} | "
                    f"{ln.iqm.cell(0)} |")
@@ -120,9 +123,14 @@ def claim_section(ev: Evidence, claim: Mapping, outcomes: Sequence[Outcome]) -> 
     if table:
         head += ["", *table]
     commands = claim["command"] if isinstance(claim["command"], list) else [claim["command"]]
-    head += ["", claim["note"].strip(), "",
-             "Regenerate: " + ", then ".join(f"`{c}`" for c in commands) + ", then `make report`.",
-             ""]
+    head += ["", claim["note"].strip(), ""]
+    if claim.get("figures") and claim.get("sweep"):
+        plot = " ".join(["tte plot", claim["sweep"], "--scale paper",
+                         *(f"--include {s}" for s in claim.get("include", []))])
+        head += [f"Redraw from the archive: `{plot}`, then `make report`.", ""]
+    again = " (a sweep skips the trials the archive holds)" if claim.get("sweep") else ""
+    head += ["Run" + again + ": " + ", then ".join(f"`{c}`" for c in commands)
+             + ", then `make report`.", ""]
     return "\n".join(head)
 
 
@@ -185,16 +193,17 @@ def learner_table(ev: Evidence) -> str:
          f"the paper's budget: {steps_label(float(now['cartpole']['beta_horizon']))} CartPole, "
          f"{steps_label(float(now['lunarlander']['beta_horizon']))} LunarLander",
          "the maximum number of steps"),
-        (f"β floor after T/20 ({who})", committed("beta_floor", "not recorded", skips),
+        (f"β floor after T/20 ({who})", committed("beta_floor", "0.05 for the paper schedule, none for the others "
+                                        "(not recorded)", skips),
          f"{DEFAULT_FLOOR:g}, every schedule", "\"a small offset\""),
         ("skip exploration", "not recorded", f"ε-greedy over j, ε = {TABLE2.skip_epsilon:g}",
          "not stated"),
         ("updates per real env step", "not recorded", f"{TABLE2.updates_per_step:g}", "not stated"),
-        ("skip decisions per round of updates", committed("sample_chunk", "not recorded"),
+        ("skip decisions per round of updates", committed("sample_chunk", "8 (not recorded)"),
          f"{now['cartpole']['sample_chunk']} at the paper scale ({TABLE2.sample_chunk} otherwise)",
          "not stated"),
         ("a skip cut by termination teaches the longer skips", committed(
-            "terminal_subskips", "not recorded"), now["cartpole"]["terminal_subskips"], "not stated"),
+            "terminal_subskips", "False (not recorded)"), now["cartpole"]["terminal_subskips"], "not stated"),
     ]
     out = ["| choice | committed runs | current default (paper scale) | paper |", "|---|---|---|---|"]
     return "\n".join(out + [f"| {a} | {b} | {c} | {d} |" for a, b, c, d in rows]) + "\n"

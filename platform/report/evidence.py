@@ -77,12 +77,20 @@ class Evidence:
     table1: dict[str, Any] = field(default_factory=dict)
     skipmaps: dict[str, dict[str, Any]] = field(default_factory=dict)
 
-    def find(self, sweep: str, want: Mapping[str, str], env: str | None = None) -> LineStats | None:
+    def find(self, sweep: str, want: Mapping[str, str], env: str | None = None,
+             like: LineStats | None = None) -> LineStats | None:
         """The line of ``sweep`` whose trials match ``want`` (on ``env``, if given); of
-        several (other learner options), the one with the most seeds."""
+        several (other learner options), one of the same learner as ``like`` (options
+        recorded or not) before any other, then the one with the most seeds."""
         found = [ln for e, lines in self.lines.get(sweep, {}).items() if env in (None, e)
                  for ln in lines if ln.runs and matches(ln.runs[0], want)]
-        return max(found, key=lambda ln: (ln.n, options_recorded(ln.runs[0])), default=None)
+        same = options_recorded(like.runs[0]) if like is not None and like.runs else None
+
+        def rank(ln: LineStats) -> tuple[bool, int, bool]:
+            mine = options_recorded(ln.runs[0])
+            return mine == same, ln.n, mine
+
+        return max(found, key=rank, default=None)
 
     def siblings(self, line: LineStats) -> list[LineStats]:
         """``line`` and the lines of the same method, expert and β schedule that ran other

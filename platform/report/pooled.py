@@ -38,7 +38,7 @@ def pooled_scores(ev: Evidence, spec: Mapping[str, Any]) -> Pooled | None:
         names.append(env_title(ours.env))
         for m in spec["methods"]:
             line = ev.find(sweep, {"method": m, **({"expert": expert} if _uses_expert(m) else {})},
-                           ours.env)
+                           ours.env, like=ours)
             if line is None:
                 return None
             per_method[labels[m]].append([f / score for f in line.finals])

@@ -155,14 +155,14 @@ def speedup(base: LineStats, line: LineStats) -> Speedup | None:
 
 
 def reached_cell(hits: Sequence[float | None], fmt=lambda x: f"{x:,.0f}") -> str:
-    """``55,000 [50,000–55,000] (2/3)``: the censored median, range of the seeds that
-    reached, how many reached; ``not reached (1/3)`` when at most half did."""
+    """``55,000 (range 50,000–55,000; 2/3)``: the censored median, the range of the seeds
+    that reached, how many reached; ``not reached (1/3)`` when at most half did."""
     reached = [h for h in hits if h is not None]
     med = censored_median(list(hits))
     if med is None:
         return f"not reached ({len(reached)}/{len(hits)})"
-    return (f"{fmt(med)} [{fmt(min(reached))}–{fmt(max(reached))}] "
-            f"({len(reached)}/{len(hits)})")
+    return (f"{fmt(med)} (range {fmt(min(reached))}–{fmt(max(reached))}; "
+            f"{len(reached)}/{len(hits)})")
 
 
 def finite_median(values: Sequence[float]) -> float:

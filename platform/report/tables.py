@@ -117,7 +117,7 @@ def summary_markdown(data: SweepData, scores: dict | None, notes: list[str]) -> 
         bases = {b: next((ln for ln in env_lines if ln.method == b), None)
                  for b in methods.SPEEDUP_BASELINES}
         header = (f"| method | seeds | final return: IQM | final return: median | steps to "
-                  f"{bar}, sustained: median [range] (reached) | first crossing of {bar} | "
+                  f"{bar}, sustained: median (range; reached) | first crossing of {bar} | "
                   f"AUC (norm.) | {versus} | expert score | steps run (median) | "
                   "wall time per trial: median h (steps/s) |")
         lines += [f"## {env}", "", header, "|" + "---|" * header.count(" | ") + "---|"]

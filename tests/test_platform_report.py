@@ -168,6 +168,24 @@ def test_the_claims_file_is_complete_and_its_notes_carry_no_numbers():
             prose = prose.replace(label, "")
         assert not re.search(r"\d", prose), c["note"]
         assert c["tests"] and c["command"] and c["paper"]
+        assert c.get("key", c["tests"][0]["name"]) in [t["name"] for t in c["tests"]]
+
+
+def test_a_claim_says_its_key_test_in_words_and_gives_steps_to_a_second_bar(tmp_path):
+    from tte.platform.report.document_parts import claim_section
+
+    for s in range(3):
+        _trial(tmp_path, "cartpole", "ours", s, [100.0, 300.0, 320.0, 350.0, 500.0, 500.0, 500.0],
+               expert="mpc", steps=30_000)
+        _trial(tmp_path, "cartpole", "td3", s, [100.0] * 7, steps=30_000)
+    claim = {**_claim("higher_auc", reference={"method": "td3"}), "key": "higher_auc",
+             "title": "t", "figure": "f", "paper": "p", "note": "n", "command": "c",
+             "also_threshold": 300}
+    ev = gather([claim], tmp_path)
+    text = claim_section(ev, claim, run_tests(ev, claim))
+    assert "**In words.** \"higher_auc\" goes the paper's way here, without the evidence" in text
+    assert "| steps to 500, sustained | first crossing | steps to 300, sustained |" in text
+    assert "| 20k (range 20k–20k; 3/3) | 20k (range 20k–20k; 3/3) | 5k (range 5k–5k; 3/3) |" in text
 
 
 def test_fill_rewrites_only_the_generated_blocks():

@@ -15,7 +15,9 @@
 # skip_side (the skip policy's mean j where the half expert is good against where it is
 # random), table1 (the experts' scores against the paper's). `needs_steps`: the claim is
 # about training this long; a shorter budget is "not tested at budget". A claim's `key`
-# names the test whose numbers the summary's "measured" cell shows (else its first test).
+# names the test whose numbers the summary's "measured" cell and the claim's sentence in
+# words show (else its first test); `also_threshold`: a lower return bar whose steps
+# (sustained) the claim's table gives beside the threshold's.
 
 claims:
   - id: "1"
@@ -31,6 +33,7 @@ claims:
       The nominal MPC is nearly optimal here, so the claim is about speed and about the
       policy acting alone, not about beating the expert.
     key: Ours rises faster than TempoRL
+    also_threshold: 300
     tests:
       - {kind: sooner, name: Ours holds 500 sooner than TD3,
          subject: {method: ours, expert: mpc}, reference: {method: td3}}
@@ -53,6 +56,7 @@ claims:
     note: >-
       The last test is a probe that is not in the paper: an expert whose model pole is much
       shorter, which fails often enough to leave room above it.
+    also_threshold: 300
     tests:
       - {kind: above_expert, name: Ours_M above the mismatched expert,
          subject: {method: ours, expert: mpc_mismatched}}

@@ -82,18 +82,20 @@ def _lines_of(ev: Evidence, outcomes: Sequence[Outcome]) -> list[LineStats]:
     return out
 
 
-def lines_table(ev: Evidence, lines: Sequence[LineStats], expert: str) -> list[str]:
+def lines_table(ev: Evidence, lines: Sequence[LineStats], expert: str,
+                also: float | None = None) -> list[str]:
     """Per line: the final policies on the shared episodes and against the expert, per
-    seed; steps to the threshold (sustained, first crossing); AUC; the IQM of the final
-    training-time evaluations."""
+    seed; steps to the threshold (sustained, first crossing) and to the lower bar ``also``
+    (sustained); AUC; the IQM of the final training-time evaluations."""
     if not lines:
         return []
     thr = steps_label(lines[0].threshold) if lines[0].threshold else "threshold"
     several = len({ln.env for ln in lines}) > 1
     versus = expert_title(expert) if expert else "its expert"
+    second = f" steps to {also:g}, sustained |" if also is not None else ""
     out = [f"| line | seeds | final return, shared episodes (per seed) | − {versus} (per seed) | "
-           f"steps to {thr}, sustained | first crossing | AUC (norm.) | last evaluation: IQM |",
-           "|---|---|---|---|---|---|---|---|"]
+           f"steps to {thr}, sustained | first crossing |{second} AUC (norm.) | "
+           "last evaluation: IQM |", "|---|---|---|---|---|---|" + "---|" * (3 if also else 2)]
     for ln in lines:
         diffs: list[float | None] = []
         if ln.expert != "none" or expert:
@@ -102,9 +104,25 @@ def lines_table(ev: Evidence, lines: Sequence[LineStats], expert: str) -> list[s
         out.append(f"| {name}{deployment_note(ln.method)} | {ln.n} | "
                    f"{_per_seed(held_out_per_seed(ev, ln))} | {_per_seed(diffs, '{:+.0f}')} | "
                    f"{reached_cell(ln.sustained, steps_label)} | "
-                   f"{reached_cell(ln.first, steps_label)} | {finite_median(ln.aucs):.3f} | "
+                   f"{reached_cell(ln.first, steps_label)} | "
+                   + (f"{reached_cell(ln.sustained_at(also), steps_label)} | " if also else "")
+                   + f"{finite_median(ln.aucs):.3f} | "
                    f"{ln.iqm.cell(0)} |")
     return out
+
+
+_IN_WORDS = {
+    "reproduced": "holds here, as the paper says",
+    "direction only": "goes the paper's way here, without the evidence to call it reproduced",
+    "not reproduced": "does not hold here",
+    "not tested at budget": "cannot be judged from these runs",
+}
+
+
+def verdict_in_words(claim: Mapping, outcomes: Sequence[Outcome]) -> str:
+    """The claim's key test (``key``, else its first) as a sentence, with its numbers."""
+    key = next((o for o in outcomes if o.name == claim.get("key")), outcomes[0])
+    return f"\"{key.name}\" {_IN_WORDS[key.verdict]}: {key.measured}."
 
 
 def claim_section(ev: Evidence, claim: Mapping, outcomes: Sequence[Outcome]) -> str:
@@ -112,6 +130,7 @@ def claim_section(ev: Evidence, claim: Mapping, outcomes: Sequence[Outcome]) -> 
             f"**Paper.** {claim['paper']}", ""]
     if (runs := runs_text(ev, claim, outcomes)) is not None:
         head += [f"**Runs.** {runs}", ""]
+    head += [f"**In words.** {verdict_in_words(claim, outcomes)}", ""]
     for fig in claim.get("figures", []):
         if (ev.root / fig).is_file():
             head += [f"![{fig}](../results/{fig})", ""]
@@ -119,7 +138,7 @@ def claim_section(ev: Evidence, claim: Mapping, outcomes: Sequence[Outcome]) -> 
     head += [f"| {o.name} | {o.measured} | *{o.verdict}* |" for o in outcomes]
     subject = _subject(outcomes)
     expert = subject.expert if subject is not None and subject.expert != "none" else ""
-    table = lines_table(ev, _lines_of(ev, outcomes), expert)
+    table = lines_table(ev, _lines_of(ev, outcomes), expert, claim.get("also_threshold"))
     if table:
         head += ["", *table]
     commands = claim["command"] if isinstance(claim["command"], list) else [claim["command"]]

@@ -94,6 +94,10 @@ class LineStats:
         also reach it."""
         return self._hits(2)
 
+    def sustained_at(self, bar: float) -> list[float | None]:
+        """Steps to the return ``bar`` instead of the threshold, sustained as above."""
+        return [sustained_steps_to_threshold(s, v, bar, 2) for s, v in self.curves]
+
     @property
     def aucs(self) -> list[float]:
         ref = self.threshold or (max((abs(f) for f in self.finals), default=1.0) or 1.0)

@@ -160,6 +160,18 @@ def test_bad_cell_in_a_definition_exit_2_before_ray(tmp_path):
     assert not (tmp_path / "runs" / "ray_results").exists()
 
 
+def test_the_degraded_expert_plays_the_episodes_of_the_trials_evaluation():
+    from tte.platform.report import degrade_report
+
+    runs = [_run("ours", None, s, [0, 400]) for s in range(2)]
+    assert degrade_report.expert_episodes(runs) == degrade_report.EXPERT_EPISODES  # not recorded
+    for r in runs:
+        r.params["eval_episodes"] = "10"
+    assert degrade_report.expert_episodes(runs) == 10
+    runs[0].params["eval_episodes"] = "5"  # two counts: the default
+    assert degrade_report.expert_episodes(runs) == degrade_report.EXPERT_EPISODES
+
+
 def _run(method: str, cell, seed: int, finals: list[float], steps: int = 1000) -> RunData:
     params = {"method": method, "seed": str(seed), "steps": str(steps), "env": "cartpole",
               "expert": "mpc" if method not in ("td3", "temporl") else "none"}

@@ -44,7 +44,7 @@ from tte.platform.report.style import deployment_note
 
 SWEEP = "degrade"
 DOC = REPO_ROOT / "docs" / "benchmark.md"
-EXPERT_EPISODES = 5  # episodes of each degraded expert per training seed (J_expert)
+EXPERT_EPISODES = 5  # J_expert's episodes per training seed where the trials' own count differs
 NOT_RUN = ("Not yet run at budget: the archive holds no paper-scale trial of every method in "
            "every cell (`make sweep EXP=degrade SCALE=paper`), so this question has no answer "
            "here yet.")
@@ -63,9 +63,11 @@ def label(method: str) -> str:
 class Report:
     """A degradation sweep's trials with every number its figures and tables need."""
 
-    def __init__(self, runs: Sequence[RunData], j_expert: Mapping[tuple[str, float, int], float]):
+    def __init__(self, runs: Sequence[RunData], j_expert: Mapping[tuple[str, float, int], float],
+                 expert_episodes: int = EXPERT_EPISODES):
         self.runs = list(runs)
         self.j_expert = dict(j_expert)
+        self.expert_episodes = expert_episodes
         self.ref_method, self.j_ref = reference_return(self.runs)
         self.scores = scores_by_line(self.runs, self.j_expert, self.j_ref)
         self.methods = sorted({m for m, _ in self.scores}, key=method_table.order)
@@ -119,8 +121,9 @@ def setup_text(report: Report, scale: str) -> list[str]:
     out = [f"Scale `{scale}`: {len(report.runs)} finished trial(s). J_ref = {report.j_ref:.1f}, "
            f"the mean final return of {label(report.ref_method)} in the clean cell (the best "
            "act-alone method there, references included). J_expert: the degraded expert alone "
-           f"on the clean env, {EXPERT_EPISODES} evaluation-seeded episodes per training seed, "
-           "each trial scored against its own seed's expert. A score is undefined (–) where "
+           f"on the clean env, {report.expert_episodes} evaluation-seeded episodes per training "
+           "seed (the episodes of the trials' evaluations where they all ran that many), each "
+           "trial scored against its own seed's expert. A score is undefined (–) where "
            "J_ref = J_expert."]
     above = [cell_name(c) for c in report.cells if report.cell_expert(c) > report.j_ref]
     if above:
@@ -189,12 +192,24 @@ def plot_axes(report: Report, out: Path) -> list[Path]:
     return paths
 
 
-def build(runs: Sequence[RunData], out: Path, episodes: int = EXPERT_EPISODES) -> Report:
-    """The report of ``runs``, J_expert measured (or read from ``out/expert_returns.json``)."""
+def expert_episodes(runs: Sequence[RunData]) -> int:
+    """J_expert's episodes per seed: the trials' own evaluation episodes (the same seeded
+    episodes as their final return J) where they all ran one count, else
+    :data:`EXPERT_EPISODES`."""
+    counts = {r.get("eval_episodes") for r in runs}
+    if len(counts) == 1 and (count := counts.pop()).isdigit():
+        return int(count)
+    return EXPERT_EPISODES
+
+
+def build(runs: Sequence[RunData], out: Path, episodes: int | None = None) -> Report:
+    """The report of ``runs``, J_expert measured (or read from ``out/expert_returns.json``)
+    over ``episodes`` per seed (default :func:`expert_episodes`)."""
+    episodes = episodes or expert_episodes(runs)
     needed = [(*cell_of(r), seed_of(r)) for r in runs if method_table.get(r.get("method")).uses_expert]
     needed += [(*CLEAN, seed_of(r)) for r in runs]
     j_expert = expert_returns(needed, episodes, out / "expert_returns.json")
-    return Report(runs, j_expert)
+    return Report(runs, j_expert, episodes)
 
 
 def complete(report: Report, scale: str) -> bool:

@@ -247,6 +247,28 @@ def test_a_seed_packs_wall_time_is_counted_once_and_shared_by_its_members():
     assert cost.steps_per_s == pytest.approx(1000 / 200)  # median of 5, 5, 6.67, 6.67, 4
 
 
+def test_the_projection_takes_the_current_learners_rate_and_the_repro_targets_grid():
+    from tte.platform.report.compute import cost_of, protocol_of, rate_of
+    from tte.platform.report.data import SweepData
+    from tte.sweeps.spec import LEARNER_OPTIONS
+
+    def run(seed, wall, current):
+        params = {"sweep": "demo", "method": "ours", "seed": str(seed), "steps": "1000"}
+        if current:
+            params.update(dict.fromkeys(LEARNER_OPTIONS, "1"))
+        return RunData(params, ([1000], [1.0]), ([1000], [1.0]), steps_done=1000.0, wall_s=wall,
+                       parent_run="paper-1")
+
+    old = cost_of(SweepData("demo", "archive", "paper-1", "paper", runs=[run(0, 100.0, False)]))
+    assert rate_of(old) == pytest.approx(10.0)  # no current trial: every trial's rate
+    both = cost_of(SweepData("demo", "archive", "paper-1", "paper",
+                             runs=[run(0, 100.0, False), run(1, 400.0, True)]))
+    assert rate_of(both) == pytest.approx(2.5)
+    schedules = ["linear", "exponential", "sinusoidal"]
+    assert protocol_of("beta", [], {"beta_schedules": schedules}).trials == 30
+    assert protocol_of("beta", []).trials == 50
+
+
 def test_compute_runs_whole_trials_in_waves_of_one_per_core():
     from tte.platform.report.compute import hours_on
 

@@ -174,7 +174,8 @@ pooled:
 # the machines it is projected onto (CPU cores that run one trial each; the learner is
 # CPU-bound and was not measured on a GPU).
 compute:
-  sweeps: [cartpole, lunarlander, beta, half]
+  # the grids of the repro targets (beta: the paper schedule is Ours of the cartpole grid)
+  sweeps: [cartpole, lunarlander, {sweep: beta, beta_schedules: [linear, exponential, sinusoidal]}, half]
   machines:
     here: {name: this machine (2 cores), cores: 2}
     node: {name: "a 16-core node (a GPU unused)", cores: 16}

@@ -12,6 +12,7 @@ from typing import Any
 
 from tte.platform.report import archive
 from tte.platform.report.data import RunData, SweepData
+from tte.platform.report.group import options_recorded
 from tte.platform.report.summary import finite_median
 from tte.sweeps.spec import PACK_PARAM
 
@@ -28,6 +29,7 @@ class Cost:
     trial_hours: float
     steps_per_s: float
     untimed: int
+    current_steps_per_s: float = math.nan  # the same over the trials that recorded learner options
 
 
 def _pack_of(run: RunData) -> tuple | None:
@@ -54,7 +56,8 @@ def cost_of(data: SweepData) -> Cost:
              if r.wall_s > 0 and not math.isnan(r.wall_s)]
     return Cost(data.name, len(own), sum(r.steps_done for r in own),
                 sum(s for _, s in timed) / 3600,
-                finite_median([r.steps_done / s for r, s in timed]), len(own) - len(timed))
+                finite_median([r.steps_done / s for r, s in timed]), len(own) - len(timed),
+                finite_median([r.steps_done / s for r, s in timed if options_recorded(r)]))
 
 
 @dataclass(frozen=True)
@@ -68,10 +71,17 @@ class Protocol:
     done: int
 
 
-def protocol_of(name: str, runs: Sequence[RunData]) -> Protocol:
+def protocol_of(name: str, runs: Sequence[RunData], axes: Mapping[str, Any] | None = None
+                ) -> Protocol:
+    """``axes``: grid axes replacing the sweep's (as ``tte sweep --betas ...`` does), e.g. the
+    β schedules a ``make repro-*`` target runs."""
+    from dataclasses import replace
+
     from tte.sweeps import definitions as sweeps
 
     spec = sweeps.load(name, "paper")
+    if axes:
+        spec = replace(spec, **axes)
     points = spec.points()
     done = archive.finished_elsewhere(points, runs)
     return Protocol(name, len(points), float(len(points) * spec.steps), len(done))
@@ -86,6 +96,12 @@ def hours_on(trials: int, steps: float, steps_per_s: float, cores: int) -> float
     return math.ceil(trials / cores) * steps / steps_per_s / 3600
 
 
+def rate_of(cost: Cost) -> float:
+    """The real steps per second a projection uses: the current learner's trials' median
+    where there is one, else every trial's."""
+    return cost.steps_per_s if math.isnan(cost.current_steps_per_s) else cost.current_steps_per_s
+
+
 def projection_rows(protocols: Sequence[Protocol], costs: Mapping[str, Cost],
                     machines: Mapping[str, Mapping[str, Any]]) -> list[list[str]]:
     """Per sweep: the paper's grid, what the archive holds of it, and its wall time on each
@@ -93,7 +109,7 @@ def projection_rows(protocols: Sequence[Protocol], costs: Mapping[str, Cost],
     rows = []
     totals = [0.0] * len(machines)
     for p in protocols:
-        rate = costs[p.sweep].steps_per_s if p.sweep in costs else math.nan
+        rate = rate_of(costs[p.sweep]) if p.sweep in costs else math.nan
         cells = [p.sweep, f"{p.trials} × {p.steps / p.trials:,.0f}", f"{p.done} of {p.trials}",
                  "–" if math.isnan(rate) else f"{rate:.1f}"]
         per_trial = p.steps / p.trials

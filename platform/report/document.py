@@ -84,10 +84,13 @@ def _compute(spec: Mapping, ev: Evidence) -> str:
         lines.append(f"| {c.sweep} | {c.trials} | {c.steps:,.0f} | {c.trial_hours:.1f}{untimed} | "
                      f"{c.steps_per_s:.1f} |")
     runs = [r for d in ev.sweeps.values() for r in d.runs]
-    protocols = [compute.protocol_of(n, runs) for n in spec["compute"]["sweeps"] if n in costs]
+    entries = [e if isinstance(e, dict) else {"sweep": e} for e in spec["compute"]["sweeps"]]
+    protocols = [compute.protocol_of(e["sweep"], runs, {k: v for k, v in e.items() if k != "sweep"})
+                 for e in entries if e["sweep"] in costs]
     head = " | ".join(m["name"] for m in machines.values())
     lines += ["", f"| the paper's protocol | trials × steps | finished here with that setting | "
-                  f"steps/s used | {head} |", "|---|---|---|---|" + "---|" * len(machines)]
+                  f"steps/s used (the current learner's where it ran) | {head} |",
+              "|---|---|---|---|" + "---|" * len(machines)]
     lines += ["| " + " | ".join(row) + " |"
               for row in compute.projection_rows(protocols, costs, machines)]
     if (bench := ev.root / "bench.json").is_file():

@@ -182,6 +182,19 @@ def _run(method: str, cell, seed: int, finals: list[float], steps: int = 1000) -
                    name=f"{method}-{cell}-s{seed}")
 
 
+def test_the_answer_says_where_trusting_the_expert_pays_off_and_who_degrades_gently():
+    from tte.platform.report import degrade_report
+
+    runs = [_run("td3", CLEAN, 0, [0, 400]), _run("ours", CLEAN, 0, [0, 480]),
+            _run("dagger", CLEAN, 0, [0, 470]), _run("ours", ("bias", 0.5), 0, [0, 450]),
+            _run("dagger", ("bias", 0.5), 0, [0, 300])]
+    report = degrade_report.Report(runs, {(k, s, 0): 200.0 for k, s in (CLEAN, ("bias", 0.5))})
+    (line,) = degrade_report.answer_text(report, "paper", all_ran=True)
+    assert line.startswith("- bias at its strongest (bias 0.5): highest IQM Ours")
+    assert "pays off (a final return above the best method without one, TD3 at 400.0) for: Ours;" in line
+    assert "smallest drop in final return from the clean cell: Ours (+30.0, largest DAgger +170.0)" in line
+
+
 def test_normalised_score_on_hand_computed_numbers():
     assert normalised_score(400.0, 300.0, 500.0) == 0.5
     assert normalised_score(300.0, 300.0, 500.0) == 0.0
@@ -235,9 +248,9 @@ def test_report_on_a_synthetic_archive(tmp_path, monkeypatch):
     text = (out / "benchmark.md").read_text()
     assert "J_ref = 450.0" in text and "Ours" in text  # ours 450 > td3 405 in the clean cell
     # bias 0.5, Ours: scores (300-250)/(450-250) = 0.25 and 0.5; IQM of two = their mean
-    assert "| bias 0.5 | 250.0 | Ours | 2 | 325.0 | 0.38 (range 0.25 to 0.50) | – |" in text
+    assert "| bias 0.5 | 250.0 | Ours | 2 | 325.0 | – | 0.38 (range 0.25 to 0.50) | – |" in text
     # DAgger: -0.25 both seeds; P(Ours > DAgger) = 1
-    assert "| bias 0.5 | 250.0 | DAgger | 2 | 200.0 | -0.25 (range -0.25 to -0.25) | " \
+    assert "| bias 0.5 | 250.0 | DAgger | 2 | 200.0 | – | -0.25 (range -0.25 to -0.25) | " \
            "1.00 (no interval) |" in text
     assert "Residual (uses expert at deployment)" in text
     assert "| clean | 400.0 | Ours | 2 |" in text  # the unfinished third seed left out

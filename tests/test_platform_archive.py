@@ -53,6 +53,26 @@ def test_records_round_trip_and_only_finished_trials_are_kept(tmp_path):
         archive.load("s", "smoke", root=tmp_path)
 
 
+def test_an_observation_noise_trials_noisy_evaluations_are_archived_and_tabled(tmp_path):
+    from tte.platform.report import degrade_report
+
+    params = {"method": "ours", "seed": "0", "steps": "1000", "expert": "mpc",
+              "degrade_kind": "obs_noise", "degrade_sigma": "0.3"}
+    noisy = replace(_trial("ours-s0", params, 1000.0), eval_noisy=([500, 1000], [5.0, 7.5]))
+    clean = _trial("ours-s1", {**params, "seed": "1", "degrade_kind": "none",
+                               "degrade_sigma": "0"}, 1000.0)
+    archive.save(SweepData("s", "p", "smoke-1", "smoke", [noisy, clean]), root=tmp_path)
+    back = {r.name: r for r in archive.load("s", "smoke", tmp_path)}
+    assert back["ours-s0"].eval_noisy == ([500, 1000], [5.0, 7.5])
+    assert back["ours-s1"].eval_noisy == ([], [])  # a clean trial's record has no such curve
+    assert "eval_noisy" not in archive.to_record(clean)
+    report = degrade_report.Report(list(back.values()), {("obs_noise", 0.3, 0): 10.0,
+                                                         ("none", 0.0, 1): 10.0})
+    rows = degrade_report.scores_table(report)
+    assert any(r.startswith("| obs_noise 0.3 |") and "| 20.5 | 7.5 |" in r for r in rows), rows
+    assert any(r.startswith("| clean |") and "| 20.5 | – |" in r for r in rows), rows
+
+
 def test_a_grid_point_is_done_only_with_the_same_setting_and_the_whole_budget():
     spec = sweeps.load("cartpole", "smoke")
     points = spec.points()

@@ -9,6 +9,8 @@ trial is its archive record, one small JSON file::
      "provenance": {"commit": ..., "cpu": ..., "started": ..., "finished": ...},
      "eval": [[step, return], ...], "train": [[step, return], ...]}
 
+(and ``"eval_noisy"``, the same pairs on the noisy env, for an observation-noise trial)
+
 and ``sweep.json`` beside them, how the sweep's plots group its trials (panels, lines,
 labels, threshold), for a plot drawn from the archive alone.
 
@@ -62,14 +64,18 @@ def setting_key(params: dict[str, str]) -> tuple:
 
 def to_record(run: RunData) -> dict[str, Any]:
     """The JSON record of one trial: curves as ``[real env steps, episode return]`` pairs,
-    ``wall_s`` in seconds (0.1 s; ``null`` if unknown)."""
-    return {"name": run.name, "params": dict(sorted(run.params.items())),
-            "steps_done": run.steps_done,
-            "wall_s": None if math.isnan(run.wall_s) else round(run.wall_s, 1),
-            "parent_run": run.parent_run,
-            "provenance": dict(run.provenance),
-            "eval": [[int(s), float(v)] for s, v in zip(*run.eval, strict=True)],
-            "train": [[int(s), float(v)] for s, v in zip(*run.train, strict=True)]}
+    ``wall_s`` in seconds (0.1 s; ``null`` if unknown); ``eval_noisy`` only where the trial
+    has such evaluations."""
+    record = {"name": run.name, "params": dict(sorted(run.params.items())),
+              "steps_done": run.steps_done,
+              "wall_s": None if math.isnan(run.wall_s) else round(run.wall_s, 1),
+              "parent_run": run.parent_run,
+              "provenance": dict(run.provenance),
+              "eval": [[int(s), float(v)] for s, v in zip(*run.eval, strict=True)],
+              "train": [[int(s), float(v)] for s, v in zip(*run.train, strict=True)]}
+    if len(run.eval_noisy[0]):
+        record["eval_noisy"] = [[int(s), float(v)] for s, v in zip(*run.eval_noisy, strict=True)]
+    return record
 
 
 def from_record(record: dict[str, Any]) -> RunData:
@@ -82,7 +88,8 @@ def from_record(record: dict[str, Any]) -> RunData:
                    steps_done=float(record["steps_done"]),
                    wall_s=math.nan if wall is None else float(wall),
                    name=record["name"], parent_run=record.get("parent_run", ""),
-                   origin="archive", provenance=dict(record.get("provenance", {})))
+                   origin="archive", provenance=dict(record.get("provenance", {})),
+                   eval_noisy=curve(record.get("eval_noisy", [])))
 
 
 def record_path(run: RunData, sweep: str, scale: str, root: Path | None = None) -> Path:

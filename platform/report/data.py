@@ -11,6 +11,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 EVAL_KEY, TRAIN_KEY = "tte/eval_return_mean", "tte/train_return_mean"
+NOISY_KEY = "tte/eval_noisy_return_mean"  # an observation-noise trial's policy on its noisy env
 ARCHIVE_ONLY = "archive"  # SweepData.parent_id of a sweep drawn from the trial archive alone
 
 
@@ -35,6 +36,7 @@ class RunData:
     origin: str = "tracked"  # tracked (this sweep's MLflow run), archive, included (--include)
     provenance: dict[str, str] = field(default_factory=dict)  # commit, cpu, started, finished
     status: str = ""  # the tracked run's MLflow status (FAILED: never archived); "" if untracked
+    eval_noisy: Curve = ((), ())  # the evaluations on the noisy env (observation-noise trials)
 
     def get(self, key: str) -> str:
         return self.params.get(key, "none")

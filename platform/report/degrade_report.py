@@ -93,15 +93,17 @@ class Report:
         return float(np.mean(values)) if values else math.nan
 
 
-def _finals(report: Report, method: str, cell: Cell) -> str:
-    js = [final_return(r) for r in report.runs if r.get("method") == method and cell_of(r) == cell]
+def _finals(report: Report, method: str, cell: Cell, noisy: bool = False) -> str:
+    js = [j for r in report.runs if r.get("method") == method and cell_of(r) == cell
+          and math.isfinite(j := final_return(r, noisy))]
     return f"{np.mean(js):.1f}" if js else "–"
 
 
 def scores_table(report: Report) -> list[str]:
-    """Per cell and method: seeds, mean final return, IQM normalised score, P(Ours > it)."""
-    rows = ["| cell | J_expert | method | seeds | final return (mean) | normalised score (IQM) | "
-            "P(Ours > method) |", "|---|---|---|---|---|---|---|"]
+    """Per cell and method: seeds, mean final return (on the clean env, and on the noisy
+    env for an observation-noise trial), IQM normalised score, P(Ours > it)."""
+    rows = ["| cell | J_expert | method | seeds | final return (mean) | on the noisy env (mean) | "
+            "normalised score (IQM) | P(Ours > method) |", "|---|---|---|---|---|---|---|---|"]
     for cell in report.cells:
         for method in report.methods:
             if (method, cell) not in report.scores:
@@ -109,6 +111,7 @@ def scores_table(report: Report) -> list[str]:
             poi = report.improvement(method, cell)
             rows.append(f"| {cell_name(cell)} | {report.cell_expert(cell):.1f} | {label(method)} | "
                         f"{len(report.scores[(method, cell)])} | {_finals(report, method, cell)} | "
+                        f"{_finals(report, method, cell, noisy=True)} | "
                         f"{report.iqm(method, cell).cell(2)} | "
                         f"{'–' if poi is None else poi.cell(2)} |")
     return rows
@@ -139,6 +142,8 @@ def answer_text(report: Report, scale: str, all_ran: bool) -> list[str]:
         return [NOT_RUN]
     out = []
     alone = [m for m in report.methods if acts_alone(m) and method_table.get(m).uses_expert]
+    free = [m for m in report.methods if not method_table.get(m).uses_expert]
+    best_free = max(free, key=lambda m: _mean_final(report, m, CLEAN), default=None)
     for kind in AXES:
         points = [c for _, c in axis_cells(report.cells, kind) if c != CLEAN]
         if not points:
@@ -146,10 +151,31 @@ def answer_text(report: Report, scale: str, all_ran: bool) -> list[str]:
         worst = points[-1] if kind != "mismatch" else points[0]
         ranked = sorted(alone, key=lambda m: -_point(report.iqm(m, worst)))
         beats = [m for m in alone if _point(report.iqm(m, worst)) > 0]
-        out.append(f"- {kind} at its strongest ({cell_name(worst)}): highest IQM "
-                   f"{label(ranked[0])} ({report.iqm(ranked[0], worst).cell(2)}); above the "
-                   f"degraded expert (score > 0): {', '.join(label(m) for m in beats) or 'none'}.")
+        text = (f"- {kind} at its strongest ({cell_name(worst)}): highest IQM "
+                f"{label(ranked[0])} ({report.iqm(ranked[0], worst).cell(2)}); above the "
+                f"degraded expert (score > 0): {', '.join(label(m) for m in beats) or 'none'}")
+        if best_free is not None:
+            bar = _mean_final(report, best_free, CLEAN)
+            pays = [m for m in alone if _mean_final(report, m, worst) > bar]
+            text += (f"; trusting the expert pays off (a final return above the best method "
+                     f"without one, {label(best_free)} at {bar:.1f}) for: "
+                     f"{', '.join(label(m) for m in pays) or 'none'}")
+        drops = {m: _mean_final(report, m, CLEAN) - _mean_final(report, m, worst) for m in alone}
+        drops = {m: d for m, d in drops.items() if math.isfinite(d)}
+        if drops:
+            gentle = min(drops, key=drops.get)
+            text += (f"; the smallest drop in final return from the clean cell: {label(gentle)} "
+                     f"({drops[gentle]:+.1f}, largest {label(max(drops, key=drops.get))} "
+                     f"{max(drops.values()):+.1f})")
+        out.append(text + ".")
     return out
+
+
+def _mean_final(report: Report, method: str, cell: Cell) -> float:
+    """The mean final return (clean env) of ``method``'s trials in ``cell`` (NaN: none)."""
+    js = [j for r in report.runs if r.get("method") == method and cell_of(r) == cell
+          and math.isfinite(j := final_return(r))]
+    return float(np.mean(js)) if js else math.nan
 
 
 def _point(e: stats.Estimate) -> float:

@@ -18,6 +18,7 @@ from tte.platform.report import archive
 from tte.platform.report.data import (
     ARCHIVE_ONLY,
     EVAL_KEY,
+    NOISY_KEY,
     TRAIN_KEY,
     PlotError,
     RunData,
@@ -57,7 +58,9 @@ def load_sweep(name: str, scale: str | None = None, run_id: str | None = None,
         tried = read.attempts(r.info.run_id, mlflow_client=c)  # once per run, both curves
         curves = [read.metric_curve(r.info.run_id, key, mlflow_client=c, trial_attempts=tried)
                   for key in (EVAL_KEY, TRAIN_KEY)]
-        runs.append(RunData(dict(r.data.params), *curves,
+        noisy = (read.metric_curve(r.info.run_id, NOISY_KEY, mlflow_client=c, trial_attempts=tried)
+                 if NOISY_KEY in r.data.metrics else ((), ()))
+        runs.append(RunData(dict(r.data.params), *curves, eval_noisy=noisy,
                             steps_done=float(r.data.metrics.get("tte/real_env_steps", math.nan)),
                             wall_s=float(r.data.metrics.get("time_total_s", math.nan)),
                             name=r.info.run_name, parent_run=parent.info.run_name,

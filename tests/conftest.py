@@ -17,6 +17,16 @@ def _archive_in_tmp(tmp_path_factory, monkeypatch):
     monkeypatch.setenv("TTE_ARCHIVE_DIR", str(tmp_path_factory.mktemp("archive")))
 
 
+@pytest.fixture(autouse=True)
+def _fewer_bootstrap_resamples(monkeypatch):
+    """Bootstrap intervals from 2,000 resamples, not the report's 20,000: the tests check
+    verdicts and table shapes, not an interval's third digit.  The test that regenerates the
+    committed report sets the report's count back."""
+    from tte.platform.report import stats
+
+    monkeypatch.setattr(stats, "REPS", 2_000)
+
+
 @pytest.fixture(scope="session")
 def ray_local():
     """A local Ray instance shared by the tests that need one (no dashboard)."""

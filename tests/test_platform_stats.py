@@ -51,7 +51,9 @@ def test_iqm_median_and_their_stratified_bootstrap_intervals():
     est = stats.iqm(scores, reps=2_000)
     assert est.point == 4.5  # the mean of 3, 4, 5, 6
     assert est.interval and 1.0 <= est.lo < 4.5 < est.hi <= 8.0
-    assert stats.iqm(scores, reps=2_000) == est  # seeded: the same interval again
+    assert stats.iqm(scores, reps=2_000) == est  # kept: the same interval again
+    stats._INTERVALS.clear()
+    assert stats.iqm(scores, reps=2_000) == est  # seeded: computed afresh, the same interval
     assert est.cell().startswith("4.5 [95 % CI ")
     assert stats.median(scores, reps=2_000).point == 4.5
     flat = stats.median(np.full(6, 500.0), reps=500)
@@ -62,6 +64,7 @@ def test_iqm_median_and_their_stratified_bootstrap_intervals():
 
 
 def test_the_global_generator_is_left_as_it_was():
+    stats._INTERVALS.clear()
     np.random.seed(123)
     expected = np.random.rand()
     np.random.seed(123)

@@ -10,7 +10,10 @@ computed: an :class:`Estimate` then carries the range of the runs and says so.
 
 The bootstrap draws from NumPy's global generator (``rliable`` uses ``np.random``); every
 call here seeds it and puts its state back, so results are reproducible and nothing else
-is disturbed.
+is disturbed.  Being reproducible, an interval is computed once per statistic, scores, seed
+and resample count, and reused (a report asks for the same line's IQM in several tables).
+``REPS`` is read at each call (the test suite bootstraps fewer resamples, except where it
+regenerates the committed report).
 """
 
 from __future__ import annotations
@@ -71,8 +74,16 @@ def score_matrix(per_task: Sequence[Sequence[float]]) -> np.ndarray:
     return np.asarray([list(t)[:n] for t in per_task], dtype=np.float64).T.reshape(n, len(per_task))
 
 
-def _over_runs(scores: np.ndarray, func: Callable[[np.ndarray], float], seed: int,
-               reps: int) -> Estimate:
+_INTERVALS: dict[tuple, tuple[float, float]] = {}  # (statistic, scores..., seed, reps) -> CI
+
+
+def _key(name: str, arrays: Sequence[np.ndarray], seed: int, reps: int) -> tuple:
+    return (name, *((a.shape, a.tobytes()) for a in arrays), seed, reps)
+
+
+def _over_runs(scores: np.ndarray, name: str, func: Callable[[np.ndarray], float], seed: int,
+               reps: int | None) -> Estimate:
+    reps = REPS if reps is None else reps
     scores = np.asarray(scores, dtype=np.float64)
     if scores.ndim == 1:
         scores = scores[:, None]
@@ -82,29 +93,33 @@ def _over_runs(scores: np.ndarray, func: Callable[[np.ndarray], float], seed: in
     point = float(func(scores))
     if n < MIN_SEEDS:
         return Estimate(point, float(scores.min()), float(scores.max()), n, False)
-    from rliable import library as rly
+    key = _key(name, [scores], seed, reps)
+    if key not in _INTERVALS:
+        from rliable import library as rly
 
-    with _seeded(seed):
-        _, cis = rly.get_interval_estimates({"x": scores}, lambda x: np.array([func(x)]),
-                                            reps=reps)
-    return Estimate(point, float(cis["x"][0, 0]), float(cis["x"][1, 0]), n, True)
+        with _seeded(seed):
+            _, cis = rly.get_interval_estimates({"x": scores}, lambda x: np.array([func(x)]),
+                                                reps=reps)
+        _INTERVALS[key] = (float(cis["x"][0, 0]), float(cis["x"][1, 0]))
+    return Estimate(point, *_INTERVALS[key], n, True)
 
 
-def iqm(scores: np.ndarray, seed: int = SEED, reps: int = REPS) -> Estimate:
-    """The interquartile mean (25 % trimmed mean) over every run and task."""
+def iqm(scores: np.ndarray, seed: int = SEED, reps: int | None = None) -> Estimate:
+    """The interquartile mean (25 % trimmed mean) over every run and task (``reps``
+    resamples, default :data:`REPS`)."""
     from rliable import metrics
 
-    return _over_runs(scores, metrics.aggregate_iqm, seed, reps)
+    return _over_runs(scores, "iqm", metrics.aggregate_iqm, seed, reps)
 
 
-def median(scores: np.ndarray, seed: int = SEED, reps: int = REPS) -> Estimate:
+def median(scores: np.ndarray, seed: int = SEED, reps: int | None = None) -> Estimate:
     """The median over every run and task (``rliable``'s ``aggregate_median`` is the
     median of the task means, which for one task is its mean)."""
-    return _over_runs(scores, lambda x: float(np.median(x)), seed, reps)
+    return _over_runs(scores, "median", lambda x: float(np.median(x)), seed, reps)
 
 
 def probability_of_improvement(x: np.ndarray, y: np.ndarray, seed: int = SEED,
-                               reps: int = REPS) -> Estimate:
+                               reps: int | None = None) -> Estimate:
     """P(X > Y): the chance that a run of X scores higher than a run of Y on the same task
     (Mann-Whitney U over the run pairs, ties counting one half), averaged over tasks; a
     95 % CI when both have at least :data:`MIN_SEEDS` runs."""
@@ -119,15 +134,19 @@ def probability_of_improvement(x: np.ndarray, y: np.ndarray, seed: int = SEED,
     point = float(metrics.probability_of_improvement(x, y))
     if n < MIN_SEEDS:
         return Estimate(point, math.nan, math.nan, n, False)
-    with _seeded(seed):
-        _, cis = rly.get_interval_estimates(
-            {"xy": [x, y]}, lambda a, b: np.array([metrics.probability_of_improvement(a, b)]),
-            reps=reps)
-    return Estimate(point, float(cis["xy"][0, 0]), float(cis["xy"][1, 0]), n, True)
+    reps = REPS if reps is None else reps
+    key = _key("improvement", [x, y], seed, reps)
+    if key not in _INTERVALS:
+        with _seeded(seed):
+            _, cis = rly.get_interval_estimates(
+                {"xy": [x, y]}, lambda a, b: np.array([metrics.probability_of_improvement(a, b)]),
+                reps=reps)
+        _INTERVALS[key] = (float(cis["xy"][0, 0]), float(cis["xy"][1, 0]))
+    return Estimate(point, *_INTERVALS[key], n, True)
 
 
 def probability_sooner(x: Sequence[float | None], y: Sequence[float | None],
-                       seed: int = SEED, reps: int = REPS) -> Estimate:
+                       seed: int = SEED, reps: int | None = None) -> Estimate:
     """P(X reaches the bar in fewer steps than Y), from per-seed steps to threshold
     (None: not reached, later than any step; two that never reach tie)."""
     def negated(hits: Sequence[float | None]) -> np.ndarray:

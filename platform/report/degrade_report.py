@@ -94,9 +94,8 @@ class Report:
 
 
 def _finals(report: Report, method: str, cell: Cell, noisy: bool = False) -> str:
-    js = [j for r in report.runs if r.get("method") == method and cell_of(r) == cell
-          and math.isfinite(j := final_return(r, noisy))]
-    return f"{np.mean(js):.1f}" if js else "–"
+    j = _mean_final(report, method, cell, noisy)
+    return "–" if math.isnan(j) else f"{j:.1f}"
 
 
 def scores_table(report: Report) -> list[str]:
@@ -171,10 +170,11 @@ def answer_text(report: Report, scale: str, all_ran: bool) -> list[str]:
     return out
 
 
-def _mean_final(report: Report, method: str, cell: Cell) -> float:
-    """The mean final return (clean env) of ``method``'s trials in ``cell`` (NaN: none)."""
+def _mean_final(report: Report, method: str, cell: Cell, noisy: bool = False) -> float:
+    """The mean final return of ``method``'s trials in ``cell`` on the clean env (``noisy``:
+    on the noisy env; NaN: none)."""
     js = [j for r in report.runs if r.get("method") == method and cell_of(r) == cell
-          and math.isfinite(j := final_return(r))]
+          and math.isfinite(j := final_return(r, noisy))]
     return float(np.mean(js)) if js else math.nan
 
 

@@ -28,6 +28,7 @@ from tte.platform.report.claims import CLAIMS_FILE, VERDICTS, Outcome, run_tests
 from tte.platform.report.document_parts import (
     claim_section,
     experts_table,
+    key_outcome,
     learner_table,
     protocol_text,
     runs_text,
@@ -56,7 +57,7 @@ def _summary(spec: Mapping, ev: Evidence, outcomes: Mapping[str, list[Outcome]],
     for claim in spec["claims"]:
         tests = outcomes[claim["id"]]
         verdicts = " · ".join(f"*{o.verdict}* ({o.name})" for o in tests)
-        key = next((o for o in tests if o.name == claim.get("key")), tests[0])
+        key = key_outcome(claim, tests)
         lines.append(f"| {claim['id']} | {claim['title']} | {claim['paper']} | "
                      f"{key.measured} | {verdicts} |")
     lines.append("")

@@ -119,9 +119,14 @@ _IN_WORDS = {
 }
 
 
+def key_outcome(claim: Mapping, outcomes: Sequence[Outcome]) -> Outcome:
+    """The claim's key test (``key`` in claims.yaml, else its first)."""
+    return next((o for o in outcomes if o.name == claim.get("key")), outcomes[0])
+
+
 def verdict_in_words(claim: Mapping, outcomes: Sequence[Outcome]) -> str:
-    """The claim's key test (``key``, else its first) as a sentence, with its numbers."""
-    key = next((o for o in outcomes if o.name == claim.get("key")), outcomes[0])
+    """The claim's key test as a sentence, with its numbers."""
+    key = key_outcome(claim, outcomes)
     return f"\"{key.name}\" {_IN_WORDS[key.verdict]}: {key.measured}."
 
 

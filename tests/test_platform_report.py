@@ -77,6 +77,23 @@ def test_sooner(tmp_path, seeds, ours_at, td3_at, verdict):
     assert missed == (ours_at == 30)
 
 
+@pytest.mark.parametrize("seeds, ours_at, td3_at, verdict", [
+    (6, [4], [4], REPRODUCED),           # every pairing ties: P = 1/2 on every resample
+    (3, [4], [4], DIRECTION),            # the same with 3 seeds: no interval
+    (6, [4, 5], [4], NOT_REPRODUCED),    # half the seeds one evaluation later: P = 1/4
+    (6, [12], [4], NOT_REPRODUCED),      # always later: P = 0
+    (6, [3], [4], REPRODUCED),           # sooner is not slower
+])
+def test_not_hurt_is_a_non_inferiority_test(tmp_path, seeds, ours_at, td3_at, verdict):
+    for s in range(seeds):
+        _trial(tmp_path, "cartpole", "ours", s, _curve(ours_at[s % len(ours_at)]), expert="mpc")
+        _trial(tmp_path, "cartpole", "td3", s, _curve(td3_at[s % len(td3_at)]))
+    claim = _claim("not_hurt", reference={"method": "td3"})
+    (outcome,) = run_tests(gather([claim], tmp_path), claim)
+    assert outcome.verdict == verdict, outcome.measured
+    assert "not slower: P(sooner)'s CI above 0.25" in outcome.measured
+
+
 def test_a_short_budget_or_an_unconverged_baseline_is_not_tested(tmp_path):
     for s in range(3):  # 20k of the paper's 100k: neither holds 500
         _trial(tmp_path, "cartpole", "ours", s, _curve(30, 5), expert="mpc", steps=20_000)

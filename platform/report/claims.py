@@ -130,8 +130,22 @@ def _sooner(ev: Evidence, claim: Mapping, test: Mapping) -> Outcome:
             text += f" (paper: ≥ {factor:g}×)"
         return Outcome(test["name"], verdict, text, s, r)
     if kind == "not_hurt":
-        return Outcome(test["name"], judge(p.point >= 0.5, p.interval and p.lo > 0.5), text, s, r)
+        return _not_hurt(test, p, text, s, r)
     return Outcome(test["name"], judge(p.point < 0.5, p.interval and p.hi < 0.5), text, s, r)
+
+
+NOT_HURT_MARGIN = 0.25
+
+
+def _not_hurt(test: Mapping, p: stats.Estimate, text: str, s: LineStats, r: LineStats) -> Outcome:
+    """S on the harder env is not slower than R on the easier one: a non-inferiority test.
+    It holds where P(S sooner) is at least 1/2 or its CI lies above 1/2 − ``margin``; it is
+    confident where that CI does (the data rule out that the harder env makes S slower in
+    more than 1/2 + margin of the seed pairings)."""
+    margin = float(test.get("margin", NOT_HURT_MARGIN))
+    confident = bool(p.interval) and p.lo >= 0.5 - margin
+    text += f"; not slower: P(sooner)'s CI above {0.5 - margin:g}"
+    return Outcome(test["name"], judge(p.point >= 0.5 or confident, confident), text, s, r)
 
 
 def _as_fast(test: Mapping, s: LineStats, r: LineStats) -> Outcome:

@@ -11,7 +11,8 @@
 # higher_final / higher_auc (a seed of S ends higher / has the larger AUC than a seed of R),
 # above_expert / near_expert (S's final policies against S's expert on the shared
 # evaluation episodes; near: within `tolerance` of the expert's score), not_hurt / hurt
-# (S on the harder env reaches the threshold no later / later than R on the easier one),
+# (S on the harder env reaches the threshold no later / later than R on the easier one;
+# not_hurt is a non-inferiority test: P(S sooner)'s CI above 1/2 − `margin`, 0.25 unless set),
 # skip_side (the skip policy's mean j where the half expert is good against where it is
 # random), table1 (the experts' scores against the paper's). `needs_steps`: the claim is
 # about training this long; a shorter budget is "not tested at budget". A claim's `key`

@@ -8,6 +8,8 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
+from tte.platform.report import stats
+
 os.environ.setdefault("RAY_DEDUP_LOGS", "0")
 
 
@@ -17,14 +19,23 @@ def _archive_in_tmp(tmp_path_factory, monkeypatch):
     monkeypatch.setenv("TTE_ARCHIVE_DIR", str(tmp_path_factory.mktemp("archive")))
 
 
+REPORT_RESAMPLES = {"REPS": stats.REPS, "IMPROVEMENT_REPS": stats.IMPROVEMENT_REPS}
+
+
 @pytest.fixture(autouse=True)
 def _fewer_bootstrap_resamples(monkeypatch):
-    """Bootstrap intervals from 2,000 resamples, not the report's 20,000: the tests check
-    verdicts and table shapes, not an interval's third digit.  The test that regenerates the
-    committed report sets the report's count back."""
-    from tte.platform.report import stats
-
+    """Bootstrap intervals from fewer resamples than the report: the tests check verdicts
+    and table shapes, not an interval's third digit.  The test that regenerates the
+    committed report asks for :func:`report_resamples`."""
     monkeypatch.setattr(stats, "REPS", 2_000)
+    monkeypatch.setattr(stats, "IMPROVEMENT_REPS", 500)
+
+
+@pytest.fixture
+def report_resamples(monkeypatch):
+    """The report's own resample counts."""
+    for name, count in REPORT_RESAMPLES.items():
+        monkeypatch.setattr(stats, name, count)
 
 
 @pytest.fixture(scope="session")

@@ -212,12 +212,9 @@ def test_fill_rewrites_only_the_generated_blocks():
         fill(text, {})
 
 
-def test_docs_results_is_regenerated_from_the_committed_results(tmp_path, monkeypatch):
+def test_docs_results_is_regenerated_from_the_committed_results(tmp_path, report_resamples):
     """Every number of docs/results.md is one the report computes from results/: the page
     equals its regeneration (after new runs land: `make report`)."""
-    from tte.platform.report import stats
-
-    monkeypatch.setattr(stats, "REPS", 20_000)  # the report's own count (conftest lowers it)
     assert render(out=tmp_path) == DOC.read_text(), "docs/results.md is out of date: make report"
     verdicts = json.loads((tmp_path / "verdicts.json").read_text())
     assert len(verdicts["claims"]) == 7

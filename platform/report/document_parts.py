@@ -258,6 +258,7 @@ def statistics_text() -> str:
             f"with stratified-bootstrap 95 % CIs ({stats.REPS:,} resamples) from "
             f"{stats.MIN_SEEDS} seeds on; the probability of improvement P(X > Y), a "
             "Mann-Whitney statistic over the seed pairs (ties one half), with a CI from "
-            f"{stats.MIN_SEEDS} seeds each; performance profiles where tasks are pooled. With "
+            f"{stats.MIN_SEEDS} seeds each ({stats.IMPROVEMENT_REPS:,} resamples, as in "
+            "`rliable`'s own example); performance profiles where tasks are pooled. With "
             f"fewer than {stats.MIN_SEEDS} seeds the tables give the range of the seeds and "
             "\"no interval\": a bootstrap over so few seeds returns their extreme pairings.\n")

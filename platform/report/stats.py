@@ -12,8 +12,10 @@ The bootstrap draws from NumPy's global generator (``rliable`` uses ``np.random`
 call here seeds it and puts its state back, so results are reproducible and nothing else
 is disturbed.  Being reproducible, an interval is computed once per statistic, scores, seed
 and resample count, and reused (a report asks for the same line's IQM in several tables).
-``REPS`` is read at each call (the test suite bootstraps fewer resamples, except where it
-regenerates the committed report).
+The probability of improvement, a Mann-Whitney test per resample, bootstraps
+``IMPROVEMENT_REPS`` resamples, the count of ``rliable``'s own example; the IQM and the
+median ``REPS``.  Both are read at each call (the test suite bootstraps fewer resamples,
+except where it regenerates the committed report).
 """
 
 from __future__ import annotations
@@ -26,7 +28,8 @@ from dataclasses import dataclass
 import numpy as np
 
 MIN_SEEDS = 5  # fewer runs per task: the range, no interval
-REPS = 20_000  # bootstrap resamples
+REPS = 20_000  # bootstrap resamples of the IQM and the median
+IMPROVEMENT_REPS = 2_000  # of the probability of improvement
 SEED = 0
 
 
@@ -122,7 +125,8 @@ def probability_of_improvement(x: np.ndarray, y: np.ndarray, seed: int = SEED,
                                reps: int | None = None) -> Estimate:
     """P(X > Y): the chance that a run of X scores higher than a run of Y on the same task
     (Mann-Whitney U over the run pairs, ties counting one half), averaged over tasks; a
-    95 % CI when both have at least :data:`MIN_SEEDS` runs."""
+    95 % CI (``reps`` resamples, default :data:`IMPROVEMENT_REPS`) when both have at least
+    :data:`MIN_SEEDS` runs."""
     from rliable import library as rly
     from rliable import metrics
 
@@ -134,7 +138,7 @@ def probability_of_improvement(x: np.ndarray, y: np.ndarray, seed: int = SEED,
     point = float(metrics.probability_of_improvement(x, y))
     if n < MIN_SEEDS:
         return Estimate(point, math.nan, math.nan, n, False)
-    reps = REPS if reps is None else reps
+    reps = IMPROVEMENT_REPS if reps is None else reps
     key = _key("improvement", [x, y], seed, reps)
     if key not in _INTERVALS:
         with _seeded(seed):

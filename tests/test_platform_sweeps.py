@@ -402,49 +402,35 @@ def test_max_concurrent_applies_to_a_resumed_sweep(tmp_path):
 
 
 @pytest.mark.slow
-def test_a_resumed_sweep_may_run_more_trials_at_once(tmp_path):
-    """Started 1 at a time, resumed with ``--max-concurrent 2``: 2 trials run at once (a
-    restored Tuner would keep its first start's limit: `set_saved_max_concurrent`)."""
+def test_a_resumed_sweep_may_run_more_trials_at_once_and_its_new_trials_get_their_expert(
+        tmp_path):
+    """Started 1 at a time and stopped during the first trial, resumed with
+    ``--max-concurrent 2``: 2 trials run at once (a restored Tuner would keep its first
+    start's limit: `set_saved_max_concurrent`), and Ours, created by the restored Tuner, gets
+    its expert factory, not Tune's placeholder."""
     path = _definition(tmp_path, "wider", steps=3000, per_iter=250, methods="td3, ours, temporl",
-                       overrides="synthetic_sleep_s: 0.3", max_failures=0)
+                       overrides="synthetic_sleep_s: 0.3", max_failures=0)  # ours second
     env = _env(tmp_path)
     cmd = [sys.executable, "-m", "tte.platform.cli", "sweep", str(path), "--dry-run",
            "--no-dashboard", "--resume-or-start", "--max-concurrent"]
     exp_root = tmp_path / "runs" / "ray_results" / "wider-dry-run"
     rc, out = _interrupt_at_checkpoints(cmd + ["1"], env, exp_root)
-    assert rc == 1 and "2 RUNNING" not in out, out[-3000:]
+    assert rc == 1 and "resume with" in out and "2 RUNNING" not in out, out[-3000:]
     resumed_at = time.time()
     res = subprocess.run(cmd + ["2"], cwd=REPO, env=env, capture_output=True, text=True,
                          timeout=240)
     out = res.stdout + res.stderr
+    assert "unresolved placeholder" not in out, out[-3000:]
     assert res.returncode == 0 and "3 terminated" in out, out[-3000:]
     assert "at most 2 trial(s) at once" in out, out[-3000:]
     spans = _report_spans(exp_root, resumed_at)
     # two at a time: some trial starts before the one before it has ended
     assert len(spans) == 3 and any(b[0] < a[1] for a, b in pairwise(spans)), spans
-
-
-@pytest.mark.slow
-def test_trials_that_start_after_a_resume_get_their_expert(tmp_path):
-    """One trial at a time, stopped during the first: after the resume the second trial is
-    created by the restored Tuner, and must get its expert factory, not Tune's placeholder."""
-    path = _definition(tmp_path, "later", steps=2000, per_iter=250, methods="td3, ours",
-                       overrides="synthetic_sleep_s: 0.3", max_failures=0)  # ours second
-    env = _env(tmp_path)
-    cmd = [sys.executable, "-m", "tte.platform.cli", "sweep", str(path), "--dry-run",
-           "--no-dashboard", "--resume-or-start", "--max-concurrent", "1"]
-    exp_root = tmp_path / "runs" / "ray_results" / "later-dry-run"
-    rc, out = _interrupt_at_checkpoints(cmd, env, exp_root)
-    assert rc == 1 and "resume with" in out, out[-3000:]
-    res = subprocess.run(cmd, cwd=REPO, env=env, capture_output=True, text=True, timeout=240)
-    out = res.stdout + res.stderr
-    assert "unresolved placeholder" not in out, out[-3000:]
-    assert res.returncode == 0 and "2 terminated" in out, out[-3000:]
     # the restored run keeps its archive callback: each trial archived as it finished
-    assert out.count("finished trial archived:") == 2, out[-3000:]
-    records = [p for p in Path(env["TTE_ARCHIVE_DIR"]).glob("later-dry-run/trials/*/*.json")
+    assert out.count("finished trial archived:") == 3, out[-3000:]
+    records = [p for p in Path(env["TTE_ARCHIVE_DIR"]).glob("wider-dry-run/trials/*/*.json")
                if p.name != "sweep.json"]
-    assert len(records) == 2
+    assert len(records) == 3
 
 
 @pytest.mark.slow

@@ -285,13 +285,13 @@ def test_include_trials_adds_the_matching_cell_with_its_schedule_written_out():
         _run("td3", "default", 0, expert="none"),  # another method
         _run("ours_o", "default", 0),          # another method (constant β)
     ])
-    assert include_trials(beta, other) == 1
+    assert len(include_trials(beta, other)) == 1
     assert [(r.get("beta_schedule"), r.get("seed")) for r in beta.runs] == [
         ("linear", "0"), ("paper", "1"), ("paper", "4"), ("paper", "0")]  # defaults written out
     for r in other.runs:
         r.params["eval_episodes"] = "20"  # another evaluation: not the same setting
-    assert include_trials(SweepData("b", "p", "r", "paper", [_run("ours", "linear", 0)]),
-                                other) == 0
+    assert not include_trials(SweepData("b", "p", "r", "paper", [_run("ours", "linear", 0)]),
+                              other)
     assert other.runs[0].get("beta_schedule") == "default"  # the other sweep is not changed
     assert ran_beta_schedule(_run("ours_o", "default", 0)) == "constant"
     assert ran_beta_schedule(_run("td3", "default", 0)) == "none"
@@ -304,9 +304,14 @@ def test_plot_includes_another_sweeps_trials(tmp_path):
     _log_sweep(uri, "again")  # the same cells and seeds: nothing new
     plot_sweep("tiny", out_dir=tmp_path / "i", tracking_uri=uri, include=["other", "again"])
     md = (tmp_path / "i" / "summary.md").read_text()
-    assert "9 trial(s) from sweep 'other' (run smoke-1) included" in md
-    assert "0 trial(s) from sweep 'again' (run smoke-1) included" in md
+    assert "9 trial(s) from sweep 'other' included (9 from its run smoke-1)" in md
+    assert "0 trial(s) from sweep 'again' included\n" in md
     assert "| Ours (mpc) | 6 |" in md
+    # a fresh clone: the other sweep's finished trials come from its archive
+    plot_sweep("tiny", out_dir=tmp_path / "f", tracking_uri=f"sqlite:///{tmp_path / 'no.db'}",
+               include=["other"])
+    md = (tmp_path / "f" / "summary.md").read_text()
+    assert "9 trial(s) from sweep 'other' included (9 from its archive)" in md
     # a sweep with nothing tracked at this scale: a note, and the plots are still drawn
     plot_sweep("tiny", out_dir=tmp_path / "m", tracking_uri=uri, include=["missing"])
     assert "--include missing: no tracked or archived trial of it at scale 'smoke'" in \
@@ -389,5 +394,5 @@ def test_the_ablation_includes_the_other_sweeps_trials_that_differ_only_in_its_l
     cartpole = SweepData("cartpole", "p", "r", "paper", runs=[
         *(_trial("ours", s, **NEW) for s in range(3)), _trial("td3", 0, **NEW),
         _trial("ours", 0, **(NEW | {"beta_horizon": "5000"}))])  # another setting: not added
-    assert include_trials(ablation, cartpole) == 3
+    assert len(include_trials(ablation, cartpole)) == 3
     assert sorted(r.get("actor_critic") for r in ablation.runs) == ["separate"] * 2 + ["skip"] * 3

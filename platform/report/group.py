@@ -36,10 +36,11 @@ def _setting(run: RunData, lines: Sequence[str] = ()) -> tuple:
     return tuple(sorted((k, v) for k, v in run.params.items() if k not in ignored))
 
 
-def include_trials(data: SweepData, other: SweepData) -> int:
+def include_trials(data: SweepData, other: SweepData) -> list[RunData]:
     """Add to ``data`` the trials of ``other`` that ran one of ``data``'s settings (every
     param but the sweep, seed and β schedule: method, expert, env, budget, evaluation,
-    overrides) but for the keys ``data`` draws its lines by; returns how many.
+    overrides) but for the keys ``data`` draws its lines by; returns them as ``other`` has
+    them (their origin there: tracked or archive).
 
     E.g. the paper schedule is Ours in the ``cartpole`` sweep, so ``tte plot beta --include
     cartpole`` draws it beside the other schedules without running it twice, and ``tte plot
@@ -52,13 +53,13 @@ def include_trials(data: SweepData, other: SweepData) -> int:
     settings = {_setting(r, lines) for r in data.runs}
     have = {(_setting(r), r.get("seed"), ran_beta_schedule(r)) for r in data.runs}
     named = any(r.get("beta_schedule") not in ("default", "none") for r in data.runs)
-    added = [replace(r, origin="included") for r in other.runs if _setting(r, lines) in settings
+    added = [r for r in other.runs if _setting(r, lines) in settings
              and (_setting(r), r.get("seed"), ran_beta_schedule(r)) not in have]
-    data.runs.extend(added)
+    data.runs.extend(replace(r, origin="included") for r in added)
     if named:
         data.runs = [replace(r, params={**r.params, "beta_schedule": ran_beta_schedule(r)})
                      if r.get("beta_schedule") == "default" else r for r in data.runs]
-    return len(added)
+    return added
 
 
 def distinguishing_keys(runs: Sequence[RunData], keys: Sequence[str]) -> list[str]:

@@ -51,8 +51,11 @@ def plot_sweep(name: str, scale: str | None = None, run_id: str | None = None,
                          f"{data.scale!r}, nothing included")
             continue
         added = include_trials(data, other)
-        notes.append(f"{added} trial(s) from sweep {other_name!r} (run {other.parent_name}) "
-                     "included")
+        archived = sum(r.origin == "archive" for r in added)
+        sources = [f"{n} from {where}" for n, where in (
+            (len(added) - archived, f"its run {other.parent_name}"), (archived, "its archive")) if n]
+        notes.append(f"{len(added)} trial(s) from sweep {other_name!r} included"
+                     + (f" ({', '.join(sources)})" if sources else ""))
     if finished_only:
         data.runs = [r for r in data.runs if not math.isnan(r.steps_done) and not is_unfinished(r)]
     if not data.runs:

@@ -12,6 +12,7 @@ from tte.platform.report import stats
 from tte.platform.report.claims import Outcome, expert_differences, held_out_per_seed
 from tte.platform.report.evidence import Evidence
 from tte.platform.report.figures import paper_budget
+from tte.platform.report.group import ran_beta_schedule
 from tte.platform.report.style import deployment_note, env_title, expert_title, steps_label
 from tte.platform.report.summary import LineStats, finite_median, reached_cell
 from tte.sweeps.spec import LEARNER_OPTIONS
@@ -198,6 +199,9 @@ def learner_table(ev: Evidence) -> str:
              and methods.METHODS[r.get("method")].mode == "expert"]
 
     who = ", ".join(m.label for m in methods.METHODS.values() if m.mode == "expert")
+    floored = [r for r in skips if ran_beta_schedule(r) != "constant"]  # Ours_O's β has no floor
+    floor_who = ", ".join(m.label for m in methods.METHODS.values()
+                          if m.mode == "expert" and m.beta_schedule != "constant")
 
     def trials(n: int) -> str:
         return f"{n} trial{'s' if n != 1 else ''}"
@@ -217,8 +221,9 @@ def learner_table(ev: Evidence) -> str:
          f"the paper's budget: {steps_label(float(now['cartpole']['beta_horizon']))} CartPole, "
          f"{steps_label(float(now['lunarlander']['beta_horizon']))} LunarLander",
          "the maximum number of steps"),
-        (f"β floor after T/20 ({who})", committed("beta_floor", "0.05 for the paper schedule, none for the others "
-                                        "(not recorded)", skips),
+        (f"β floor after T/20 ({floor_who})", committed(
+            "beta_floor", "0.05 for the paper schedule, none for the others (not recorded)",
+            floored),
          f"{DEFAULT_FLOOR:g}, every schedule", "\"a small offset\""),
         ("skip exploration", "not recorded", f"ε-greedy over j, ε = {TABLE2.skip_epsilon:g}",
          "not stated"),

@@ -191,8 +191,11 @@ def test_fig4_is_redrawn_from_its_json_with_one_panel_per_expert(tmp_path):
     panels = _panels_by_expert(trials)
     assert [len(p) for p in panels.values()] == [1, 2]  # ppo first, then both half agents
     assert list(panels) == ["PPO expert (trained without wind)", "half expert (random where x < 0)"]
-    assert caption(stats).startswith("Agents after 60k training steps; 2 agents with half, "
-                                     "1 agent with ppo")
+    assert caption(stats).startswith("Agents after 60k training steps; 2 agents with the half "
+                                     "expert (random where x < 0), 1 agent with the PPO expert")
+    assert caption(stats, (10, 1e6)).startswith(
+        "Agents after 60k training steps (paper: 1M); 2 agents with the half expert (random where "
+        "x < 0), 1 agent with the PPO expert (trained without wind) (paper: 10 seeds per expert);")
     (tmp_path / "skip_map.json").write_text(json.dumps(stats))
     png = redraw(tmp_path / "skip_map.json")
     assert png == tmp_path / "skip_map.png" and png.read_bytes()[:4] == b"\x89PNG"

@@ -29,6 +29,7 @@ import numpy as np
 from tte.algorithms.policy import SkipPolicy
 from tte.platform.locations import in_repo, results_dir
 from tte.platform.report.data import PlotError
+from tte.platform.report.figures import paper_budget
 from tte.platform.report.json_files import read_json, write_json
 from tte.platform.report.trials import (
     agents,
@@ -122,17 +123,26 @@ def from_json(entry: dict[str, Any]) -> Trajectory:
                       float(entry["return"]))
 
 
-def caption(agents: dict[str, dict[str, Any]]) -> str:
-    """``Ours after 60k steps (paper: 1M), 1 seed per expert; 5 episodes each ...``"""
-    from tte.platform.report.style import steps_label
+def caption(agents: dict[str, dict[str, Any]], paper: tuple[int | None, float | None] = (None, None)
+            ) -> str:
+    """``Agents after 60k training steps (paper: 1M); 1 agent with the PPO expert ...
+    (paper: 10 seeds per expert); ...``: the budget and the agents per expert, beside the
+    paper's ``(seeds, steps)`` where given."""
+    from tte.platform.report.style import expert_title, steps_label
 
     steps = sorted({int(a["steps"]) for a in agents.values() if str(a.get("steps", "")).isdigit()})
     per_expert: dict[str, int] = {}
     for a in agents.values():
         per_expert[a["expert"]] = per_expert.get(a["expert"], 0) + 1
-    seeds = ", ".join(f"{n} agent{'s' if n != 1 else ''} with {e}" for e, n in per_expert.items())
-    trained = " / ".join(steps_label(s) for s in steps) or "?"
-    return (f"Agents after {trained} training steps; {seeds}; rolled out with the expert always "
+    seeds = ", ".join(f"{n} agent{'s' if n != 1 else ''} with the {expert_title(e)}"
+                      for e, n in per_expert.items())
+    trained = (" / ".join(steps_label(s) for s in steps) or "?") + " training steps"
+    paper_seeds, paper_steps = paper
+    if paper_steps and steps != [int(paper_steps)]:
+        trained += f" (paper: {steps_label(paper_steps)})"
+    if paper_seeds and set(per_expert.values()) != {paper_seeds}:
+        seeds += f" (paper: {paper_seeds} seeds per expert)"
+    return (f"Agents after {trained}; {seeds}; rolled out with the expert always "
             "available, every decision coloured by the chosen skip length j.")
 
 
@@ -199,7 +209,8 @@ def redraw(json_path: str | Path, out_dir: str | Path | None = None) -> Path:
                         "run `tte skipmap` on the trained agents again")
     env = next(iter(trials.values()))[0]["env"]
     return plot_skip_maps(_panels_by_expert(trials), Path(out_dir or json_path.parent), axes=(0, 1),
-                          axis_names=axes_for(env)[1], note=caption(stats))
+                          axis_names=axes_for(env)[1],
+                          note=caption(stats, paper_budget(json_path.parent.name)))
 
 
 def skipmap(targets: Sequence[str], out_dir: str | Path | None = None, episodes: int = 5,
@@ -256,7 +267,8 @@ def skipmap(targets: Sequence[str], out_dir: str | Path | None = None, episodes:
     stats = {title: info for title, (info, _) in trials.items()}
     env_name = next(iter(stats.values()))["env"]
     png = plot_skip_maps(_panels_by_expert(trials), out, axes=(0, 1),
-                         axis_names=axes_for(env_name)[1], note=caption(stats))
+                         axis_names=axes_for(env_name)[1],
+                         note=caption(stats, paper_budget(name) if name else (None, None)))
     js = out / "skip_map.json"
     write_json(js, stats, indent=1)
     return [png, js]

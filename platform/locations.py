@@ -80,7 +80,20 @@ def latest_experiment(name: str, scale: str | None = None) -> Path | None:
 
 
 def in_repo(path: str | Path) -> str:
-    """``path`` relative to the repository where it lies inside it (``runs/ray_results/...``:
-    the same in every clone), else absolute."""
+    """``path`` as a committed file stores it: under the runs dir as ``runs/ray_results/...``
+    (wherever ``$TTE_RUNS_DIR`` puts it), else relative to the repository where it lies
+    inside it, else absolute; :func:`from_repo` reads it back."""
     path = Path(path).resolve()
+    if path.is_relative_to(runs := runs_dir()):
+        return str(Path("runs") / path.relative_to(runs))
     return str(path.relative_to(REPO_ROOT)) if path.is_relative_to(REPO_ROOT) else str(path)
+
+
+def from_repo(stored: str | Path) -> Path:
+    """The absolute path of one that :func:`in_repo` stored."""
+    path = Path(stored)
+    if path.is_absolute():
+        return path
+    if path.parts[:1] == ("runs",):
+        return runs_dir().joinpath(*path.parts[1:])
+    return REPO_ROOT / path

@@ -30,3 +30,16 @@ def test_cli_imports_and_has_main():
     assert callable(cli.main)
     text = (REPO / "pyproject.toml").read_text()
     assert 'tte = "tte.platform.cli:main"' in text
+
+
+def test_a_path_under_the_runs_dir_is_stored_the_same_wherever_that_dir_is(tmp_path, monkeypatch):
+    from tte.platform.locations import REPO_ROOT, from_repo, in_repo
+
+    ckpt = tmp_path / "elsewhere" / "ray_results" / "half" / "trial_0" / "checkpoint_000005"
+    monkeypatch.setenv("TTE_RUNS_DIR", str(tmp_path / "elsewhere"))
+    assert in_repo(ckpt) == "runs/ray_results/half/trial_0/checkpoint_000005"
+    assert from_repo(in_repo(ckpt)) == ckpt.resolve()
+    monkeypatch.delenv("TTE_RUNS_DIR")
+    assert in_repo(REPO_ROOT / "results" / "half") == "results/half"
+    assert from_repo("runs/ray_results/x") == (REPO_ROOT / "runs" / "ray_results" / "x").resolve()
+    assert in_repo(tmp_path / "other") == str((tmp_path / "other").resolve())  # outside: absolute

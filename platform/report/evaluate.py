@@ -34,7 +34,7 @@ from typing import Any
 import numpy as np
 
 from tte.algorithms.policy import SkipPolicy
-from tte.platform.locations import REPO_ROOT, in_repo, results_dir
+from tte.platform.locations import from_repo, in_repo, results_dir
 from tte.platform.report.data import PlotError
 from tte.platform.report.evidence import RUN_MARK, run_of
 from tte.platform.report.json_files import read_json, write_json
@@ -225,8 +225,7 @@ def outdated_entries(entries: dict[str, Any]) -> dict[str, Path]:
     for title, entry in entries.items():
         if "checkpoint" not in entry:
             continue  # an expert's entry
-        ckpt = Path(entry["checkpoint"])
-        ckpt = ckpt if ckpt.is_absolute() else REPO_ROOT / ckpt  # stored relative to the repository
+        ckpt = from_repo(entry["checkpoint"])
         try:
             newest = find_checkpoints(ckpt.parent)[0]
         except PlotError:

@@ -80,8 +80,19 @@ def score_matrix(per_task: Sequence[Sequence[float]]) -> np.ndarray:
 _INTERVALS: dict[tuple, tuple[float, float]] = {}  # (statistic, scores..., seed, reps) -> CI
 
 
-def _key(name: str, arrays: Sequence[np.ndarray], seed: int, reps: int) -> tuple:
-    return (name, *((a.shape, a.tobytes()) for a in arrays), seed, reps)
+def _interval(name: str, arrays: list[np.ndarray], func: Callable[..., float], seed: int,
+              reps: int) -> tuple[float, float]:
+    """rliable's stratified-bootstrap 95 % CI of ``func(*arrays)``, computed once per
+    statistic, scores, seed and resample count."""
+    key = (name, *((a.shape, a.tobytes()) for a in arrays), seed, reps)
+    if key not in _INTERVALS:
+        from rliable import library as rly
+
+        with _seeded(seed):
+            _, cis = rly.get_interval_estimates({"x": arrays}, lambda *a: np.array([func(*a)]),
+                                                reps=reps)
+        _INTERVALS[key] = (float(cis["x"][0, 0]), float(cis["x"][1, 0]))
+    return _INTERVALS[key]
 
 
 def _over_runs(scores: np.ndarray, name: str, func: Callable[[np.ndarray], float], seed: int,
@@ -96,15 +107,7 @@ def _over_runs(scores: np.ndarray, name: str, func: Callable[[np.ndarray], float
     point = float(func(scores))
     if n < MIN_SEEDS:
         return Estimate(point, float(scores.min()), float(scores.max()), n, False)
-    key = _key(name, [scores], seed, reps)
-    if key not in _INTERVALS:
-        from rliable import library as rly
-
-        with _seeded(seed):
-            _, cis = rly.get_interval_estimates({"x": scores}, lambda x: np.array([func(x)]),
-                                                reps=reps)
-        _INTERVALS[key] = (float(cis["x"][0, 0]), float(cis["x"][1, 0]))
-    return Estimate(point, *_INTERVALS[key], n, True)
+    return Estimate(point, *_interval(name, [scores], func, seed, reps), n, True)
 
 
 def iqm(scores: np.ndarray, seed: int = SEED, reps: int | None = None) -> Estimate:
@@ -127,7 +130,6 @@ def probability_of_improvement(x: np.ndarray, y: np.ndarray, seed: int = SEED,
     (Mann-Whitney U over the run pairs, ties counting one half), averaged over tasks; a
     95 % CI (``reps`` resamples, default :data:`IMPROVEMENT_REPS`) when both have at least
     :data:`MIN_SEEDS` runs."""
-    from rliable import library as rly
     from rliable import metrics
 
     x, y = (np.asarray(a, dtype=np.float64) for a in (x, y))
@@ -139,14 +141,8 @@ def probability_of_improvement(x: np.ndarray, y: np.ndarray, seed: int = SEED,
     if n < MIN_SEEDS:
         return Estimate(point, math.nan, math.nan, n, False)
     reps = IMPROVEMENT_REPS if reps is None else reps
-    key = _key("improvement", [x, y], seed, reps)
-    if key not in _INTERVALS:
-        with _seeded(seed):
-            _, cis = rly.get_interval_estimates(
-                {"xy": [x, y]}, lambda a, b: np.array([metrics.probability_of_improvement(a, b)]),
-                reps=reps)
-        _INTERVALS[key] = (float(cis["xy"][0, 0]), float(cis["xy"][1, 0]))
-    return Estimate(point, *_INTERVALS[key], n, True)
+    lo, hi = _interval("improvement", [x, y], metrics.probability_of_improvement, seed, reps)
+    return Estimate(point, lo, hi, n, True)
 
 
 def probability_sooner(x: Sequence[float | None], y: Sequence[float | None],

@@ -9,9 +9,11 @@ import re
 from pathlib import Path
 
 import pytest
+import yaml
 
 from tte.platform.report import archive
 from tte.platform.report.claims import (
+    CLAIMS_FILE,
     DIRECTION,
     NOT_REPRODUCED,
     NOT_TESTED,
@@ -179,12 +181,14 @@ def test_the_claims_file_is_complete_and_its_notes_carry_no_numbers():
 
     claims = load_claims()
     assert [c["id"] for c in claims] == [str(i) for i in range(1, 8)]
-    for c in claims:
+    ablations = yaml.safe_load(CLAIMS_FILE.read_text())["ablations"]
+    assert all(a["question"] and "paper" not in a for a in ablations)
+    for c in [*claims, *ablations]:
         prose = c["note"]
         for label in methods.labels().values():  # "TD3" is a name, not a number
             prose = prose.replace(label, "")
         assert not re.search(r"\d", prose), c["note"]
-        assert c["tests"] and c["command"] and c["paper"]
+        assert c["tests"] and c["command"] and (c.get("paper") or c.get("question"))
         assert c.get("key", c["tests"][0]["name"]) in [t["name"] for t in c["tests"]]
 
 
@@ -205,6 +209,36 @@ def test_a_claim_says_its_key_test_in_words_and_gives_steps_to_a_second_bar(tmp_
     assert "| 20k (range 20k–20k; 3/3) | 20k (range 20k–20k; 3/3) | 5k (range 5k–5k; 3/3) |" in text
 
 
+def test_an_ablation_compares_two_learner_options_and_words_its_verdict_without_the_paper(
+        tmp_path):
+    """The ablation sweep's Ours (a separate critic) against the cartpole sweep's (the skip
+    critic), lent by ``include``: two lines told apart by ``actor_critic``."""
+    from tte.platform.report.document_parts import claim_section
+
+    def add(sweep: str, seed: int, values: list[float], critic: str) -> None:
+        run = _trial(tmp_path, sweep, "ours", seed, values, expert="mpc")
+        run.params["actor_critic"] = critic
+        path = archive.record_path(run, sweep, "paper", tmp_path)
+        path.write_text(json.dumps(archive.to_record(run)))
+        (path.parent / archive.PLOT_FILE).write_text(json.dumps(
+            {"panels": ["env", "expert"], "lines": ["method", "actor_critic"], "labels": {},
+             "threshold": 500, "method_labels": {"ours": "Ours"}}))
+
+    for s in range(5):
+        add("cartpole", s, _curve(4), "skip")
+        add("ablation", s, [*_curve(12)[:-1], 400.0], "separate")  # later, and ends lower
+    (ablation,) = [a for a in yaml.safe_load(CLAIMS_FILE.read_text())["ablations"]]
+    ev = gather([ablation], tmp_path)
+    outcomes = run_tests(ev, ablation)
+    assert [o.verdict for o in outcomes] == [REPRODUCED, REPRODUCED], outcomes
+    assert (outcomes[0].subject.n, outcomes[0].reference.n) == (5, 5)
+    text = claim_section(ev, ablation, outcomes)
+    assert "#### Ablation A1: the critic the actor maximises" in text
+    assert "| the skip critic rises faster | " in text and "| *holds* |" in text
+    assert "reproduced" not in text
+    assert "Ours [actor_critic=separate]" in text and "Ours [actor_critic=skip]" in text
+
+
 def test_fill_rewrites_only_the_generated_blocks():
     text = ("keep\n<!-- BEGIN generated: a -->\nold\n<!-- END generated: a -->\nkeep too\n")
     assert fill(text, {"a": "new"}) == text.replace("old", "new")
@@ -217,7 +251,7 @@ def test_docs_results_is_regenerated_from_the_committed_results(tmp_path, report
     equals its regeneration (after new runs land: `make report`)."""
     assert render(out=tmp_path) == DOC.read_text(), "docs/results.md is out of date: make report"
     verdicts = json.loads((tmp_path / "verdicts.json").read_text())
-    assert len(verdicts["claims"]) == 7
+    assert len(verdicts["claims"]) == 7 and len(verdicts["ablations"]) == 1
 
 
 def test_a_claim_takes_the_current_learners_trials_once_they_are_as_many(tmp_path):

@@ -162,6 +162,34 @@ claims:
          paper_scores: {ppo: {lunarlander-nowind: 272, lunarlander-wind: 249, lunarlander-maxwind: 176},
                         mpc: {cartpole: 500}}}
 
+# Ablations: a choice of this learner the paper leaves open, measured side by side.  Same
+# shape as a claim, with `question` (the choice in words) in place of `paper`; the report
+# gives each a subsection of section 2.2 and words its verdicts without "reproduced".
+ablations:
+  - id: A1
+    title: the critic the actor maximises
+    question: >-
+      The paper criticises the actor with the skip critic, Q̄(s, a, 1) = Q*(s, a) (Lemma 1).
+      Does Ours learn faster that way than with TempoRL's layout, a separate one-step TD3
+      critic for the actor?
+    sweep: ablation
+    include: [cartpole]
+    figures: [ablation/eval_return.png]
+    command: make repro-ablation
+    note: >-
+      Both lines run the current learner on the constrained CartPole with the nominal MPC and
+      differ only in `actor_critic`; the skip critic's line is the cartpole sweep's Ours,
+      trial for trial.
+    key: the skip critic rises faster
+    also_threshold: 300
+    tests:
+      - {kind: higher_auc, name: the skip critic rises faster,
+         subject: {method: ours, expert: mpc, actor_critic: skip},
+         reference: {method: ours, expert: mpc, actor_critic: separate}}
+      - {kind: higher_final, name: the skip critic ends higher,
+         subject: {method: ours, expert: mpc, actor_critic: skip},
+         reference: {method: ours, expert: mpc, actor_critic: separate}}
+
 # The pooled view of the summary: final returns over the expert's score on each task, for
 # the methods every task ran (a performance profile and the IQM across tasks).
 pooled:

@@ -6,7 +6,7 @@
 ``docs/results.md`` keeps its prose outside blocks delimited by ``<!-- BEGIN generated:
 NAME -->`` and ``<!-- END generated: NAME -->``; each block is rewritten from the trial
 archive, ``evaluation.json``, ``experts.json`` and the skip maps, with the claims of
-``claims.yaml``.  Every number on the page comes from a block.  Also writes
+``claims.yaml`` and its ablations.  Every number on the page comes from a block.  Also writes
 ``results/report/profile.png`` (the pooled performance profile) and
 ``results/report/verdicts.json`` (every test's verdict and numbers).
 """
@@ -107,6 +107,7 @@ def blocks(spec: Mapping, ev: Evidence, out: Path | None = None) -> dict[str, st
     go to ``out`` (default ``<results>/report``)."""
     out = out or ev.root / "report"
     outcomes = {c["id"]: run_tests(ev, c) for c in spec["claims"]}
+    ablations = {a["id"]: run_tests(ev, a) for a in spec.get("ablations", [])}
     makers: dict[str, Callable[[], str]] = {
         "summary": lambda: _summary(spec, ev, outcomes, out),
         "experts": lambda: experts_table(ev, spec["claims"]),
@@ -115,18 +116,24 @@ def blocks(spec: Mapping, ev: Evidence, out: Path | None = None) -> dict[str, st
         "statistics": statistics_text,
         "claims": lambda: "\n".join(claim_section(ev, c, outcomes[c["id"]])
                                     for c in spec["claims"]),
+        "ablations": lambda: "\n".join(claim_section(ev, a, ablations[a["id"]])
+                                       for a in spec.get("ablations", [])),
         "compute": lambda: _compute(spec, ev),
     }
     texts = {name: make() for name, make in makers.items()}
-    _write_verdicts(out / "verdicts.json", spec, outcomes)
+    _write_verdicts(out / "verdicts.json", spec, outcomes, ablations)
     return texts
 
 
-def _write_verdicts(path: Path, spec: Mapping, outcomes: Mapping[str, list[Outcome]]) -> None:
-    doc = {"verdicts": list(VERDICTS), "claims": [
-        {"id": c["id"], "title": c["title"],
-         "tests": [{"name": o.name, "verdict": o.verdict, "measured": o.measured}
-                   for o in outcomes[c["id"]]]} for c in spec["claims"]]}
+def _write_verdicts(path: Path, spec: Mapping, outcomes: Mapping[str, list[Outcome]],
+                    ablations: Mapping[str, list[Outcome]]) -> None:
+    def entries(items: list[Mapping], found: Mapping[str, list[Outcome]]) -> list[dict]:
+        return [{"id": c["id"], "title": c["title"],
+                 "tests": [{"name": o.name, "verdict": o.verdict, "measured": o.measured}
+                           for o in found[c["id"]]]} for c in items]
+
+    doc = {"verdicts": list(VERDICTS), "claims": entries(spec["claims"], outcomes),
+           "ablations": entries(spec.get("ablations", []), ablations)}
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(doc, indent=1, ensure_ascii=False) + "\n")
 
@@ -146,7 +153,7 @@ def render(doc: Path = DOC, root: Path = RESULTS_DIR, claims_file: Path = CLAIMS
            out: Path | None = None) -> str:
     """``doc`` with its generated blocks computed from ``root``; side outputs to ``out``."""
     spec = yaml.safe_load(claims_file.read_text())
-    ev = gather(spec["claims"], root)
+    ev = gather([*spec["claims"], *spec.get("ablations", [])], root)
     return fill(doc.read_text(), blocks(spec, ev, out))
 
 

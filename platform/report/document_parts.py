@@ -39,8 +39,9 @@ def _subject(outcomes: Sequence[Outcome]) -> LineStats | None:
 
 def runs_text(ev: Evidence, claim: Mapping, outcomes: Sequence[Outcome],
               cells: bool = False) -> str | None:
-    """The budget of the claim's runs against the paper's, the steps with β = 1, and the
-    learner they ran (``cells``: as three table cells)."""
+    """The budget of the claim's runs against the paper's (an ablation's: its sweep's paper
+    scale), the steps with β = 1, and the learner they ran (``cells``: as three table
+    cells)."""
     line = _subject(outcomes)
     if line is None:
         return None
@@ -61,7 +62,8 @@ def runs_text(ev: Evidence, claim: Mapping, outcomes: Sequence[Outcome],
         f"{k}={line.runs[0].get(k)}" for k in LEARNER_OPTIONS)
     if cells:
         return f"{budget} | {phase} | {'earlier, not recorded' if not recorded(line) else learner}"
-    return (f"{line.label}: {budget} (paper in brackets); β = 1 for the first {phase}; "
+    brackets = "the protocol" if "question" in claim else "paper"
+    return (f"{line.label}: {budget} ({brackets} in brackets); β = 1 for the first {phase}; "
             f"{learner}.")
 
 
@@ -120,6 +122,22 @@ _IN_WORDS = {
 }
 
 
+#: an ablation's test is a hypothesis about this learner, not a claim of the paper: its
+#: verdict reads without "reproduced"
+ABLATION_VERDICTS = {
+    "reproduced": "holds",
+    "direction only": "direction only",
+    "not reproduced": "does not hold",
+    "not tested at budget": "not tested at budget",
+}
+_IN_WORDS_ABLATION = {
+    "reproduced": "holds here, with a 95 % CI that excludes no difference",
+    "direction only": "points this way here, without the evidence to say it holds",
+    "not reproduced": "does not hold here",
+    "not tested at budget": "cannot be judged from these runs",
+}
+
+
 def key_outcome(claim: Mapping, outcomes: Sequence[Outcome]) -> Outcome:
     """The claim's key test (``key`` in claims.yaml, else its first)."""
     return next((o for o in outcomes if o.name == claim.get("key")), outcomes[0])
@@ -128,12 +146,19 @@ def key_outcome(claim: Mapping, outcomes: Sequence[Outcome]) -> Outcome:
 def verdict_in_words(claim: Mapping, outcomes: Sequence[Outcome]) -> str:
     """The claim's key test as a sentence, with its numbers."""
     key = key_outcome(claim, outcomes)
-    return f"\"{key.name}\" {_IN_WORDS[key.verdict]}: {key.measured}."
+    words = _IN_WORDS_ABLATION if "question" in claim else _IN_WORDS
+    return f"\"{key.name}\" {words[key.verdict]}: {key.measured}."
 
 
 def claim_section(ev: Evidence, claim: Mapping, outcomes: Sequence[Outcome]) -> str:
-    head = [f"### Claim {claim['id']}: {claim['title']} ({claim['figure']})", "",
-            f"**Paper.** {claim['paper']}", ""]
+    """A claim's section of the report; an ablation's (a ``question`` in place of the
+    paper's words) as a subsection, its verdicts in :data:`ABLATION_VERDICTS`' words."""
+    if "question" in claim:
+        head = [f"#### Ablation {claim['id']}: {claim['title']}", "",
+                f"**Question.** {claim['question']}", ""]
+    else:
+        head = [f"### Claim {claim['id']}: {claim['title']} ({claim['figure']})", "",
+                f"**Paper.** {claim['paper']}", ""]
     if (runs := runs_text(ev, claim, outcomes)) is not None:
         head += [f"**Runs.** {runs}", ""]
     head += [f"**In words.** {verdict_in_words(claim, outcomes)}", ""]
@@ -141,7 +166,8 @@ def claim_section(ev: Evidence, claim: Mapping, outcomes: Sequence[Outcome]) -> 
         if (ev.root / fig).is_file():
             head += [f"![{fig}](../results/{fig})", ""]
     head += ["| test | measured | verdict |", "|---|---|---|"]
-    head += [f"| {o.name} | {o.measured} | *{o.verdict}* |" for o in outcomes]
+    words = ABLATION_VERDICTS if "question" in claim else {v: v for v in ABLATION_VERDICTS}
+    head += [f"| {o.name} | {o.measured} | *{words[o.verdict]}* |" for o in outcomes]
     subject = _subject(outcomes)
     expert = subject.expert if subject is not None and subject.expert != "none" else ""
     table = lines_table(ev, _lines_of(ev, outcomes), expert, claim.get("also_threshold"))

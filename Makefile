@@ -58,9 +58,9 @@ repro-ablation: $(STAMP)  ## the actor's critic: Ours with a separate 1-step cri
 	$(PY) -m tte.platform.cli sweep ablation --scale paper --resume-or-start
 	$(PY) -m tte.platform.cli plot ablation --include cartpole
 
-repro-lunarlander: $(STAMP)  ## claim 3: LunarLander, 3 seeds x 3e5 steps (continues where it stopped)
+repro-lunarlander: $(STAMP)  ## claim 3: LunarLander without wind, 3 seeds x 3e5 steps (continues where it stopped; the windy trials: repro-wind)
 	$(PY) -m tte.platform.cli sweep lunarlander --scale paper --seeds 3 --steps 300000 \
-	    --methods ours,td3,temporl,dagger --resume-or-start
+	    --methods ours,td3,temporl,dagger --envs lunarlander-nowind --resume-or-start
 	$(PY) -m tte.platform.cli plot lunarlander
 
 repro-wind: $(STAMP)  ## claim 4: LunarLander with wind, 3 seeds x 3e5 steps (continues where it stopped)
@@ -90,8 +90,8 @@ skipmap: $(STAMP)  ## Fig. 4: skip lengths along trajectories of a sweep's agent
 mlflow-ui: $(STAMP)  ## MLflow UI on http://127.0.0.1:5000
 	$(PY) -m tte.platform.cli mlflow-ui
 
-expert: $(STAMP)  ## train an expert: make expert EXP=lunarlander (RLlib PPO, no wind)
-	$(PY) -m tte.experts.train_ppo --exp $(EXP)
+expert: $(STAMP)  ## train the LunarLander PPO expert (RLlib PPO, no wind; the only trained expert)
+	$(PY) -m tte.experts.train_ppo --exp lunarlander
 
 band-configs: $(STAMP)  ## regenerate the CartPole band configurations the MPC solves
 	$(PY) -m tte.envs.band_configs

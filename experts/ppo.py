@@ -72,7 +72,7 @@ def make_ppo(
     path = Path(weights) if weights is not None else WEIGHTS
     if not path.exists():
         raise FileNotFoundError(
-            f"PPO weights not found at {path}; train them with `make expert EXP=lunarlander`"
+            f"PPO weights not found at {path}; train them with `make expert`"
         )
     state = torch.load(path, map_location="cpu", weights_only=True)
     meta_path = path.with_suffix(".json")

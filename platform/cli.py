@@ -1,4 +1,4 @@
-"""The ``tte`` command: ``sweep``, ``plot``, ``mlflow-ui``, ``list``.
+"""The ``tte`` command: ``sweep``, ``plot``, ``mlflow-ui``, ``list``, ``skipmap``, ``evaluate``.
 
     tte sweep cartpole --scale smoke [--seeds 3] [--steps 5000] [--resume] [--dry-run]
     tte sweep cartpole --scale paper --seeds 3 --resume-or-start   # re-run to continue

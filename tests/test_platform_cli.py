@@ -289,7 +289,9 @@ def test_override_sets_a_learner_setting_for_every_trial(capsys):
                          (["--override", "actor_critic=both"],
                           "actor_critic must be one of skip, separate"),
                          (["--override", "actor_critic=skip", "--override", "skip_target=critic"],
-                          "skip_target 'critic' bootstraps on the 1-step critic")):
+                          "skip_target 'critic' bootstraps on the 1-step critic"),
+                         (["--override", "skip_target=critic"],  # Ours' own critic is the skip one
+                          "ours: skip_target 'critic' bootstraps on the 1-step critic")):
         assert main(["sweep", "cartpole", *bad]) == 2
         err = capsys.readouterr().err
         assert message in err and "Traceback" not in err and err.count("\n") == 1

@@ -31,13 +31,14 @@ import math
 import os
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
 import ray
 from ray import tune
 
-from tte.algorithms.defaults import check_overrides
+from tte.algorithms.defaults import TABLE2, check_overrides
 from tte.algorithms.faults import one_line
 from tte.algorithms.settings import check_env
 from tte.platform.locations import archive_root, results_dir, sweep_root
@@ -281,9 +282,16 @@ def check_inputs(spec: SweepSpec) -> None:
     unless ``RAY_ADDRESS`` names a cluster), and envs that build with the spaces the skip MDP needs;
     :class:`SweepError` (one line) otherwise."""
     try:
-        check_overrides(spec.overrides)
+        checked = check_overrides(spec.overrides)
     except ValueError as exc:
         raise SweepError(f"sweep {spec.name!r}: override {exc}") from None
+    for point in spec.points():  # the overrides against each method's own options
+        try:
+            replace(TABLE2, **{**checked, "actor_critic": point.learner_options()["actor_critic"]}
+                    ).validate()
+        except ValueError as exc:
+            raise SweepError(f"sweep {spec.name!r}: {point.method}: {exc} (override "
+                             "actor_critic=separate too, or --methods without it)") from None
     needs = [(keyword, option) for keyword, option, used in (
         ("member_seeds", "seed packs (--pack-seeds)", packs.pack_size(spec) > 1),
         ("device", "--gpus-per-trial", getattr(spec, "gpus_per_trial", 0) > 0)) if used]

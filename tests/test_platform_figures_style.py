@@ -18,13 +18,17 @@ def test_every_method_keeps_its_table_colour_and_variants_get_another_dash():
     styles = line_styles([LineKey("Ours", OURS, "paper"), LineKey("TD3", TD3),
                           LineKey("Ours_M", OURS, "paper", expert_rank=1),
                           LineKey("Ours (linear)", OURS, "linear"),
-                          LineKey("Ours [earlier]", OURS, "paper", earlier=True)])
+                          LineKey("Ours [earlier]", OURS, "paper", earlier=True),
+                          LineKey("Ours [separate]", OURS, "paper", other_critic=True)])
     assert styles["Ours"].color == to_rgb(methods.METHODS[OURS].color)
     assert styles["TD3"].color == to_rgb(methods.METHODS[TD3].color)
     assert styles["Ours_M"].linestyle != styles["Ours"].linestyle
     assert styles["Ours_M"].color == styles["Ours"].color  # the other expert: dashed only
     assert styles["Ours [earlier]"].color != styles["Ours"].color  # a lighter shade of it
     assert styles["Ours [earlier]"].linestyle == styles["Ours"].linestyle
+    other = styles["Ours [separate]"].color  # the ablation's critic: a darker shade of it
+    assert other not in (styles["Ours"].color, styles["Ours [earlier]"].color)
+    assert sum(other) < sum(styles["Ours"].color)
     assert line_styles([LineKey("TD3 alone", TD3)])["TD3 alone"] == styles["TD3"]  # every figure
     # a β schedule other than the method's own has its schedule's colour, in every figure
     assert styles["Ours (linear)"].color == to_rgb("tab:cyan")

@@ -94,21 +94,24 @@ class LineStyle:
 @dataclass(frozen=True)
 class LineKey:
     """What a line's style is read from: its method, the β schedule it ran, the rank of its
-    expert among the method's experts in the figure, and whether it ran the earlier learner
-    beside lines of the current one."""
+    expert among the method's experts in the figure, whether it ran the earlier learner
+    beside lines of the current one, and whether its actor learned from another critic than
+    the method's own (``actor_critic``, the ablation)."""
 
     label: str
     method: str
     schedule: str = "none"
     expert_rank: int = 0
     earlier: bool = False
+    other_critic: bool = False
 
 
 def line_styles(lines: Sequence[LineKey]) -> dict[str, LineStyle]:
     """A style per label, the same for the same line in every figure: the method's colour
     (``methods.METHODS[..].color``), or a β schedule's other than the method's own
     (:data:`SCHEDULE_COLORS`); solid for the method's first expert, dashed, dash-dotted, ...
-    for the next; lighter for the earlier learner's trials beside the current learner's."""
+    for the next; lighter for the earlier learner's trials beside the current learner's,
+    darker for an actor trained on another critic than the method's own."""
     out: dict[str, LineStyle] = {}
     for key in lines:
         row = methods.METHODS.get(key.method)
@@ -116,7 +119,8 @@ def line_styles(lines: Sequence[LineKey]) -> dict[str, LineStyle]:
         if row is not None and row.uses_expert and key.schedule not in (row.beta_schedule, "none") \
                 and key.schedule in SCHEDULE_COLORS:
             base = SCHEDULE_COLORS[key.schedule]
-        out[key.label] = LineStyle(_shade(base, 0.45 if key.earlier else 0.0),
+        shade = 0.45 if key.earlier else -0.45 if key.other_critic else 0.0
+        out[key.label] = LineStyle(_shade(base, shade),
                                    _LINESTYLES[key.expert_rank % len(_LINESTYLES)])
     return out
 

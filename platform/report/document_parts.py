@@ -62,7 +62,7 @@ def runs_text(ev: Evidence, claim: Mapping, outcomes: Sequence[Outcome],
         f"{k}={line.runs[0].get(k)}" for k in LEARNER_OPTIONS)
     if cells:
         return f"{budget} | {phase} | {'earlier, not recorded' if not recorded(line) else learner}"
-    brackets = "the protocol" if "question" in claim else "paper"
+    brackets = "the protocol" if is_ablation(claim) else "paper"
     return (f"{line.label}: {budget} ({brackets} in brackets); β = 1 for the first {phase}; "
             f"{learner}.")
 
@@ -138,6 +138,11 @@ _IN_WORDS_ABLATION = {
 }
 
 
+def is_ablation(claim: Mapping) -> bool:
+    """An ablation of ``claims.yaml`` (a ``question`` in place of the paper's words)."""
+    return "question" in claim
+
+
 def key_outcome(claim: Mapping, outcomes: Sequence[Outcome]) -> Outcome:
     """The claim's key test (``key`` in claims.yaml, else its first)."""
     return next((o for o in outcomes if o.name == claim.get("key")), outcomes[0])
@@ -146,14 +151,14 @@ def key_outcome(claim: Mapping, outcomes: Sequence[Outcome]) -> Outcome:
 def verdict_in_words(claim: Mapping, outcomes: Sequence[Outcome]) -> str:
     """The claim's key test as a sentence, with its numbers."""
     key = key_outcome(claim, outcomes)
-    words = _IN_WORDS_ABLATION if "question" in claim else _IN_WORDS
+    words = _IN_WORDS_ABLATION if is_ablation(claim) else _IN_WORDS
     return f"\"{key.name}\" {words[key.verdict]}: {key.measured}."
 
 
 def claim_section(ev: Evidence, claim: Mapping, outcomes: Sequence[Outcome]) -> str:
     """A claim's section of the report; an ablation's (a ``question`` in place of the
     paper's words) as a subsection, its verdicts in :data:`ABLATION_VERDICTS`' words."""
-    if "question" in claim:
+    if is_ablation(claim):
         head = [f"#### Ablation {claim['id']}: {claim['title']}", "",
                 f"**Question.** {claim['question']}", ""]
     else:
@@ -166,8 +171,9 @@ def claim_section(ev: Evidence, claim: Mapping, outcomes: Sequence[Outcome]) -> 
         if (ev.root / fig).is_file():
             head += [f"![{fig}](../results/{fig})", ""]
     head += ["| test | measured | verdict |", "|---|---|---|"]
-    words = ABLATION_VERDICTS if "question" in claim else {v: v for v in ABLATION_VERDICTS}
-    head += [f"| {o.name} | {o.measured} | *{words[o.verdict]}* |" for o in outcomes]
+    head += [f"| {o.name} | {o.measured} | "
+             f"*{ABLATION_VERDICTS[o.verdict] if is_ablation(claim) else o.verdict}* |"
+             for o in outcomes]
     subject = _subject(outcomes)
     expert = subject.expert if subject is not None and subject.expert != "none" else ""
     table = lines_table(ev, _lines_of(ev, outcomes), expert, claim.get("also_threshold"))

@@ -3,6 +3,7 @@
 # Q̄ for both, Lemma 1).  The paper's layout is the cartpole sweep's Ours/mpc, trial for
 # trial, so `tte plot ablation --include cartpole` draws the two side by side.
 name: ablation
+in_paper: false                        # not in the paper: its "paper" scale is this project's full protocol
 description: >
   Ours on CartPole with the MPC expert, the actor trained by a separate 1-step critic
   (actor_critic=separate) instead of the skip critic (the cartpole sweep's Ours).

@@ -18,7 +18,7 @@ from tte.sweeps.spec import SERVICE_EXPERTS, PlotSpec, SweepError, SweepSpec, is
 DEFINITIONS_DIR = Path(__file__).resolve().parent
 
 _TOP_KEYS = {"name", "description", "grid", "seeds", "threshold", "scales", "beta_kwargs",
-             "plot", "service", "max_failures", "max_skip", "beta_horizon"}
+             "plot", "service", "max_failures", "max_skip", "beta_horizon", "in_paper"}
 _GRID_KEYS = {"method", "expert", "env", "beta_schedule", "degrade"}
 _CELL_KEYS = {"kind", "sigma"}
 _SCALE_KEYS = {"steps", "seeds", "eval_interval", "eval_episodes", "steps_per_iteration",
@@ -180,6 +180,7 @@ def load(name: str, scale: str = "smoke", seeds: int | None = None,
         service_replicas=service.get("replicas", 1),
         service_num_cpus=service.get("num_cpus", 1.0),
         threshold=raw.get("threshold"), description=str(raw.get("description", "")).strip(),
+        in_paper=raw.get("in_paper", True),
         plot=PlotSpec(panels=list(plot.get("panels", ["env", "expert"])),
                       lines=list(plot.get("lines", ["method", "beta_schedule"])),
                       labels=dict(plot.get("labels", {}))),

@@ -6,6 +6,7 @@
 # (std_o from a warm-up pass of the clean expert), and the MPC's model pole half-length σ
 # (metres; the env's is 0.5).  td3 and temporl use no expert: they run once, as references.
 name: degrade
+in_paper: false                        # not in the paper: its "paper" scale is this project's full protocol
 description: >
   CartPole with a degraded MPC expert (action bias, observation noise, model mismatch):
   Ours, DAgger, JSRL, IBRL and residual RL in every cell; TD3 and TempoRL once as references.

@@ -4,6 +4,7 @@
 # it fails on about a quarter of the episodes (Table 1: 372.9).  Ours_O with it asks
 # whether always trusting a poor expert hurts (Fig. 6's question).
 name: mismatch
+in_paper: false                        # not in the paper: its "paper" scale is this project's full protocol
 description: >
   Ours and Ours_O on CartPole with a strongly mismatched MPC expert (model pole half-length 0.15 m
   instead of 0.5 m); a probe of claim 2, not one of the paper's runs.

@@ -188,6 +188,8 @@ class SweepSpec:
     #: into ``skip_map.json`` beside the archive, each trial added as it finishes); 0: none
     skipmap_episodes: int = 0
     description: str = ""
+    #: False: a question beyond the paper (its "paper" scale is this project's full protocol)
+    in_paper: bool = True
     plot: PlotSpec = field(default_factory=PlotSpec)
     skip: tuple[str, ...] = ()  # trial names that finished earlier (the archive): not run
     seeds_per_trial: int = 1  # seeds trained together in one trial (tte.sweeps.packs)
@@ -310,6 +312,8 @@ def validate(spec: SweepSpec) -> None:
     if any(m in method_table.expert_methods() for m in spec.methods) and not spec.experts:
         needs = sorted(set(spec.methods) & method_table.expert_methods())
         raise SweepError(f"{where}: methods {', '.join(needs)} need an expert; experts is empty")
+    if not isinstance(getattr(spec, "in_paper", True), bool):  # a spec saved before the field
+        raise SweepError(f"{where}: in_paper must be true or false, got {spec.in_paper!r}")
     for env in spec.envs:
         _check_env(env, where)
     for expert in spec.experts:

@@ -8,7 +8,7 @@ from matplotlib.colors import to_rgb
 
 from tte.algorithms import methods
 from tte.platform.report.data import RunData
-from tte.platform.report.figures import _band_of, curves_of, panel_title
+from tte.platform.report.figures import _band_of, budget_of, curves_of, panel_title
 from tte.platform.report.style import LineKey, budget_text, env_title, line_styles, view_limits
 
 OURS, TD3 = "ours", "td3"
@@ -55,6 +55,13 @@ def test_titles_say_the_env_setting_and_the_budget():
         "CartPole, moving constraints · mismatched MPC (model pole 0.3 m)"
     assert budget_text(3, 300_000, 10, 1_000_000) == "3 seeds × 300k steps (paper: 10 × 1M)"
     assert budget_text(10, 100_000, 10, 100_000) == "10 seeds × 100k steps"
+
+
+def test_a_sweep_beyond_the_paper_names_its_full_protocol_not_the_papers():
+    runs = [RunData({"seed": str(s), "steps": "100000"}, ((), ()), ((), ())) for s in (0, 1)]
+    assert budget_of(runs, "ablation") == "2 seeds × 100k steps (protocol: 5 × 100k)"
+    assert budget_of(runs, "cartpole") == "2 seeds × 100k steps (paper: 10 × 100k)"
+    assert budget_of(runs, "no-such-sweep") == "2 seeds × 100k steps"
 
 
 def test_a_trial_ending_a_step_past_its_budget_does_not_drop_the_median():

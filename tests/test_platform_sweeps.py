@@ -144,6 +144,7 @@ scales:
     (("  expert: [heuristic]\n", ""), "need an expert"),
     (("grid:", "grid: [\n"), "not valid YAML"),
     (("seeds: 2", "seeds: 2\nbeta_horizon: 0"), "beta_horizon must be a positive integer"),
+    (("seeds: 2", "seeds: 2\nin_paper: maybe"), "in_paper must be true or false"),
     (("seeds: 2", "seeds: 2\nbeta_kwargs: {paper: {floor: 2}}"), "outside [0, 1]"),
     (("seeds: 2", "seeds: 2\nbeta_kwargs: {paper: {flor: 0.1}}"),
      "unexpected keyword argument 'flor'"),

@@ -18,7 +18,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -43,6 +43,9 @@ from tte.platform.report.style import (
     steps_label,
     view_limits,
 )
+
+if TYPE_CHECKING:
+    from tte.sweeps.spec import SweepSpec
 
 __all__ = ["plot_beta_schedules", "plot_eval", "plot_train_eval", "steps_label"]
 
@@ -139,26 +142,34 @@ def _save(fig: Any, path: Path) -> Path:
     return path
 
 
-def paper_budget(name: str) -> tuple[int | None, float | None]:
-    """Seeds and steps of the paper's protocol for sweep ``name`` (its paper scale)."""
+def _paper_scale(name: str) -> SweepSpec | None:
     from tte.sweeps.definitions import load as load_definition
     from tte.sweeps.spec import SweepError
 
     try:
-        spec = load_definition(name, "paper")
+        return load_definition(name, "paper")
     except SweepError:
-        return None, None
-    return len(spec.seed_list), float(spec.steps)
+        return None
+
+
+def paper_budget(name: str) -> tuple[int | None, float | None]:
+    """Seeds and steps of the paper's protocol for sweep ``name`` (its paper scale)."""
+    spec = _paper_scale(name)
+    return (None, None) if spec is None else (len(spec.seed_list), float(spec.steps))
 
 
 def budget_of(runs: Sequence[RunData], name: str) -> str:
-    """``3 seeds × 300k steps (paper: 10 × 1M)`` for the trials of a figure."""
+    """``3 seeds × 300k steps (paper: 10 × 1M)`` for the trials of a figure; ``(protocol:
+    5 × 100k)`` for a sweep that is not in the paper."""
     budgets = sorted({float(r.get("steps")) for r in runs if r.get("steps").isdigit()})
     seeds = len({r.get("seed") for r in runs})
-    paper_seeds, paper_steps = paper_budget(name)
+    spec = _paper_scale(name)
     if len(budgets) != 1:
         return f"up to {seeds} seeds, {' / '.join(steps_label(b) for b in budgets)} steps"
-    return budget_text(seeds, budgets[0], paper_seeds, paper_steps)
+    if spec is None:
+        return budget_text(seeds, budgets[0])
+    return budget_text(seeds, budgets[0], len(spec.seed_list), float(spec.steps),
+                       "paper" if spec.in_paper else "protocol")
 
 
 def style_keys(groups: Mapping[str, Sequence[RunData]]) -> list[LineKey]:

@@ -69,11 +69,12 @@ def expert_title(expert: str) -> str:
 
 
 def budget_text(seeds: int, steps: float, paper_seeds: int | None = None,
-                paper_steps: float | None = None) -> str:
-    """``3 seeds × 300k steps (paper: 10 × 1M)``; the paper's part only where it differs."""
+                paper_steps: float | None = None, source: str = "paper") -> str:
+    """``3 seeds × 300k steps (paper: 10 × 1M)``; the full protocol's part only where it
+    differs, named by ``source`` (``"protocol"`` for a sweep that is not in the paper)."""
     text = f"{seeds} seed{'s' if seeds != 1 else ''} × {steps_label(steps)} steps"
     if paper_seeds and paper_steps and (paper_seeds, paper_steps) != (seeds, steps):
-        text += f" (paper: {paper_seeds} × {steps_label(paper_steps)})"
+        text += f" ({source}: {paper_seeds} × {steps_label(paper_steps)})"
     return text
 
 

@@ -163,9 +163,9 @@ def budget_of(runs: Sequence[RunData], name: str) -> str:
     5 × 100k)`` for a sweep that is not in the paper."""
     budgets = sorted({float(r.get("steps")) for r in runs if r.get("steps").isdigit()})
     seeds = len({r.get("seed") for r in runs})
-    spec = _paper_scale(name)
     if len(budgets) != 1:
         return f"up to {seeds} seeds, {' / '.join(steps_label(b) for b in budgets)} steps"
+    spec = _paper_scale(name)
     if spec is None:
         return budget_text(seeds, budgets[0])
     return budget_text(seeds, budgets[0], len(spec.seed_list), float(spec.steps),

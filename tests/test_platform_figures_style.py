@@ -64,6 +64,20 @@ def test_a_sweep_beyond_the_paper_names_its_full_protocol_not_the_papers():
     assert budget_of(runs, "no-such-sweep") == "2 seeds × 100k steps"
 
 
+def test_a_figure_whose_lines_hold_different_seed_counts_gives_their_range():
+    def run(seed: int, method: str) -> RunData:
+        return RunData({"seed": str(seed), "steps": "100000", "method": method},
+                       ((), ()), ((), ()))
+
+    ours, ours_o = [run(s, "ours") for s in range(7)], [run(s, "ours_o") for s in range(5)]
+    lines = {"Ours": ours, "Ours_O": ours_o}
+    assert budget_of(ours + ours_o, "cartpole", lines) == \
+        "5–7 seeds × 100k steps (paper: 10 × 100k)"
+    assert budget_of(ours + ours_o, "no-such-sweep", {"Ours": ours}) == "7 seeds × 100k steps"
+    assert budget_text(10, 100_000, 10, 100_000, fewest=5) == \
+        "5–10 seeds × 100k steps (paper: 10 × 100k)"
+
+
 def test_a_trial_ending_a_step_past_its_budget_does_not_drop_the_median():
     def run(seed: int, last: int) -> RunData:
         return RunData({"seed": str(seed), "eval_interval": "5000"},

@@ -158,18 +158,21 @@ def paper_budget(name: str) -> tuple[int | None, float | None]:
     return (None, None) if spec is None else (len(spec.seed_list), float(spec.steps))
 
 
-def budget_of(runs: Sequence[RunData], name: str) -> str:
-    """``3 seeds × 300k steps (paper: 10 × 1M)`` for the trials of a figure; ``(protocol:
+def budget_of(runs: Sequence[RunData], name: str,
+              lines: Mapping[str, Sequence[RunData]] | None = None) -> str:
+    """``3 seeds × 300k steps (paper: 10 × 1M)`` for the trials of a figure; ``5–7 seeds``
+    where its ``lines`` (label -> trials) hold different numbers of seeds; ``(protocol:
     5 × 100k)`` for a sweep that is not in the paper."""
     budgets = sorted({float(r.get("steps")) for r in runs if r.get("steps").isdigit()})
-    seeds = len({r.get("seed") for r in runs})
+    counts = [len({r.get("seed") for r in rs}) for rs in (lines or {"": runs}).values() if rs]
+    seeds, fewest = max(counts, default=0), min(counts, default=0)
     if len(budgets) != 1:
         return f"up to {seeds} seeds, {' / '.join(steps_label(b) for b in budgets)} steps"
     spec = _paper_scale(name)
     if spec is None:
-        return budget_text(seeds, budgets[0])
+        return budget_text(seeds, budgets[0], fewest=fewest)
     return budget_text(seeds, budgets[0], len(spec.seed_list), float(spec.steps),
-                       "paper" if spec.in_paper else "protocol")
+                       "paper" if spec.in_paper else "protocol", fewest)
 
 
 def style_keys(groups: Mapping[str, Sequence[RunData]]) -> list[LineKey]:
@@ -216,11 +219,12 @@ def plot_eval(data: SweepData, out: Path, scores: dict | None, notes: list[str])
     fig, axes = plt.subplots(1, n, figsize=(5.4 * n, 4.9), squeeze=False)
     for ax, (pkey, runs) in zip(axes[0], panels.items(), strict=True):
         panel = _Panel(ax)
-        for label, rs in lines_of(runs, data.lines, data.labels, data.method_labels).items():
+        groups = lines_of(runs, data.lines, data.labels, data.method_labels)
+        for label, rs in groups.items():
             panel.line(curves_of(rs, "eval", interval), label + deployment_note(rs[0].get("method")),
                        styles[label])
         panel.experts(runs, scores, notes)
-        panel.finish(f"{panel_title(pkey, data.panels)}\n{budget_of(runs, data.name)}",
+        panel.finish(f"{panel_title(pkey, data.panels)}\n{budget_of(runs, data.name, groups)}",
                      "evaluation return")
     fig.suptitle("Evaluation return of the policy alone (no expert)\nmedian and min–max over "
                  "seeds", fontsize=10)
@@ -249,7 +253,7 @@ def plot_train_eval(data: SweepData, out: Path, scores: dict | None, notes: list
                 panel.line(curves_of(rs, attr, interval),
                            label + deployment_note(rs[0].get("method")), styles[label])
             panel.experts(runs, scores, notes if attr == "eval" else [])
-            panel.finish(f"{env_title(env)}: {title}\n{budget_of(runs, data.name)}",
+            panel.finish(f"{env_title(env)}: {title}\n{budget_of(runs, data.name, groups)}",
                          clip=attr == "eval")
     fig.suptitle("Training and evaluation return: median and min–max over seeds", fontsize=10)
     return _save(fig, out / "train_eval.png")

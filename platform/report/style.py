@@ -69,11 +69,15 @@ def expert_title(expert: str) -> str:
 
 
 def budget_text(seeds: int, steps: float, paper_seeds: int | None = None,
-                paper_steps: float | None = None, source: str = "paper") -> str:
-    """``3 seeds × 300k steps (paper: 10 × 1M)``; the full protocol's part only where it
-    differs, named by ``source`` (``"protocol"`` for a sweep that is not in the paper)."""
-    text = f"{seeds} seed{'s' if seeds != 1 else ''} × {steps_label(steps)} steps"
-    if paper_seeds and paper_steps and (paper_seeds, paper_steps) != (seeds, steps):
+                paper_steps: float | None = None, source: str = "paper",
+                fewest: int | None = None) -> str:
+    """``3 seeds × 300k steps (paper: 10 × 1M)``; ``5–7 seeds × ...`` where the lines hold
+    from ``fewest`` to ``seeds`` seeds; the full protocol's part only where it differs,
+    named by ``source`` (``"protocol"`` for a sweep that is not in the paper)."""
+    fewest = seeds if fewest is None else fewest
+    count = f"{fewest}–{seeds}" if fewest != seeds else f"{seeds}"
+    text = f"{count} seed{'s' if seeds != 1 else ''} × {steps_label(steps)} steps"
+    if paper_seeds and paper_steps and (paper_seeds, paper_steps) != (fewest, steps):
         text += f" ({source}: {paper_seeds} × {steps_label(paper_steps)})"
     return text
 

@@ -8,7 +8,13 @@ from matplotlib.colors import to_rgb
 
 from tte.algorithms import methods
 from tte.platform.report.data import RunData
-from tte.platform.report.figures import _band_of, budget_of, curves_of, panel_title
+from tte.platform.report.figures import (
+    _band_of,
+    budget_of,
+    curves_of,
+    panel_title,
+    protocol_source,
+)
 from tte.platform.report.style import LineKey, budget_text, env_title, line_styles, view_limits
 
 OURS, TD3 = "ours", "td3"
@@ -62,6 +68,8 @@ def test_a_sweep_beyond_the_paper_names_its_full_protocol_not_the_papers():
     assert budget_of(runs, "ablation") == "2 seeds × 100k steps (protocol: 5 × 100k)"
     assert budget_of(runs, "cartpole") == "2 seeds × 100k steps (paper: 10 × 100k)"
     assert budget_of(runs, "no-such-sweep") == "2 seeds × 100k steps"
+    assert [protocol_source(n) for n in ("ablation", "mismatch", "degrade", "cartpole", "beta")] \
+        == ["protocol", "protocol", "protocol", "paper", "paper"]
 
 
 def test_a_figure_whose_lines_hold_different_seed_counts_gives_their_range():

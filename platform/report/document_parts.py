@@ -11,7 +11,7 @@ from typing import Any
 from tte.platform.report import stats
 from tte.platform.report.claims import Outcome, expert_differences, held_out_per_seed
 from tte.platform.report.evidence import Evidence
-from tte.platform.report.figures import paper_budget
+from tte.platform.report.figures import paper_budget, protocol_source
 from tte.platform.report.group import ran_beta_schedule
 from tte.platform.report.style import deployment_note, env_title, expert_title, steps_label
 from tte.platform.report.summary import LineStats, finite_median, reached_cell
@@ -39,9 +39,9 @@ def _subject(outcomes: Sequence[Outcome]) -> LineStats | None:
 
 def runs_text(ev: Evidence, claim: Mapping, outcomes: Sequence[Outcome],
               cells: bool = False) -> str | None:
-    """The budget of the claim's runs against the paper's (an ablation's: its sweep's paper
-    scale), the steps with β = 1, and the learner they ran (``cells``: as three table
-    cells)."""
+    """The budget of the claim's runs against the paper's (for a sweep beyond the paper:
+    its full protocol, the sweep's paper scale), the steps with β = 1, and the learner they
+    ran (``cells``: as three table cells)."""
     line = _subject(outcomes)
     if line is None:
         return None
@@ -62,7 +62,7 @@ def runs_text(ev: Evidence, claim: Mapping, outcomes: Sequence[Outcome],
         f"{k}={line.runs[0].get(k)}" for k in LEARNER_OPTIONS)
     if cells:
         return f"{budget} | {phase} | {'earlier, not recorded' if not recorded(line) else learner}"
-    brackets = "the protocol" if is_ablation(claim) else "paper"
+    brackets = "the protocol" if protocol_source(claim["sweep"]) == "protocol" else "paper"
     return (f"{line.label}: {budget} ({brackets} in brackets); β = 1 for the first {phase}; "
             f"{learner}.")
 

@@ -158,6 +158,13 @@ def paper_budget(name: str) -> tuple[int | None, float | None]:
     return (None, None) if spec is None else (len(spec.seed_list), float(spec.steps))
 
 
+def protocol_source(name: str) -> str:
+    """What the full protocol of sweep ``name`` is called beside its budget: ``"paper"``,
+    or ``"protocol"`` for a sweep that is not in the paper (``in_paper: false``)."""
+    spec = _paper_scale(name)
+    return "paper" if spec is None or spec.in_paper else "protocol"
+
+
 def budget_of(runs: Sequence[RunData], name: str,
               lines: Mapping[str, Sequence[RunData]] | None = None) -> str:
     """``3 seeds × 300k steps (paper: 10 × 1M)`` for the trials of a figure; ``5–7 seeds``
@@ -172,7 +179,7 @@ def budget_of(runs: Sequence[RunData], name: str,
     if spec is None:
         return budget_text(seeds, budgets[0], fewest=fewest)
     return budget_text(seeds, budgets[0], len(spec.seed_list), float(spec.steps),
-                       "paper" if spec.in_paper else "protocol", fewest)
+                       protocol_source(name), fewest)
 
 
 def style_keys(groups: Mapping[str, Sequence[RunData]]) -> list[LineKey]:

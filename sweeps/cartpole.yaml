@@ -16,7 +16,7 @@ scales:
   paper:
     steps: 100000
     eval_interval: 5000
-    eval_episodes: 10                  # the paper's protocol: 10 episodes every 5k steps
+    eval_episodes: 10                  # 10 episodes every 5k steps (the paper evaluates during training, count and interval unstated)
     held_out_episodes: 20              # as each trial finishes: its final policy and its expert on 20 shared episodes
     checkpoint_every: 10
     overrides: {sample_chunk: 1}        # updates never lag acting by more than one skip

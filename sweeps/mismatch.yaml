@@ -19,7 +19,7 @@ scales:
   paper:
     steps: 100000
     eval_interval: 5000
-    eval_episodes: 10                  # the paper's protocol, as the cartpole sweep
+    eval_episodes: 10                  # as the cartpole sweep
     held_out_episodes: 20              # as each trial finishes: its final policy and its expert on 20 shared episodes
     checkpoint_every: 10
     overrides: {sample_chunk: 1}        # updates never lag acting by more than one skip

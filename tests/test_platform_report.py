@@ -192,6 +192,21 @@ def test_the_claims_file_is_complete_and_its_notes_carry_no_numbers():
         assert c.get("key", c["tests"][0]["name"]) in [t["name"] for t in c["tests"]]
 
 
+@pytest.mark.parametrize("temporl_at, td3_at, verdict", [
+    ((5,) * 5, (5,) * 5, REPRODUCED),                 # the same curves: P = 1/2, its CI too
+    ((6, 4, 5, 7, 6), (4, 5, 6, 7, 6), DIRECTION),  # about level, but 5 seeds: a wide CI
+    ((2,) * 5, (4, 5, 6, 7, 6), NOT_REPRODUCED),     # TempoRL ahead of every TD3 seed
+])
+def test_level_is_an_equivalence_test(tmp_path, temporl_at, td3_at, verdict):
+    for s, (at, their) in enumerate(zip(temporl_at, td3_at, strict=True)):
+        _trial(tmp_path, "cartpole", "temporl", s, _curve(at))
+        _trial(tmp_path, "cartpole", "td3", s, _curve(their))
+    claim = _claim("level_auc", subject={"method": "temporl"}, reference={"method": "td3"})
+    (outcome,) = run_tests(gather([claim], tmp_path), claim)
+    assert outcome.verdict == verdict, outcome
+    assert "level: P(higher) within 0.25 to 0.75" in outcome.measured
+
+
 def test_a_claim_says_its_key_test_in_words_and_gives_steps_to_a_second_bar(tmp_path):
     from tte.platform.report.document_parts import claim_section
 

@@ -174,7 +174,7 @@ def _higher(ev: Evidence, claim: Mapping, test: Mapping) -> Outcome:
     s, r = _lines(ev, claim, test)
     if s is None or r is None:
         return _missing(test, "trials of both lines")
-    if test["kind"] == "higher_auc":
+    if test["kind"] in ("higher_auc", "level_auc"):
         a, b, what = s.aucs, r.aucs, "normalised AUC"
     else:
         a, b = held_out_means(ev, s), held_out_means(ev, r)
@@ -184,7 +184,19 @@ def _higher(ev: Evidence, claim: Mapping, test: Mapping) -> Outcome:
     p = stats.probability_of_improvement(np.asarray(a), np.asarray(b))
     text = (f"{what}, median: {s.label} {finite_median(a):.3g}, {r.label} "
             f"{finite_median(b):.3g}; P(higher) {p.cell(2)}")
+    if test["kind"] == "level_auc":
+        return _level(test, p, text, s, r)
     return Outcome(test["name"], judge(p.point > 0.5, p.interval and p.lo > 0.5), text, s, r)
+
+
+def _level(test: Mapping, p: stats.Estimate, text: str, s: LineStats, r: LineStats) -> Outcome:
+    """S and R rise level with each other: an equivalence test on P(S has the larger AUC).
+    It holds where P lies within 1/2 ± ``margin``; it is confident where its CI does."""
+    margin = float(test.get("margin", NOT_HURT_MARGIN))
+    lo, hi = 0.5 - margin, 0.5 + margin
+    text += f"; level: P(higher) within {lo:g} to {hi:g}"
+    confident = bool(p.interval) and lo <= p.lo and p.hi <= hi
+    return Outcome(test["name"], judge(lo <= p.point <= hi, confident), text, s, r)
 
 
 def expert_differences(ev: Evidence, line: LineStats, expert: str | None = None
@@ -268,7 +280,7 @@ def _table1(ev: Evidence, claim: Mapping, test: Mapping) -> Outcome:
 
 TESTS: dict[str, Callable[[Evidence, Mapping, Mapping], Outcome]] = {
     "sooner": _sooner, "as_fast": _sooner, "hurt": _sooner, "not_hurt": _sooner,
-    "higher_final": _higher, "higher_auc": _higher,
+    "higher_final": _higher, "higher_auc": _higher, "level_auc": _higher,
     "above_expert": _versus_expert, "near_expert": _versus_expert,
     "skip_side": _skip_side, "table1": _table1,
 }

@@ -9,6 +9,7 @@
 # Test kinds: sooner (S reaches the threshold, sustained, in fewer steps than R; `factor`:
 # by at least that many times), as_fast (S's AUC is at least R's over `factor`),
 # higher_final / higher_auc (a seed of S ends higher / has the larger AUC than a seed of R),
+# level_auc (S and R rise level: P(S has the larger AUC) within 1/2 ± `margin`, 0.25 unless set),
 # above_expert / near_expert (S's final policies against S's expert on the shared
 # evaluation episodes; near: within `tolerance` of the expert's score), not_hurt / hurt
 # (S on the harder env reaches the threshold no later / later than R on the easier one;
@@ -32,7 +33,9 @@ claims:
     command: make repro-cartpole
     note: >-
       The nominal MPC is nearly optimal here, so the claim is about speed and about the
-      policy acting alone, not about beating the expert.
+      policy acting alone, not about beating the expert. The paper does not give the env's
+      time step, force or observation, and how much a repeated action costs depends on
+      them: the last test says as much about the env as about TempoRL.
     key: Ours rises faster than TempoRL
     also_threshold: 300
     tests:
@@ -44,6 +47,8 @@ claims:
          subject: {method: ours, expert: mpc}, reference: {method: temporl}}
       - {kind: higher_final, name: Ours_O evaluates below Ours,
          subject: {method: ours, expert: mpc}, reference: {method: ours_o, expert: mpc}}
+      - {kind: level_auc, name: TempoRL rises level with TD3,
+         subject: {method: temporl}, reference: {method: td3}}
 
   - id: "2"
     title: CartPole, mismatched MPC expert

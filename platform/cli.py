@@ -224,6 +224,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
                   "run", flush=True)
             return 0
     from tte.platform.locations import latest_experiment
+    from tte.platform.run.ray_init import RayStartError
     from tte.platform.run.resume import experiment_to_resume
     from tte.platform.run.runner import (  # imports Ray; starts nothing
         SweepInterrupted,
@@ -258,6 +259,9 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     except SweepInterrupted as exc:
         exp_dir = exc.exp_dir
         print(f"tte: {exc}", file=sys.stderr)
+        return 1
+    except RayStartError as exc:  # the machine, not the user's input: exit 1, not 2
+        print(f"tte: error: {exc}", file=sys.stderr)
         return 1
     finally:
         _archive_tracked(spec, exp_dir)

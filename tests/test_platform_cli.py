@@ -327,3 +327,60 @@ def test_one_resume_search_for_the_cli_and_run_sweep(two_runs_side_by_side, monk
     with pytest.raises(SweepError, match="stop here"):
         runner.run_sweep(spec("ours"), resume=True)
     assert asked == [("lunarlander", True, True)]
+
+
+def _failing_ray(monkeypatch, fails: int) -> list[str]:
+    """``ray.init`` raising Ray's start-up timeout ``fails`` times, then starting."""
+    import ray
+
+    import tte.platform.run.ray_init as ray_init
+
+    calls: list[str] = []
+
+    def init(**kwargs):
+        calls.append("init")
+        if calls.count("init") <= fails:
+            left = subprocess.Popen(["sleep", "60"])  # as Ray's GCS that a failed start leaves
+            calls.append(f"pid {left.pid}")
+            raise Exception("The current node timed out during startup. This could happen "
+                            "because some of the raylet failed to startup.")
+        return type("Context", (), {"dashboard_url": None})()
+
+    monkeypatch.setattr(ray, "init", init)
+    monkeypatch.setattr(ray, "shutdown", lambda: calls.append("shutdown"))
+    monkeypatch.setattr(ray, "is_initialized", lambda: False)
+    monkeypatch.setattr(ray_init, "RETRY_WAIT_S", 0.0)
+    monkeypatch.delenv("RAY_ADDRESS", raising=False)
+    return calls
+
+
+def test_a_local_ray_that_misses_its_start_is_started_again(monkeypatch, capsys):
+    from tte.platform.run.ray_init import init_ray
+
+    def alive(pid: int) -> bool:
+        try:
+            os.kill(pid, 0)
+        except ProcessLookupError:
+            return False
+        return True
+
+    calls = _failing_ray(monkeypatch, fails=2)
+    assert init_ray(dashboard=False) is True
+    assert [c for c in calls if not c.startswith("pid")] == \
+        ["init", "shutdown", "init", "shutdown", "init"]
+    left = [int(c.split()[1]) for c in calls if c.startswith("pid")]
+    assert len(left) == 2 and not any(map(alive, left))  # killed and reaped
+    assert capsys.readouterr().out.count("did not start (The current node timed out") == 2
+
+
+def test_a_ray_that_never_starts_is_one_line_and_exit_1(tmp_path, monkeypatch, capsys):
+    import tte.platform.cli as cli
+
+    calls = _failing_ray(monkeypatch, fails=99)
+    monkeypatch.setenv("TTE_RUNS_DIR", str(tmp_path))
+    monkeypatch.setattr(cli, "_archive_tracked", lambda spec, exp_dir=None: None)
+    assert cli.main(["sweep", "cartpole", "--dry-run", "--no-dashboard"]) == 1
+    assert calls.count("init") == 3 and calls[-1] == "shutdown"
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("tte: error: the local Ray did not start in 3 tries")
+    assert "run the same command again" in err[0]

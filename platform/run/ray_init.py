@@ -21,8 +21,19 @@ import ray
 from tte.sweeps.spec import SweepSpec
 
 
+class RayStartError(RuntimeError):
+    """The local Ray did not start; ``str(err)`` is one line meant for the user."""
+
+
+START_ATTEMPTS = 3  # Ray gives its raylet 30 s to register, which a busy machine can miss
+RETRY_WAIT_S = 10.0
+
+
 def init_ray(dashboard: bool = True, num_cpus: int | None = None) -> bool:
-    """Connect to ``RAY_ADDRESS`` or start a local Ray; True if this call started it."""
+    """Connect to ``RAY_ADDRESS`` or start a local Ray; True if this call started it.
+
+    A local start that fails (on a busy machine Ray's node can miss its 30 s to register)
+    is tried again, :data:`START_ATTEMPTS` times in all; then :class:`RayStartError`."""
     if ray.is_initialized():
         return False
     address = os.environ.get("RAY_ADDRESS")
@@ -37,8 +48,7 @@ def init_ray(dashboard: bool = True, num_cpus: int | None = None) -> bool:
             kwargs.update(include_dashboard=True, dashboard_host=LOOPBACK)
         else:
             kwargs["include_dashboard"] = False
-        with loopback_only():
-            ctx = ray.init(**kwargs)
+        ctx = _start_local(kwargs)
     url = getattr(ctx, "dashboard_url", None)
     if url:
         token = " (it asks for Ray's token: `ray get-auth-token` prints it)" \
@@ -48,6 +58,41 @@ def init_ray(dashboard: bool = True, num_cpus: int | None = None) -> bool:
 
 
 LOOPBACK = "127.0.0.1"
+
+
+def _start_local(kwargs: dict[str, Any]) -> Any:
+    """``ray.init(**kwargs)`` for a local instance, tried again where it fails to start."""
+    import psutil  # Ray's own copy (its thirdparty_files, on sys.path once ray is imported)
+
+    for attempt in range(1, START_ATTEMPTS + 1):
+        before = {p.pid for p in psutil.Process().children(recursive=True)}
+        try:
+            with loopback_only():
+                return ray.init(**kwargs)
+        except Exception as exc:  # noqa: BLE001 - Ray raises a bare Exception on a start timeout
+            ray.shutdown()
+            _kill_children_but(before)  # the GCS and raylet this attempt left running
+            why = (str(exc).strip().splitlines() or [type(exc).__name__])[0]
+            if attempt == START_ATTEMPTS:
+                raise RayStartError(
+                    f"the local Ray did not start in {START_ATTEMPTS} tries ({why}); the "
+                    "machine may be busy: run the same command again (a sweep continues "
+                    "with --resume-or-start)") from exc
+            print(f"[tte] the local Ray did not start ({why}): trying again in "
+                  f"{RETRY_WAIT_S:g} s", flush=True)
+            time.sleep(RETRY_WAIT_S)
+    raise AssertionError("unreachable")
+
+
+def _kill_children_but(keep: set[int]) -> None:
+    """Kill this process's descendants whose pid is not in ``keep``, and reap them."""
+    import psutil
+
+    new = [p for p in psutil.Process().children(recursive=True) if p.pid not in keep]
+    for p in new:
+        with contextlib.suppress(psutil.NoSuchProcess):
+            p.kill()
+    psutil.wait_procs(new, timeout=5)
 
 
 @contextlib.contextmanager

@@ -179,7 +179,7 @@ def budget_of(runs: Sequence[RunData], name: str,
     if spec is None:
         return budget_text(seeds, budgets[0], fewest=fewest)
     return budget_text(seeds, budgets[0], len(spec.seed_list), float(spec.steps),
-                       protocol_source(name), fewest)
+                       "paper" if spec.in_paper else "protocol", fewest)
 
 
 def style_keys(groups: Mapping[str, Sequence[RunData]]) -> list[LineKey]:

@@ -9,7 +9,10 @@ trial is its archive record, one small JSON file::
      "provenance": {"commit": ..., "cpu": ..., "started": ..., "finished": ...},
      "eval": [[step, return], ...], "train": [[step, return], ...]}
 
-(and ``"eval_noisy"``, the same pairs on the noisy env, for an observation-noise trial)
+(and ``"eval_noisy"``, the same pairs on the noisy env, for an observation-noise trial;
+``"skip_length"`` and ``"expert_fraction"``, ``[step, value]`` per training iteration:
+real env steps per agent decision and the expert's share of the real steps, where the
+trial logged them, see :mod:`tte.platform.report.skip_use`)
 
 and ``sweep.json`` beside them, how the sweep's plots group its trials (panels, lines,
 labels, threshold), for a plot drawn from the archive alone.
@@ -47,6 +50,9 @@ def trials_dir(sweep: str, scale: str, root: Path | None = None) -> Path:
     return (root or archive_root()) / sweep / "trials" / scale
 
 
+#: the curves a record holds only where its trial has them (RunData fields, record keys)
+OPTIONAL_CURVES = ("eval_noisy", "skip_length", "expert_fraction")
+
 #: params that do not make a trial another experiment (the seed pack it trained in)
 NOT_SETTING = ("seeds_per_trial",)
 
@@ -65,7 +71,7 @@ def setting_key(params: dict[str, str]) -> tuple:
 def to_record(run: RunData) -> dict[str, Any]:
     """The JSON record of one trial: curves as ``[real env steps, episode return]`` pairs,
     ``wall_s`` in seconds (0.1 s; ``null`` if unknown); ``eval_noisy`` only where the trial
-    has such evaluations."""
+    has such evaluations; ``skip_length`` and ``expert_fraction`` only where it logged them."""
     record = {"name": run.name, "params": dict(sorted(run.params.items())),
               "steps_done": run.steps_done,
               "wall_s": None if math.isnan(run.wall_s) else round(run.wall_s, 1),
@@ -73,8 +79,9 @@ def to_record(run: RunData) -> dict[str, Any]:
               "provenance": dict(run.provenance),
               "eval": [[int(s), float(v)] for s, v in zip(*run.eval, strict=True)],
               "train": [[int(s), float(v)] for s, v in zip(*run.train, strict=True)]}
-    if len(run.eval_noisy[0]):
-        record["eval_noisy"] = [[int(s), float(v)] for s, v in zip(*run.eval_noisy, strict=True)]
+    for key in OPTIONAL_CURVES:
+        if len((curve := getattr(run, key))[0]):
+            record[key] = [[int(s), float(v)] for s, v in zip(*curve, strict=True)]
     return record
 
 
@@ -89,7 +96,7 @@ def from_record(record: dict[str, Any]) -> RunData:
                    wall_s=math.nan if wall is None else float(wall),
                    name=record["name"], parent_run=record.get("parent_run", ""),
                    origin="archive", provenance=dict(record.get("provenance", {})),
-                   eval_noisy=curve(record.get("eval_noisy", [])))
+                   **{key: curve(record.get(key, [])) for key in OPTIONAL_CURVES})
 
 
 def record_path(run: RunData, sweep: str, scale: str, root: Path | None = None) -> Path:

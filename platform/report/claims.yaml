@@ -35,7 +35,12 @@ claims:
       The nominal MPC is nearly optimal here, so the claim is about speed and about the
       policy acting alone, not about beating the expert. The paper does not give the env's
       time step, force or observation, and how much a repeated action costs depends on
-      them: the last test says as much about the env as about TempoRL.
+      them: the last test says as much about the env as about TempoRL. The table of skips
+      shows how differently the two use them: after T/20 the DAgger gate lets Ours' skip
+      policy choose only on the floor's share of its decisions, so for the rest of the run
+      Ours acts one step per decision, as TD3 does, with the skip critic behind its actor,
+      while TempoRL's skip policy picks a repeat length on every decision of the run. Whether
+      Ours with more skips after T/20 would rise faster is not measured here.
     key: Ours rises faster than TempoRL
     also_threshold: 300
     tests:

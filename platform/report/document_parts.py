@@ -13,6 +13,7 @@ from tte.platform.report.claims import Outcome, expert_differences, held_out_per
 from tte.platform.report.evidence import Evidence
 from tte.platform.report.figures import paper_budget, protocol_source
 from tte.platform.report.group import ran_beta_schedule
+from tte.platform.report.skip_use import skip_use_table
 from tte.platform.report.style import deployment_note, env_title, expert_title, steps_label
 from tte.platform.report.summary import LineStats, finite_median, reached_cell
 from tte.sweeps.spec import LEARNER_OPTIONS
@@ -179,6 +180,8 @@ def claim_section(ev: Evidence, claim: Mapping, outcomes: Sequence[Outcome]) -> 
     table = lines_table(ev, _lines_of(ev, outcomes), expert, claim.get("also_threshold"))
     if table:
         head += ["", *table]
+    if skips := skip_use_table(_lines_of(ev, outcomes), _paper_fraction()):
+        head += ["", *skips]
     commands = claim["command"] if isinstance(claim["command"], list) else [claim["command"]]
     head += ["", claim["note"].strip(), ""]
     if claim.get("figures") and claim.get("sweep"):

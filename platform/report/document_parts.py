@@ -177,10 +177,10 @@ def claim_section(ev: Evidence, claim: Mapping, outcomes: Sequence[Outcome]) -> 
              for o in outcomes]
     subject = _subject(outcomes)
     expert = subject.expert if subject is not None and subject.expert != "none" else ""
-    table = lines_table(ev, _lines_of(ev, outcomes), expert, claim.get("also_threshold"))
-    if table:
+    lines = _lines_of(ev, outcomes)
+    if table := lines_table(ev, lines, expert, claim.get("also_threshold")):
         head += ["", *table]
-    if skips := skip_use_table(_lines_of(ev, outcomes), _paper_fraction()):
+    if skips := skip_use_table(lines, _paper_fraction()):
         head += ["", *skips]
     commands = claim["command"] if isinstance(claim["command"], list) else [claim["command"]]
     head += ["", claim["note"].strip(), ""]

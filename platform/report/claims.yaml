@@ -36,11 +36,11 @@ claims:
       policy acting alone, not about beating the expert. The paper does not give the env's
       time step, force or observation, and how much a repeated action costs depends on
       them: the last test says as much about the env as about TempoRL. The table of skips
-      shows how differently the two use them: after T/20 the DAgger gate lets Ours' skip
+      shows how differently the two use them: after β's expert phase the DAgger gate lets Ours' skip
       policy choose only on the floor's share of its decisions, so for the rest of the run
       Ours acts one step per decision, as TD3 does, with the skip critic behind its actor,
       while TempoRL's skip policy picks a repeat length on every decision of the run. Whether
-      Ours with more skips after T/20 would rise faster is not measured here.
+      Ours with more skips after that phase would rise faster is not measured here.
     key: Ours rises faster than TempoRL
     also_threshold: 300
     tests:

@@ -65,8 +65,11 @@ claims:
     figures: [cartpole/eval_return.png, mismatch/eval_return.png]
     command: [make repro-cartpole, tte sweep mismatch --scale paper --seeds 3 --methods ours --resume-or-start, tte plot mismatch --scale paper]
     note: >-
-      The last test is a probe that is not in the paper: an expert whose model pole is much
-      shorter, which fails often enough to leave room above it.
+      "About as fast" is the tolerance the test states: a P(larger) below one half still says
+      that Ours_M is the slower of the two in most pairings of seeds. The mismatched MPC
+      scores the maximum on the shared episodes, so no run can be above it there; the last
+      test is a probe that is not in the paper: an expert whose model pole is much shorter,
+      which fails often enough to leave room above it.
     also_threshold: 300
     tests:
       - {kind: above_expert, name: Ours_M above the mismatched expert,

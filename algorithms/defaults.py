@@ -88,6 +88,12 @@ class Hyperparameters:
     """JSRL: stages ``n`` of the curriculum ``h ∈ linspace(H0, 0, n)`` (real env steps)."""
     jsrl_window: int = 5
     """JSRL: evaluations of the combined policy averaged for the advancement rule."""
+    jsrl_eval_interval: int = 1000
+    """JSRL: real env steps between evaluations of the combined policy (its own cadence:
+    reaching ``h = 0`` takes at least ``(jsrl_stages - 1) · jsrl_window`` of them, 45 000
+    real steps at these defaults)."""
+    jsrl_eval_episodes: int = 5
+    """JSRL: episodes of each evaluation of the combined policy."""
     jsrl_tolerance: float = 0.05
     """JSRL: advance when that mean is within this share of the best mean so far."""
     jsrl_expert_episodes: int = 5
@@ -126,7 +132,8 @@ class Hyperparameters:
         if self.jsrl_stages < 2:
             raise ValueError(f"jsrl_stages must be >= 2 (from H0 down to 0), got "
                              f"{self.jsrl_stages!r}")
-        for name in ("jsrl_window", "jsrl_expert_episodes"):
+        for name in ("jsrl_window", "jsrl_expert_episodes", "jsrl_eval_interval",
+                     "jsrl_eval_episodes"):
             if getattr(self, name) <= 0:
                 raise ValueError(f"{name} must be positive, got {getattr(self, name)!r}")
         if not 0.0 <= self.jsrl_tolerance < 1.0:

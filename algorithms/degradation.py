@@ -17,7 +17,8 @@ stops helping.  A cell of its ``degrade:`` axis is a :class:`Degradation`:
 
 The degradation touches the training env only: the evaluation env is built from the clean
 settings, and a method that needs the expert at deployment (residual RL) is evaluated with
-the clean expert.
+the clean expert (:func:`clean_expert`: for a ``mismatch`` cell, the MPC of the env's own
+model).
 
 Pure: importing it needs neither Ray nor torch.
 """
@@ -36,6 +37,9 @@ KINDS = ("none", "bias", "obs_noise", "mismatch")
 #: Model mismatch: the MPC whose model pole half-length is σ metres (the env's is 0.5).
 MISMATCH_EXPERTS: dict[float, str] = {0.5: "mpc", 0.3: "mpc_mismatched",
                                       0.15: "mpc_mismatched_strong"}
+
+#: The level at which each kind leaves the expert clean (a cell there is the clean cell).
+CLEAN_LEVEL: dict[str, float] = {"none": 0.0, "bias": 0.0, "obs_noise": 0.0, "mismatch": 0.5}
 
 #: Real env steps of the clean expert's warm-up pass that measures ``std_o``.
 WARMUP_STEPS = 2000
@@ -81,10 +85,25 @@ def mismatch_expert(sigma: float) -> str:
 
 
 def resolve(expert: Any) -> Any:
-    """The expert object: ``expert`` itself if it has ``act``, else its zero-arg factory's."""
+    """The expert object: ``expert`` itself if it has ``act``, a registered name's expert, else
+    its zero-arg factory's."""
     if expert is None or hasattr(expert, "act"):
         return expert
+    if isinstance(expert, str):
+        import tte.experts
+
+        return tte.experts.make(expert)
     return expert()
+
+
+def clean_expert(expert: Any, degradation: Degradation | None) -> Any:
+    """The clean expert of a trial that trains with ``expert`` under ``degradation``: the one a
+    method that needs the expert at deployment is evaluated with.  A ``mismatch`` cell trains
+    with a mismatched MPC and deploys the MPC of the env's own model (its registered name);
+    any other trial's ``expert`` is clean already (bias and noise live in the training env)."""
+    if degradation is not None and degradation.kind == "mismatch":
+        return MISMATCH_EXPERTS[0.5]
+    return expert
 
 
 def degrade(expert: Any, env: gym.Env, degradation: Degradation | None) -> tuple[Any, gym.Env]:

@@ -2,8 +2,8 @@
 episode, the agent for the rest; ``h`` shrinks as the agent keeps the return.
 
 - :class:`JumpStartCurriculum`: ``h`` through ``linspace(H0, 0, n)``, advancing a stage when
-  the mean of the last ``window`` evaluations of the combined policy at the current ``h`` is
-  within ``tolerance`` of the best such mean so far.
+  the mean of the last ``window`` evaluations of the combined policy at the current ``h`` (a
+  full window of them) is within ``tolerance`` of the best such mean so far.
 - :func:`draw_guide_steps`: the random-switching variant, ``h ~ U{0, ..., H0 - 1}`` per episode.
 - :func:`mean_episode_length`: ``H0``, the expert's mean episode length (real env steps).
 - :class:`ExpertFirst`: the combined policy as an evaluation policy.
@@ -30,7 +30,8 @@ class JumpStartCurriculum:
     Args:
         horizon: ``H0``, the expert's mean episode length (real env steps).
         stages: ``n``, stages from ``H0`` down to 0 (at least 2).
-        window: evaluations at the current ``h`` averaged by the rule (the last ones).
+        window: evaluations at the current ``h`` averaged by the rule (the last ones); a
+            stage is held until it has had that many.
         tolerance: advance when ``mean >= best - tolerance · |best|`` (for positive returns
             that is ``mean >= (1 - tolerance) · best``; the absolute value keeps the rule as
             strict for negative returns).
@@ -61,10 +62,14 @@ class JumpStartCurriculum:
 
     def record(self, combined_return: float) -> bool:
         """Add one evaluation of the combined policy at the current ``h``; returns whether
-        the curriculum advanced to the next stage (a NaN evaluation is ignored)."""
+        the curriculum advanced to the next stage.  The rule is applied once the stage has had
+        ``window`` evaluations (a NaN evaluation is ignored); the best mean is over full
+        windows."""
         if math.isnan(combined_return):
             return False
         self.returns = (self.returns + [float(combined_return)])[-self.window:]
+        if len(self.returns) < self.window:
+            return False
         mean = float(np.mean(self.returns))
         self.best = max(self.best, mean)
         if self.done or mean < self.best - self.tolerance * abs(self.best):

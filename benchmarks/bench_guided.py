@@ -8,6 +8,11 @@ episode's last state), the mean time per call and the share of the iteration's w
 spent in the expert.  TD3 (no expert) is the reference.  The calls of the evaluations (the
 hybrid's, JSRL's combined policy's) are not counted: the timed expert is the env's.
 
+``target_query`` prices the alternative IBRL's target could take: querying the expert afresh
+for every sampled next state of every update (one ``act_batch`` of ``batch_size`` states from
+the expert's own rollouts) rather than reading ``expert(s')`` recorded at collection; the
+projection is that cost times one update per real step over a 1e5-step trial.
+
 Prints JSON with its provenance (commit, date, CPU); ``--out PATH`` also writes it
 (``make bench-guided``: ``results/bench_guided.json``).
 """
@@ -78,6 +83,34 @@ def one_method(method: str, env: str, expert: str, steps: int) -> dict[str, floa
             "expert_share_of_wall": round(secs / wall, 4), "expert_fraction": r["expert_fraction"]}
 
 
+def target_query(env: str, expert: str, batch: int, repeats: int = 3) -> dict[str, float]:
+    """The cost of one fresh expert query per sampled next state: ``act_batch`` of ``batch``
+    states visited by the expert (fresh expert, no warm start from the previous call)."""
+    import tte.envs
+    import tte.experts
+    from tte.experts.base import act_batch
+
+    e, env_ = tte.experts.make(expert), tte.envs.make(env)
+    states: list[np.ndarray] = []
+    obs, _ = env_.reset(seed=0)
+    while len(states) < batch * repeats:
+        states.append(np.asarray(obs, np.float64))
+        obs, _, term, trunc, _ = env_.step(e.act(obs))
+        if term or trunc:
+            obs, _ = env_.reset(seed=len(states))
+    order = np.random.default_rng(0).permutation(len(states))  # a replay batch is unordered
+    timings = []
+    for r in range(repeats):
+        fresh = tte.experts.make(expert)
+        rows = np.stack([states[i] for i in order[r * batch:(r + 1) * batch]])
+        t = time.perf_counter()
+        act_batch(fresh, rows)
+        timings.append(time.perf_counter() - t)
+    ms = 1000 * float(np.median(timings))
+    return {"batch": batch, "ms_per_batch": round(ms, 1), "ms_per_state": round(ms / batch, 3),
+            "projected_hours_per_1e5_updates": round(ms * 1e5 / 3.6e6, 1)}
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=2000)
@@ -93,6 +126,9 @@ def main() -> None:
                            "steps": args.steps}
     out["methods"] = {m: one_method(m, args.env, args.expert, args.steps)
                       for m in args.methods.split(",")}
+    from tte.algorithms.defaults import TABLE2
+
+    out["target_query"] = target_query(args.env, args.expert, TABLE2.batch_size)
     out["load_avg_at_end"] = os.getloadavg()
     text = json.dumps(out, indent=1)
     print(text)

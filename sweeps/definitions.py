@@ -118,6 +118,8 @@ def degrade_cells(cells: list | None, where: str) -> list[tuple[str, float] | No
             raise SweepError(f"{where}: a grid.degrade cell must be a mapping with 'kind' "
                              f"(and 'sigma'), got {cell!r}")
         _check_keys(cell, _CELL_KEYS, f"{where}: grid.degrade cell")
+        if cell["kind"] != "none" and "sigma" not in cell:
+            raise SweepError(f"{where}: grid.degrade {cell['kind']!r} needs its sigma")
         sigma = cell.get("sigma", 0.0)
         if isinstance(sigma, bool) or not isinstance(sigma, int | float):
             raise SweepError(f"{where}: grid.degrade {cell['kind']!r}: sigma must be a number "

@@ -386,6 +386,9 @@ def _check_degrade(spec: SweepSpec, where: str) -> None:
             degradations.check(*cell)
         except ValueError as exc:
             raise SweepError(f"{where}: {exc}") from None
+        if cell[0] != "none" and cell[1] == degradations.CLEAN_LEVEL[cell[0]]:
+            raise SweepError(f"{where}: degrade cell {cell[0]} at sigma {cell[1]:g} is the clean "
+                             f"expert; list it as {{kind: none}}")
         if cell[0] == "mismatch" and list(spec.experts) != ["mpc"]:
             raise SweepError(f"{where}: a mismatch cell swaps the MPC for a mismatched one; "
                              f"it needs experts [mpc], got {spec.experts!r}")

@@ -102,3 +102,31 @@ def test_ibrl_learns_point_reach_and_reports_the_hybrid(ray_local):
     algo.stop()
     assert r["eval_return_mean"] > -4.0, f"IBRL did not learn: {r['eval_return_mean']:.2f}"
     assert np.isfinite(r["hybrid_return_mean"]) and 0.0 < r["expert_fraction"] < 1.0
+
+
+class HandCritic(torch.nn.Module):
+    """A twin critic from a function ``(obs, act) -> [2, B]`` (a module, as the RL module holds)."""
+
+    def __init__(self, fn) -> None:
+        super().__init__()
+        self.fn = fn
+
+    def forward(self, obs: torch.Tensor, act: torch.Tensor) -> torch.Tensor:
+        return self.fn(obs, act)
+
+
+def test_the_module_scores_proposals_with_the_target_critic_not_the_online_one():
+    import gymnasium as gym
+
+    from tte.algorithms.rllib.rl_module import TTETorchRLModule
+
+    m = TTETorchRLModule(observation_space=gym.spaces.Box(-1, 1, (2,)),
+                         action_space=gym.spaces.Tuple((gym.spaces.Box(-1, 1, (1,)), gym.spaces.Discrete(1))),
+                         model_config={"hidden": (8, 8)})
+    m.make_target_networks()
+    m.target_q = HandCritic(twin)  # min of the twins: 0.1 for 0.9, 0.4 for 0.2
+    m.q = HandCritic(lambda obs, act: torch.stack([act[:, 0], act[:, 0]]))  # would pick 0.9
+    proposals = np.array([[0.9], [0.2]], np.float32)
+    assert m.choose_proposal(np.zeros(2, np.float32), proposals) == 1
+    m.target_q = HandCritic(lambda obs, act: torch.stack([act[:, 0], act[:, 0]]))
+    assert m.choose_proposal(np.zeros(2, np.float32), proposals) == 0

@@ -21,23 +21,28 @@ from tte.algorithms.unit_expert import UnitExpert
 from conftest import ChainEnv, ConstantExpert, PointReachExpert, make_point_reach, small_config
 
 
-def test_the_curriculum_steps_down_linspace_and_advances_within_tolerance_of_the_best():
+def test_the_curriculum_steps_down_linspace_and_advances_on_a_full_window_near_the_best():
     c = JumpStartCurriculum(20.0, stages=10, window=5, tolerance=0.05)
     assert c.horizons.tolist() == [20, 18, 16, 13, 11, 9, 7, 4, 2, 0]
-    assert c.record(100.0) and c.guide_steps == 18  # the first mean is the best so far
-    assert not c.record(90.0)  # mean 90 < 0.95 · 100
-    assert c.record(100.0) and c.guide_steps == 16  # mean of [90, 100] = 95 >= 95
-    for r in (50.0, 50.0, 50.0, 50.0, 50.0):  # a full window far below the best
-        assert not c.record(r)
-    assert not c.record(100.0)  # last 5: [50, 50, 50, 50, 100], mean 60
-    assert not c.record(float("nan")) and c.returns == [50.0] * 4 + [100.0]
-    for _ in range(3):
-        c.record(100.0)
-    assert c.guide_steps == 16 and c.returns == [50.0, 100.0, 100.0, 100.0, 100.0]
-    assert c.record(100.0) and c.guide_steps == 13  # mean 100 >= 95: the window of 5 rules
+    for _ in range(4):  # a stage is held until it has had a full window of evaluations
+        assert not c.record(100.0)
+    assert c.record(100.0) and c.guide_steps == 18  # the first full mean is the best so far
+    assert c.returns == [] and c.best == 100.0  # the window is of the current h only
+    for _ in range(5):
+        assert not c.record(90.0)  # mean 90 < 0.95 · 100
+    assert not c.record(100.0)  # last 5: [90, 90, 90, 90, 100], mean 92
+    assert not c.record(100.0)  # [90, 90, 90, 100, 100], mean 94
+    assert c.record(100.0) and c.guide_steps == 16  # [90, 90, 100, 100, 100], mean 96 >= 95
+    assert c.best == 100.0
+    assert not c.record(float("nan")) and c.returns == []  # a NaN evaluation is ignored
+    calls = 0
     while not c.done:
-        assert c.record(100.0)
-    assert c.guide_steps == 0 and c.stage == 9 and not c.record(100.0)  # stays at h = 0
+        calls += 1
+        advanced = c.record(100.0)
+        assert advanced == (calls % 5 == 0)
+    assert calls == 7 * 5  # the 7 stages left, 5 evaluations each
+    assert c.guide_steps == 0 and c.stage == 9
+    assert not any(c.record(100.0) for _ in range(5))  # stays at h = 0
 
 
 def test_the_rule_is_as_strict_for_negative_returns():
@@ -50,9 +55,11 @@ def test_the_rule_is_as_strict_for_negative_returns():
 def test_the_curriculum_checkpoints_and_rejects_bad_settings():
     c = JumpStartCurriculum(7.0, stages=3, window=2)
     c.record(1.0)
+    c.record(1.0)
+    c.record(3.0)
     again = JumpStartCurriculum(0.0, stages=3, window=2)
     again.set_state(c.get_state())
-    assert (again.stage, again.guide_steps, again.best) == (1, 4, 1.0)
+    assert (again.stage, again.guide_steps, again.best, again.returns) == (1, 4, 1.0, [3.0])
     with pytest.raises(ValueError, match="bad curriculum"):
         JumpStartCurriculum(10.0, stages=1)
     with pytest.raises(ValueError, match="H0 must be >= 0"):
@@ -60,6 +67,8 @@ def test_the_curriculum_checkpoints_and_rejects_bad_settings():
     for bad, message in (({"jsrl_stages": 1}, "jsrl_stages must be >= 2"),
                          ({"jsrl_tolerance": 1.0}, r"jsrl_tolerance must be in \[0, 1\)"),
                          ({"jsrl_window": 0}, "jsrl_window must be positive"),
+                         ({"jsrl_eval_interval": 0}, "jsrl_eval_interval must be positive"),
+                         ({"jsrl_eval_episodes": -1}, "jsrl_eval_episodes must be positive"),
                          ({"jsrl_expert_episodes": 0}, "jsrl_expert_episodes must be positive")):
         with pytest.raises(ValueError, match=message):
             check_overrides(bad)
@@ -119,15 +128,17 @@ def test_h0_is_the_experts_mean_episode_length_and_the_combined_policy_hands_ove
 
 
 def test_jsrl_runs_through_the_learner_and_its_curriculum_advances(ray_local):
-    """PointReach (20 steps): H0 = 20; the combined policy at h = 20 is the expert, the best
-    mean at first, so the first evaluation already advances the curriculum."""
+    """PointReach (20 steps): H0 = 20.  The combined policy is evaluated every 100 real steps,
+    10 times in 1000 steps; the first 5 (h = 20: the expert alone) make the first full window
+    and advance the curriculum, the next 5 at h = 18 may advance it once more."""
     from tte.algorithms.rllib.algorithm import _skip_wrappers
 
-    config = small_config("jsrl", seed=0, steps_per_iteration=1000)
+    config = small_config("jsrl", seed=0, steps_per_iteration=1000, jsrl_eval_interval=100)
     algo = config.build_algo()
     r = algo.train()["tte"]
-    assert r["expert_horizon"] == 20.0 and r["guide_stage"] >= 1
-    assert r["next_guide_steps"] < 20 and np.isfinite(r["combined_return_mean"])
+    assert r["expert_horizon"] == 20.0 and r["combined_evaluations"] == 10.0
+    assert r["guide_stage"] in (1.0, 2.0) and np.isfinite(r["combined_return_mean"])
+    assert r["next_guide_steps"] == (18.0 if r["guide_stage"] == 1.0 else 16.0)
     assert 0.5 < r["expert_fraction"] < 1.0  # the expert's first h steps of every episode
     (wrapper,) = _skip_wrappers(algo.env_runner)
     assert wrapper.guide_steps == r["next_guide_steps"] and not wrapper.guide_random
@@ -138,7 +149,23 @@ def test_jsrl_runs_through_the_learner_and_its_curriculum_advances(ray_local):
     restored.set_state(state)
     curriculum = restored._guidance.curriculum
     assert (curriculum.stage, curriculum.best) == (r["guide_stage"], state["tte"]["guidance"]["curriculum"]["best"])
+    assert restored._guidance.next_curriculum_step == 1100
     restored.stop()
+
+
+def test_jsrl_judges_its_curriculum_on_the_expert_it_trains_with_and_deploys_the_clean_one():
+    """A bias cell: the curriculum's combined policy (and H0) use the biased expert the skip env
+    trains with; deployment (residual RL, IBRL's hybrid) uses the clean one."""
+    from tte.algorithms.rllib.guidance import ExpertGuidance
+    from tte.experts.degrade import BiasedExpert
+
+    config = small_config("jsrl", seed=3, degrade=("bias", 0.5))
+    guidance = ExpertGuidance(config, make_point_reach(), eval_seed=0)
+    trained, env = guidance.trained
+    assert isinstance(trained.expert, BiasedExpert) and not isinstance(guidance.expert.expert, BiasedExpert)
+    obs, _ = env.reset(seed=0)
+    clean = guidance.expert.act(obs)
+    assert np.allclose(trained.act(obs), np.clip(clean + trained.expert.bias, -1.0, 1.0))
 
 
 def test_jsrl_random_learns_point_reach(ray_local):

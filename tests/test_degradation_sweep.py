@@ -104,6 +104,28 @@ def test_none_and_mismatch_leave_the_expert_and_env_as_given():
     assert _settings(expert, "bias", 0.25, 0, method="td3").degradation is None
 
 
+def test_a_mismatch_cell_deploys_the_mpc_of_the_envs_own_model():
+    """Degraded in training only: residual RL of a mismatch cell is evaluated with the MPC
+    whose model is the env's, any other trial with its own (already clean) expert."""
+    from tte.algorithms.degradation import clean_expert
+    from tte.algorithms.networks import Actor
+    from tte.algorithms.policy import SkipPolicy
+    from tte.platform.report.evaluate import with_its_expert
+
+    assert clean_expert("mpc_mismatched", Degradation("mismatch", 0.3)) == "mpc"
+    assert clean_expert("mpc_mismatched_strong", Degradation("mismatch", 0.15)) == "mpc"
+    expert = RecordingExpert()
+    assert clean_expert(expert, Degradation("bias", 0.25)) is expert
+    assert clean_expert(expert, None) is expert
+    obs_dim = make_base_env("cartpole").observation_space.shape[0]
+    policy = SkipPolicy(Actor(obs_dim, 1, (8,)))
+    params = {"method": "residual", "name": "r",
+              "params": {"expert": "mpc_mismatched", "degrade_kind": "mismatch", "degrade_sigma": "0.3"}}
+    assert with_its_expert(policy, params, "cartpole").expert.expert.name == "mpc"
+    params["params"] = {"expert": "mpc_mismatched"}  # the paper's Ours_M grid: no cell
+    assert with_its_expert(policy, params, "cartpole").expert.expert.name == "mpc_mismatched"
+
+
 def test_yaml_grid_cells_times_methods_plus_two_references():
     spec = load("degrade", "paper")
     points = spec.points()
@@ -135,10 +157,21 @@ def test_yaml_grid_cells_times_methods_plus_two_references():
     (("bias", -0.25), "sigma must be a number >= 0"),
     (("mismatch", 0.2), "model pole half-length"),
     (("none", 0.5), "takes sigma 0"),
+    (("bias", 0.0), "bias at sigma 0 is the clean expert"),
+    (("obs_noise", 0), "obs_noise at sigma 0 is the clean expert"),
+    (("mismatch", 0.5), "mismatch at sigma 0.5 is the clean expert"),
 ])
 def test_bad_cells_rejected_by_the_spec(cell, message):
     with pytest.raises(SweepError, match=message):
         SweepSpec(name="d", methods=["ours"], envs=["cartpole"], experts=["mpc"], degrade=[cell])
+
+
+def test_a_definition_cell_names_its_sigma(tmp_path):
+    bad = tmp_path / "no_sigma.yaml"
+    bad.write_text("name: no_sigma\ngrid: {method: [ours], expert: [mpc], env: [cartpole], "
+                   "degrade: [{kind: none}, {kind: bias}]}\nscales: {smoke: {steps: 100}}\n")
+    with pytest.raises(SweepError, match="grid.degrade 'bias' needs its sigma"):
+        load(str(bad), "smoke")
 
 
 def test_bad_cell_in_a_definition_exit_2_before_ray(tmp_path):
@@ -325,3 +358,33 @@ def test_a_pack_member_is_degraded_as_its_single_seed_trial():
         assert all(math.isfinite(m["eval_noisy_return_mean"]) for m in members)
     finally:
         algo.stop()
+
+
+def test_scores_pooled_over_the_degraded_cells_have_their_interval_at_three_seeds():
+    """Two degraded cells of 3 seeds: no cell has an interval of its own, the pool (6 runs,
+    each cell's resampled on its own) does; P(Ours > DAgger) is 1 where Ours is above in every
+    pairing of every cell."""
+    from tte.platform.report import degrade_report, stats
+
+    cells = [("bias", 0.5), ("obs_noise", 0.3)]
+    runs = [_run("td3", None, s, [0, 400]) for s in range(3)]
+    runs += [_run("ours", CLEAN, s, [0, 500]) for s in range(3)]
+    for c in cells:
+        runs += [_run("ours", c, s, [0, 400 + 20 * s]) for s in range(3)]
+        runs += [_run("dagger", c, s, [0, 300 + 10 * s]) for s in range(3)]
+    j_expert = {(k, sg, seed): 300.0 for k, sg in [CLEAN, *cells] for seed in range(3)}
+    report = degrade_report.Report(runs, j_expert)
+    assert report.degraded_cells("ours", "dagger") == sorted(cells)
+    ours, n = report.pooled_iqm("ours")
+    assert n == 2 and ours.n == 3 and ours.interval
+    # (400, 420, 440 - 300) / 200 in each cell: IQM of [0.5, 0.6, 0.7] twice = 0.6
+    assert ours.point == pytest.approx(0.6) and 0.5 <= ours.lo < 0.6 < ours.hi <= 0.7
+    assert not report.iqm("ours", cells[0]).interval  # one cell alone: the range
+    poi = report.pooled_improvement("dagger")
+    assert poi.point == 1.0 and poi.interval and poi.lo == 1.0
+    assert report.pooled_improvement("ours") is None
+    rows = degrade_report.pooled_table(report)
+    assert rows[2].startswith("| Ours | 2 | 3 | 0.60 [95 % CI ") and rows[3].startswith("| DAgger | 2 | 3 | ")
+    assert len(rows) == 4  # TD3 uses no expert: not pooled
+    assert not stats.has_interval(3, 1, pooled=True) and stats.has_interval(3, 2, pooled=True)
+    assert not stats.has_interval(1, 6, pooled=True) and not stats.has_interval(3, 2)

@@ -47,6 +47,15 @@ def test_bias_is_drawn_once_per_seed_within_sigma():
     np.testing.assert_array_equal(action_bias(0.0, 2, seed=1), np.zeros(2, np.float32))
 
 
+def test_bias_is_uniform_on_minus_sigma_to_sigma_across_seeds():
+    """U(-σ, σ): both signs, out to the edges, mean 0 (a draw from U(0, σ) or N(0, σ) fails)."""
+    draws = np.concatenate([action_bias(0.5, 3, seed=s) for s in range(400)])
+    assert (np.abs(draws) <= 0.5).all() and draws.min() < -0.48 and draws.max() > 0.48
+    assert abs(draws.mean()) < 0.03  # its standard error is 0.5 / sqrt(3 · 1200) ≈ 0.008
+    counts, _ = np.histogram(draws, bins=4, range=(-0.5, 0.5))
+    assert counts.min() > 0.8 * len(draws) / 4  # flat: each quarter of the range holds its share
+
+
 def test_biased_expert_adds_the_fixed_bias_and_clips():
     expert = BiasedExpert(Fixed([0.9, -0.2]), sigma=0.5, act_dim=2, seed=3)
     b = action_bias(0.5, 2, seed=3)

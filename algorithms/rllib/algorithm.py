@@ -3,7 +3,8 @@
 One ``train()`` call = ``steps_per_iteration`` real env steps: sample a chunk of skip
 decisions, explode each into 1-step and (sub-)skip transitions in the replay buffer, then one
 gradient update per new real step (after ``learning_starts``), sync the actor to the env
-runners, and every ``eval_interval`` real steps evaluate the low-level policy alone.
+runners, and every ``eval_interval`` real steps evaluate the low-level policy alone (JSRL
+also evaluates its combined policy every ``jsrl_eval_interval`` real steps, for its curriculum).
 
 Sampling uses :class:`~tte.algorithms.rllib.env_runner.TTEEnvRunner` (the default); RLlib's
 ``SingleAgentEnvRunner`` also works (``config.env_runners(env_runner_cls=...)``), slower.
@@ -132,7 +133,8 @@ class TTE(Algorithm):
         while self.real_steps < target:
             if self.real_steps >= self._next_eval:
                 self._evaluate()
-            n_new = self._ingest(self._sample(min(target, self._next_eval) - self.real_steps), it)
+            until = min(target, self._next_eval, self._guidance.next_curriculum_step)
+            n_new = self._ingest(self._sample(int(until) - self.real_steps), it)
             self.real_steps += n_new
             if self.real_steps >= cfg.learning_starts:
                 self._update_debt += n_new * cfg.updates_per_step
@@ -140,6 +142,8 @@ class TTE(Algorithm):
                 if n_updates > 0:
                     self._update_debt -= n_updates
                     self._learn(n_updates)
+            if self.real_steps >= self._guidance.next_curriculum_step:  # JSRL only
+                self._guidance.curriculum_step(self, self.actor(), self.real_steps)
             if self.real_steps >= self._next_eval:
                 self._evaluate()
         self._iteration_stats = {

@@ -32,8 +32,8 @@ LEARNER_SETTINGS = ("tau", "actor_lr", "critic_lr", "adam_betas", "policy_delay"
                     "steps_per_iteration", "eval_interval",
                     "eval_episodes", "torch_num_threads", "fused_adam", "bf16_autocast",
                     "compile_losses", "jsrl_stages", "jsrl_window", "jsrl_tolerance",
-                    "jsrl_expert_episodes", "residual_scale", "jump_start", "expert_target",
-                    "evaluate_with_expert")
+                    "jsrl_expert_episodes", "jsrl_eval_interval", "jsrl_eval_episodes",
+                    "residual_scale", "jump_start", "expert_target", "evaluate_with_expert")
 #: Settings of :data:`LEARNER_SETTINGS` that come from the method's row, not Table 2.
 METHOD_SETTINGS = ("skip_target", "actor_critic", "imitation", "jump_start", "expert_target",
                    "evaluate_with_expert", "residual_scale")

@@ -3,13 +3,17 @@
 :class:`ExpertGuidance` is what ``TTE`` asks, at four points, for whatever the method row
 says (through the config: ``jump_start``, ``expert_target``, ``evaluate_with_expert``):
 
-- ``sync``, before sampling: measure ``H0`` once (JSRL: ``jsrl_expert_episodes`` expert
-  episodes on the evaluation env) and give every env runner's skip env its expert horizon
-  (the curriculum's ``h``, or ``H0`` to draw ``h`` from per episode);
+- ``sync``, before sampling: measure ``H0`` once (JSRL: ``jsrl_expert_episodes`` episodes
+  of the expert as it trains, degraded where the trial degrades it, on the training env) and
+  give every env runner's skip env its expert horizon (the curriculum's ``h``, or ``H0`` to
+  draw ``h`` from per episode);
 - ``deployed_policy``: the policy the reported evaluation runs: the agent alone, or, for a
-  method that needs the expert at deployment, residual RL's ``clip(expert + scale · π)``;
-- ``after_evaluation``: JSRL evaluates the combined policy at the current ``h`` and feeds
-  the curriculum's advancement rule; IBRL evaluates its hybrid (an extra metric);
+  method that needs the expert at deployment, residual RL's ``clip(expert + scale · π)``
+  with the clean expert;
+- ``curriculum_step``, every ``jsrl_eval_interval`` real steps (its own cadence, see
+  ``next_curriculum_step``): JSRL evaluates the combined policy at the current ``h`` as it
+  trains (the trial's expert and training env) and feeds the advancement rule;
+- ``after_evaluation``: IBRL evaluates its hybrid with the clean expert (an extra metric);
 - ``metrics`` / ``get_state`` / ``set_state``: the extra ``result["tte"]`` keys and the
   checkpointed curriculum.
 
@@ -26,13 +30,14 @@ import gymnasium as gym
 import numpy as np
 from ray.rllib.core import DEFAULT_MODULE_ID
 
+from tte.algorithms.degradation import clean_expert, degrade, resolve
 from tte.algorithms.evaluation import evaluate_policy
 from tte.algorithms.ibrl import HybridPolicy
 from tte.algorithms.jsrl import ExpertFirst, JumpStartCurriculum, mean_episode_length
 from tte.algorithms.residual import ResidualPolicy
 from tte.algorithms.rllib import compat
 from tte.algorithms.settings import make_base_env
-from tte.algorithms.skip_env import SkipMDPWrapper
+from tte.algorithms.skip_env import SkipMDPWrapper, unit_action_env
 from tte.algorithms.unit_expert import UnitExpert
 
 
@@ -58,25 +63,43 @@ class ExpertGuidance:
         self.eval_env, self.eval_seed = eval_env, eval_seed
         self.horizon: float | None = None  # H0, real env steps (JSRL)
         self.curriculum: JumpStartCurriculum | None = None
+        self.combined_evaluations = 0  # JSRL: evaluations of the combined policy so far
+        self._curriculum_due = int(getattr(config, "jsrl_eval_interval", 1))  # real steps
         self._expert: UnitExpert | None = None
+        self._trained: tuple[UnitExpert, gym.Env] | None = None
         self._metrics: dict[str, float] = {}
 
     @property
     def active(self) -> bool:
         return bool(self.jump_start or self.hybrid or self.with_expert)
 
+    def _unit(self, expert: Any) -> UnitExpert:
+        settings = self.config.skip_env_settings
+        base = make_base_env(settings.env, settings.env_kwargs)
+        box = base.action_space
+        base.close()
+        return UnitExpert(resolve(expert), box.low, box.high)
+
     @property
     def expert(self) -> UnitExpert:
-        """The trial's expert in [-1, 1] units (built from its factory on first use)."""
+        """The trial's clean expert in [-1, 1] units, the one deployment uses (built on first
+        use; a ``mismatch`` cell's is the MPC of the env's own model)."""
         if self._expert is None:
             settings = self.config.skip_env_settings
-            e = settings.expert
-            e = e if hasattr(e, "act") else e()
-            base = make_base_env(settings.env, settings.env_kwargs)
-            box = base.action_space
-            base.close()
-            self._expert = UnitExpert(e, box.low, box.high)
+            self._expert = self._unit(clean_expert(settings.expert, settings.degradation))
         return self._expert
+
+    @property
+    def trained(self) -> tuple[UnitExpert, gym.Env]:
+        """``(expert, env)`` as the trial trains: its expert (degraded by the trial's
+        degradation) in [-1, 1] units and the training env (noisy for ``obs_noise``), taking
+        actions in [-1, 1]."""
+        if self._trained is None:
+            settings = self.config.skip_env_settings
+            expert, env = degrade(settings.expert, make_base_env(settings.env, settings.env_kwargs),
+                                  settings.degradation)
+            self._trained = (self._unit(expert), unit_action_env(env))
+        return self._trained
 
     # -- hooks ---------------------------------------------------------------------
     def sync(self, algo: Any) -> None:
@@ -84,13 +107,9 @@ class ExpertGuidance:
         if not self.jump_start:
             return
         if self.horizon is None:
-            settings = self.config.skip_env_settings
-            env = make_base_env(settings.env, settings.env_kwargs)
-            try:
-                self.horizon = mean_episode_length(self.expert.expert, env,
-                                                   self.config.jsrl_expert_episodes, self.eval_seed)
-            finally:
-                env.close()
+            expert, env = self.trained
+            self.horizon = mean_episode_length(expert, env, self.config.jsrl_expert_episodes,
+                                               self.eval_seed)
             if self.jump_start == "curriculum":
                 self.curriculum = JumpStartCurriculum(self.horizon, self.config.jsrl_stages,
                                                       self.config.jsrl_window,
@@ -111,34 +130,53 @@ class ExpertGuidance:
             return ResidualPolicy(actor, self.expert, self.config.residual_scale)
         return actor
 
+    @property
+    def next_curriculum_step(self) -> float:
+        """Real env steps at which :meth:`curriculum_step` is next due (JSRL's curriculum:
+        ``K, 2K, ...`` with ``K = jsrl_eval_interval``; ``inf`` without a curriculum)."""
+        return math.inf if self.curriculum is None else self._curriculum_due
+
+    def curriculum_step(self, algo: Any, actor: Any, real_steps: int) -> None:
+        """JSRL, once ``real_steps`` reaches :attr:`next_curriculum_step`: evaluate the
+        combined policy at the current ``h`` (the trial's expert for ``h`` steps, then
+        ``actor``, on the training env, ``jsrl_eval_episodes`` episodes), feed the
+        advancement rule, and give the next episodes the new ``h``."""
+        if self.curriculum is None or real_steps < self.next_curriculum_step:
+            return
+        interval = self.config.jsrl_eval_interval  # on a fixed grid: K, 2K, ... real steps
+        self._curriculum_due = (real_steps // interval + 1) * interval
+        self.combined_evaluations += 1
+        expert, env = self.trained
+        h = self.curriculum.guide_steps
+        ret = self._mean_return(ExpertFirst(actor, expert, h), env, self.config.jsrl_eval_episodes)
+        self._metrics |= {"combined_return_mean": ret, "guide_steps": float(h),
+                          "combined_evaluations": float(self.combined_evaluations)}
+        if self.curriculum.record(ret):
+            self._push(algo)
+        self._metrics |= {"guide_stage": float(self.curriculum.stage),
+                          "next_guide_steps": float(self.curriculum.guide_steps)}
+
     def after_evaluation(self, algo: Any, actor: Any) -> None:
-        """JSRL: the combined policy at the current ``h`` feeds the curriculum (and the next
-        episodes get the new ``h``); IBRL: the hybrid's return."""
-        if self.curriculum is not None:
-            h = self.curriculum.guide_steps
-            ret = self._mean_return(ExpertFirst(actor, self.expert, h))
-            self._metrics |= {"combined_return_mean": ret, "guide_steps": float(h)}
-            if self.curriculum.record(ret):
-                self._push(algo)
-            self._metrics |= {"guide_stage": float(self.curriculum.stage),
-                              "next_guide_steps": float(self.curriculum.guide_steps)}
+        """IBRL: the hybrid's return with the clean expert."""
         if self.hybrid:
             learner = compat.local_learner(algo.learner_group)
             if learner is not None:  # the target critic lives with a local learner only
                 m = learner.module[DEFAULT_MODULE_ID].unwrapped()
                 self._metrics["hybrid_return_mean"] = self._mean_return(
-                    HybridPolicy(actor, m.target_q, self.expert))
+                    HybridPolicy(actor, m.target_q, self.expert), self.eval_env,
+                    self.config.eval_episodes)
 
-    def _mean_return(self, policy: Any) -> float:
-        returns = evaluate_policy(policy, self.eval_env, self.config.eval_episodes,
-                                  self.eval_seed, self.config.skip_env_settings.drop_nonfinite_episodes)
+    def _mean_return(self, policy: Any, env: gym.Env, episodes: int) -> float:
+        returns = evaluate_policy(policy, env, episodes, self.eval_seed,
+                                  self.config.skip_env_settings.drop_nonfinite_episodes)
         kept = returns[~np.isnan(returns)]
         return float(kept.mean()) if kept.size else math.nan
 
     def metrics(self) -> dict[str, float]:
         """Extra ``result["tte"]`` keys: ``expert_horizon`` (H0), ``guide_steps`` (h of the
-        last evaluation), ``guide_stage``, ``next_guide_steps``, ``combined_return_mean``
-        (JSRL); ``hybrid_return_mean`` (IBRL)."""
+        last combined evaluation), ``guide_stage``, ``next_guide_steps``,
+        ``combined_return_mean``, ``combined_evaluations`` (JSRL); ``hybrid_return_mean``
+        (IBRL)."""
         extra = dict(self._metrics)
         if self.horizon is not None:
             extra["expert_horizon"] = self.horizon
@@ -147,12 +185,16 @@ class ExpertGuidance:
     # -- checkpoints -----------------------------------------------------------------
     def get_state(self) -> dict[str, Any]:
         return {"horizon": self.horizon, "metrics": dict(self._metrics),
+                "combined_evaluations": self.combined_evaluations,
+                "curriculum_due": self._curriculum_due,
                 "curriculum": self.curriculum.get_state() if self.curriculum else None}
 
     def set_state(self, state: dict[str, Any] | None) -> None:
         if not state:
             return
         self.horizon, self._metrics = state["horizon"], dict(state["metrics"])
+        self.combined_evaluations = int(state.get("combined_evaluations", 0))
+        self._curriculum_due = int(state.get("curriculum_due", self._curriculum_due))
         if state["curriculum"] is not None:
             self.curriculum = JumpStartCurriculum(0.0, self.config.jsrl_stages,
                                                   self.config.jsrl_window, self.config.jsrl_tolerance)

@@ -87,6 +87,34 @@ class Report:
             return None
         return stats.probability_of_improvement(np.asarray(ours), np.asarray(other))
 
+    def degraded_cells(self, *methods: str) -> list[Cell]:
+        """The cells other than clean where every one of ``methods`` has a finite score."""
+        return [c for c in self.cells if c != CLEAN and all(
+            any(math.isfinite(v) for v in self.scores.get((m, c), [])) for m in methods)]
+
+    def matrix(self, method: str, cells: Sequence[Cell]) -> np.ndarray:
+        """``[seeds, cells]`` normalised scores of ``method`` (finite ones, as many seeds per
+        cell as the cell with fewest)."""
+        return stats.score_matrix([[v for v in self.scores[(method, c)] if math.isfinite(v)]
+                                   for c in cells])
+
+    def pooled_iqm(self, method: str) -> tuple[stats.Estimate, int]:
+        """IQM of ``method``'s normalised scores over every degraded cell it ran (a
+        stratified bootstrap over cells), and the count of those cells."""
+        cells = self.degraded_cells(method)
+        if not cells:
+            return stats.Estimate(math.nan, math.nan, math.nan, 0, False), 0
+        return stats.iqm(self.matrix(method, cells), pooled=True), len(cells)
+
+    def pooled_improvement(self, method: str) -> stats.Estimate | None:
+        """P(Ours > ``method``) over the degraded cells both ran (averaged over cells);
+        None for Ours itself or where they share no cell."""
+        cells = self.degraded_cells(method_table.PROPOSED, method)
+        if method == method_table.PROPOSED or not cells:
+            return None
+        return stats.probability_of_improvement(self.matrix(method_table.PROPOSED, cells),
+                                                self.matrix(method, cells), pooled=True)
+
     def cell_expert(self, cell: Cell) -> float:
         """Mean J_expert of a cell over the seeds measured."""
         values = [v for (k, s, _), v in self.j_expert.items() if (k, s) == cell]
@@ -113,6 +141,23 @@ def scores_table(report: Report) -> list[str]:
                         f"{_finals(report, method, cell, noisy=True)} | "
                         f"{report.iqm(method, cell).cell(2)} | "
                         f"{'–' if poi is None else poi.cell(2)} |")
+    return rows
+
+
+def pooled_table(report: Report) -> list[str]:
+    """Per expert-using method, across the degraded cells (every cell but clean): the IQM of
+    the normalised score with its stratified-bootstrap 95 % CI and P(Ours > it)."""
+    rows = ["| method | degraded cells | seeds per cell | normalised score (IQM) | "
+            "P(Ours > method) |", "|---|---|---|---|---|"]
+    for method in report.methods:
+        if not method_table.get(method).uses_expert:
+            continue
+        est, cells = report.pooled_iqm(method)
+        if not cells:
+            continue
+        poi = report.pooled_improvement(method)
+        rows.append(f"| {label(method)} | {cells} | {est.n} | {est.cell(2)} | "
+                    f"{'–' if poi is None else poi.cell(2)} |")
     return rows
 
 
@@ -247,9 +292,11 @@ def complete(report: Report, scale: str) -> bool:
 
 
 def blocks(report: Report, scale: str, figures: Sequence[str]) -> dict[str, str]:
-    """The generated blocks of ``benchmark.md``: ``setup``, ``scores``, ``figures``, ``answer``."""
+    """The generated blocks of ``benchmark.md``: ``setup``, ``scores``, ``pooled``,
+    ``figures``, ``answer``."""
     return {"setup": "\n".join(setup_text(report, scale)) + "\n",
             "scores": "\n".join(scores_table(report)) + "\n",
+            "pooled": "\n".join(pooled_table(report)) + "\n",
             "figures": "".join(f"![{Path(f).stem}]({f})\n" for f in figures),
             "answer": "\n".join(answer_text(report, scale, scale == "paper" and complete(report, scale)))
             + "\n"}

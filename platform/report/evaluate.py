@@ -65,9 +65,11 @@ def evaluate_policy(policy: SkipPolicy, env_name: str, episodes: int, seed: int,
 
 def with_its_expert(policy: SkipPolicy, params: dict[str, Any], env_name: str) -> Any:
     """The deployed policy of a trial whose method needs the expert at deployment (residual
-    RL: ``clip(expert(s) + scale · π(s))``, its scale from the trial's overrides), else None."""
+    RL: ``clip(expert(s) + scale · π(s))`` with the clean expert, its scale from the trial's
+    overrides), else None."""
     from tte.algorithms import methods
     from tte.algorithms.defaults import TABLE2
+    from tte.algorithms.degradation import Degradation, clean_expert
     from tte.algorithms.residual import ResidualPolicy
     from tte.algorithms.unit_expert import UnitExpert
 
@@ -77,7 +79,10 @@ def with_its_expert(policy: SkipPolicy, params: dict[str, Any], env_name: str) -
     import tte.envs
     from tte.experts import make, names
 
-    expert = params.get("params", {}).get("expert", params.get("expert"))
+    spec = params.get("params", {})
+    expert = spec.get("expert", params.get("expert"))
+    if spec.get("degrade_kind") == "mismatch":  # trained with a mismatched MPC, deployed clean
+        expert = clean_expert(expert, Degradation("mismatch", float(spec["degrade_sigma"])))
     if expert not in names():
         raise PlotError(f"trial {params.get('name')!r} needs its expert {expert!r} at deployment, "
                         "which is not registered")

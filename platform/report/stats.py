@@ -6,7 +6,10 @@ several pooled tasks.
 A score matrix is ``[runs, tasks]``: one row per seed, one column per task (one env and
 expert setting).  With fewer than :data:`MIN_SEEDS` runs a bootstrap only reshuffles the few
 values there are (its "interval" is the range of the extreme pairings), so no interval is
-computed: an :class:`Estimate` then carries the range of the runs and says so.
+computed: an :class:`Estimate` then carries the range of the runs and says so.  A ``pooled``
+estimate over several tasks (the degradation sweep's cells, 3 seeds each) has its interval
+once every task has at least 2 runs and all tasks together :data:`MIN_SEEDS`: the stratified
+bootstrap resamples each task's runs on its own, so its variety grows with the tasks.
 
 The bootstrap draws from NumPy's global generator (``rliable`` uses ``np.random``); every
 call here seeds it and puts its state back, so results are reproducible and nothing else
@@ -95,8 +98,17 @@ def _interval(name: str, arrays: list[np.ndarray], func: Callable[..., float], s
     return _INTERVALS[key]
 
 
+def has_interval(runs: int, tasks: int, pooled: bool = False) -> bool:
+    """Whether a score matrix of ``runs`` per task over ``tasks`` gets a bootstrap interval:
+    :data:`MIN_SEEDS` runs, or, ``pooled`` over several tasks, at least 2 runs per task and
+    :data:`MIN_SEEDS` in all."""
+    if runs >= MIN_SEEDS:
+        return True
+    return pooled and tasks > 1 and runs >= 2 and runs * tasks >= MIN_SEEDS
+
+
 def _over_runs(scores: np.ndarray, name: str, func: Callable[[np.ndarray], float], seed: int,
-               reps: int | None) -> Estimate:
+               reps: int | None, pooled: bool = False) -> Estimate:
     reps = REPS if reps is None else reps
     scores = np.asarray(scores, dtype=np.float64)
     if scores.ndim == 1:
@@ -105,17 +117,18 @@ def _over_runs(scores: np.ndarray, name: str, func: Callable[[np.ndarray], float
     if n == 0:
         return Estimate(math.nan, math.nan, math.nan, 0, False)
     point = float(func(scores))
-    if n < MIN_SEEDS:
+    if not has_interval(n, scores.shape[1], pooled):
         return Estimate(point, float(scores.min()), float(scores.max()), n, False)
     return Estimate(point, *_interval(name, [scores], func, seed, reps), n, True)
 
 
-def iqm(scores: np.ndarray, seed: int = SEED, reps: int | None = None) -> Estimate:
+def iqm(scores: np.ndarray, seed: int = SEED, reps: int | None = None,
+        pooled: bool = False) -> Estimate:
     """The interquartile mean (25 % trimmed mean) over every run and task (``reps``
-    resamples, default :data:`REPS`)."""
+    resamples, default :data:`REPS`; ``pooled``: see :func:`has_interval`)."""
     from rliable import metrics
 
-    return _over_runs(scores, "iqm", metrics.aggregate_iqm, seed, reps)
+    return _over_runs(scores, "iqm", metrics.aggregate_iqm, seed, reps, pooled)
 
 
 def median(scores: np.ndarray, seed: int = SEED, reps: int | None = None) -> Estimate:
@@ -125,11 +138,11 @@ def median(scores: np.ndarray, seed: int = SEED, reps: int | None = None) -> Est
 
 
 def probability_of_improvement(x: np.ndarray, y: np.ndarray, seed: int = SEED,
-                               reps: int | None = None) -> Estimate:
+                               reps: int | None = None, pooled: bool = False) -> Estimate:
     """P(X > Y): the chance that a run of X scores higher than a run of Y on the same task
     (Mann-Whitney U over the run pairs, ties counting one half), averaged over tasks; a
     95 % CI (``reps`` resamples, default :data:`IMPROVEMENT_REPS`) when both have at least
-    :data:`MIN_SEEDS` runs."""
+    :data:`MIN_SEEDS` runs (``pooled``: see :func:`has_interval`)."""
     from rliable import metrics
 
     x, y = (np.asarray(a, dtype=np.float64) for a in (x, y))
@@ -138,7 +151,7 @@ def probability_of_improvement(x: np.ndarray, y: np.ndarray, seed: int = SEED,
     if n == 0:
         return Estimate(math.nan, math.nan, math.nan, 0, False)
     point = float(metrics.probability_of_improvement(x, y))
-    if n < MIN_SEEDS:
+    if not has_interval(n, x.shape[1], pooled):
         return Estimate(point, math.nan, math.nan, n, False)
     reps = IMPROVEMENT_REPS if reps is None else reps
     lo, hi = _interval("improvement", [x, y], metrics.probability_of_improvement, seed, reps)

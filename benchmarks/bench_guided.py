@@ -6,7 +6,8 @@ second, the expert's calls per real step during training (IBRL and residual RL a
 step, for ``expert(s')``, which is the next step's proposal, plus once at a truncated
 episode's last state), the mean time per call and the share of the iteration's wall time
 spent in the expert.  TD3 (no expert) is the reference.  The calls of the evaluations (the
-hybrid's, JSRL's combined policy's) are not counted: the timed expert is the env's.
+hybrid's, JSRL's combined policy's) are not run: ``eval_interval`` and ``jsrl_eval_interval``
+lie beyond the run, so JSRL stays at its first stage (h = H0) and the timed expert is the env's.
 
 ``target_query`` prices the alternative IBRL's target could take: querying the expert afresh
 for every sampled next state of every update (one ``act_batch`` of ``batch_size`` states from
@@ -68,7 +69,7 @@ def one_method(method: str, env: str, expert: str, steps: int) -> dict[str, floa
     uses = methods.get(method).uses_expert
     algo = build_config(method, env, TimedFactory(expert) if uses else None, seed=0,
                         steps_per_iteration=steps, learning_starts=500, eval_interval=10**9,
-                        eval_episodes=1).build_algo()
+                        jsrl_eval_interval=10**9, eval_episodes=1).build_algo()
     (wrapper,) = _skip_wrappers(algo.env_runner)
     t = time.perf_counter()
     r = algo.train()["tte"]

@@ -112,6 +112,11 @@ class NoisyObservation(gym.ObservationWrapper):
                              f"got {self.std!r}")
         self._rng = np.random.default_rng(seed)
 
+    def reseed(self, seed: Any) -> None:
+        """Restart the noise stream from ``seed`` (anything ``default_rng`` takes), so that a
+        series of evaluation episodes sees the same noise wherever it runs."""
+        self._rng = np.random.default_rng(seed)
+
     def observation(self, observation: np.ndarray) -> np.ndarray:
         z = self._rng.standard_normal(self.std.shape).astype(np.float32)
         noisy = np.asarray(observation, dtype=np.float32) + self.sigma * self.std * z

@@ -389,9 +389,10 @@ def _check_degrade(spec: SweepSpec, where: str) -> None:
         if cell[0] != "none" and cell[1] == degradations.CLEAN_LEVEL[cell[0]]:
             raise SweepError(f"{where}: degrade cell {cell[0]} at sigma {cell[1]:g} is the clean "
                              f"expert; list it as {{kind: none}}")
-        if cell[0] == "mismatch" and list(spec.experts) != ["mpc"]:
-            raise SweepError(f"{where}: a mismatch cell swaps the MPC for a mismatched one; "
-                             f"it needs experts [mpc], got {spec.experts!r}")
+        if cell[0] == "mismatch" and (list(spec.envs), list(spec.experts)) != (["cartpole"], ["mpc"]):
+            raise SweepError(f"{where}: a mismatch cell swaps CartPole's MPC for a mismatched one; "
+                             f"it needs envs [cartpole] and experts [mpc], got {spec.envs!r} "
+                             f"and {spec.experts!r}")
     if len(set(spec.degrade)) != len(spec.degrade):
         raise SweepError(f"{where}: degrade lists a cell twice: {spec.degrade!r}")
 

@@ -166,6 +166,27 @@ def test_jsrl_judges_its_curriculum_on_the_expert_it_trains_with_and_deploys_the
     obs, _ = env.reset(seed=0)
     clean = guidance.expert.act(obs)
     assert np.allclose(trained.act(obs), np.clip(clean + trained.expert.bias, -1.0, 1.0))
+    seen = []  # what the curriculum's evaluation runs, and where
+    guidance._mean_return = lambda policy, env, episodes: seen.append((policy, env, episodes)) or 1.0
+    guidance._push = lambda algo: None
+    guidance.horizon = 20.0
+    guidance.curriculum = JumpStartCurriculum(20.0, stages=3, window=1)
+    guidance.curriculum_step(None, torch.nn.Linear(2, 1), real_steps=999)  # not due yet
+    assert seen == []
+    guidance.curriculum_step(None, torch.nn.Linear(2, 1), real_steps=1003)
+    ((policy, where, episodes),) = seen
+    assert policy.expert is trained and where is env and episodes == 5
+    assert (policy.guide_steps, guidance.curriculum.stage, guidance.next_curriculum_step) == (20, 1, 2000)
+
+
+def test_a_mismatch_cells_jsrl_trains_with_the_mismatched_mpc_and_deploys_the_envs_own():
+    from tte.algorithms import build_config
+    from tte.algorithms.rllib.guidance import ExpertGuidance
+
+    config = build_config("jsrl", "cartpole", "mpc_mismatched", seed=0, degrade=("mismatch", 0.3))
+    guidance = ExpertGuidance(config, None, eval_seed=0)
+    assert guidance.trained[0].expert.name == "mpc_mismatched"
+    assert guidance.expert.expert.name == "mpc"
 
 
 def test_jsrl_random_learns_point_reach(ray_local):

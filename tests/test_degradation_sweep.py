@@ -166,6 +166,15 @@ def test_bad_cells_rejected_by_the_spec(cell, message):
         SweepSpec(name="d", methods=["ours"], envs=["cartpole"], experts=["mpc"], degrade=[cell])
 
 
+def test_a_mismatch_cell_needs_cartpole_and_its_mpc():
+    with pytest.raises(SweepError, match=r"needs envs \[cartpole\] and experts \[mpc\]"):
+        SweepSpec(name="d", methods=["ours"], envs=["pointreach"], experts=["mpc"],
+                  degrade=[("mismatch", 0.3)])
+    with pytest.raises(SweepError, match=r"needs envs \[cartpole\] and experts \[mpc\]"):
+        SweepSpec(name="d", methods=["ours"], envs=["cartpole"], experts=["mpc", "half"],
+                  degrade=[("mismatch", 0.3)])
+
+
 def test_a_definition_cell_names_its_sigma(tmp_path):
     bad = tmp_path / "no_sigma.yaml"
     bad.write_text("name: no_sigma\ngrid: {method: [ours], expert: [mpc], env: [cartpole], "

@@ -103,6 +103,10 @@ def test_noisy_observation_adds_scaled_seeded_noise():
     np.testing.assert_allclose(obs0, np.array([0.0, 5.0]) + 0.3 * std * z[0], rtol=0, atol=1e-6)
     np.testing.assert_allclose(obs1, np.array([1.0, 5.0]) + 0.3 * std * z[1], rtol=0, atol=1e-6)
     assert obs1[1] == 5.0  # a dimension of zero spread gets no noise
+    env.reseed(4)  # the stream restarts: the same noise wherever the series runs
+    z4 = np.random.default_rng(4).standard_normal(2).astype(np.float32)
+    obs2, *_ = env.step(np.zeros(1, np.float32))
+    np.testing.assert_allclose(obs2, np.array([2.0, 5.0]) + 0.3 * std * z4, rtol=0, atol=1e-6)
     clean = NoisyObservation(Ramp(), sigma=0.0, std=std, seed=11)
     np.testing.assert_array_equal(clean.reset()[0], np.array([0.0, 5.0], np.float32))
     with pytest.raises(ValueError, match="shape"):

@@ -166,7 +166,8 @@ class TTE(Algorithm):
         """One chunk of decisions from every env runner: the skip env's ``info`` of each.
 
         The local ``TTEEnvRunner`` stops early at ``max_steps`` real steps (the next
-        evaluation or the end of the iteration), so evaluations land at most J - 1 steps late.
+        evaluation, JSRL's next curriculum evaluation, or the end of the iteration), so
+        evaluations land at most J - 1 steps late.
         """
         if self.env_runner_group.num_remote_env_runners() > 0:
             replies = self.env_runner_group.foreach_env_runner(  # one round trip per runner

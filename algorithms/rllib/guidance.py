@@ -1,6 +1,6 @@
 """The expert's part in the algorithm's loop for the guided methods (JSRL, IBRL, residual RL).
 
-:class:`ExpertGuidance` is what ``TTE`` asks, at four points, for whatever the method row
+:class:`ExpertGuidance` is what ``TTE`` asks, at five points, for whatever the method row
 says (through the config: ``jump_start``, ``expert_target``, ``evaluate_with_expert``):
 
 - ``sync``, before sampling: measure ``H0`` once (JSRL: ``jsrl_expert_episodes`` episodes
@@ -49,6 +49,18 @@ def _set_guide(steps: int, random: bool, env_runner: Any) -> None:
             e = getattr(e, "env", None)
         if e is not None:
             e.set_guide(steps, random)
+
+
+def _reseed_noise(env: gym.Env, seed: Any) -> None:
+    """Restart the observation noise of ``env`` (an ``obs_noise`` cell's training env) from
+    ``seed``; other envs are left as they are."""
+    from tte.experts.degrade import NoisyObservation
+
+    while env is not None:
+        if isinstance(env, NoisyObservation):
+            env.reseed(seed)
+            return
+        env = getattr(env, "env", None)
 
 
 class ExpertGuidance:
@@ -147,6 +159,7 @@ class ExpertGuidance:
         self._curriculum_due = (real_steps // interval + 1) * interval
         self.combined_evaluations += 1
         expert, env = self.trained
+        _reseed_noise(env, [self.eval_seed, self.combined_evaluations])  # resumes alike
         h = self.curriculum.guide_steps
         ret = self._mean_return(ExpertFirst(actor, expert, h), env, self.config.jsrl_eval_episodes)
         self._metrics |= {"combined_return_mean": ret, "guide_steps": float(h),

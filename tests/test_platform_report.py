@@ -150,8 +150,24 @@ def test_a_seed_without_shared_episodes_is_left_out_and_counted(tmp_path):
     assert outcome.verdict == DIRECTION, outcome.measured  # +35 on both seeds, but 2 of 3
     assert "per seed: – / +35.0 / +35.0" in outcome.measured
     assert "(2 of 3 seeds: the others have no run on them)" in outcome.measured
-    row = lines_table(ev, [outcome.subject], "mpc")[2]
-    assert "| 3 | – / 485 / 485 | – / +35 / +35 |" in row
+    table = lines_table(ev, [outcome.subject], "mpc")
+    assert "| 3 | – / 485 / 485 | – / +35 / +35 |" in table[2]
+    assert table[0].endswith("| failed (last 3 evaluations below 50) |")
+    assert table[2].endswith("| 0 of 3 |") and len(table[1].split("|")) == len(table[2].split("|"))
+
+
+def test_the_lines_table_counts_the_seeds_that_ended_failed(tmp_path):
+    from tte.platform.report.document_parts import lines_table
+
+    collapsed = [36.4] + [8.7] * 20  # at the floor from the second evaluation to the end
+    dipped = _curve(4)[:-2] + [8.7, 8.7]  # two low evaluations at the end: not three
+    runs = [_trial(tmp_path, "cartpole", "ours", s, v, expert="mpc")
+            for s, v in enumerate([collapsed, dipped, _curve(4)])]
+    _evaluation(tmp_path, runs, [480.0, 490.0], [500.0, 500.0])
+    claim = _claim("above_expert")
+    ev = gather([claim], tmp_path)
+    (outcome,) = run_tests(ev, claim)
+    assert lines_table(ev, [outcome.subject], "mpc")[2].endswith("| 1 of 3 |")
 
 
 def test_a_reference_of_the_subjects_learner_comes_before_one_with_more_seeds(tmp_path):

@@ -8,7 +8,12 @@ import numpy as np
 import pytest
 
 from tte.platform.report import stats
-from tte.platform.report.metrics import binned, on_grid, sustained_steps_to_threshold
+from tte.platform.report.metrics import (
+    binned,
+    on_grid,
+    seed_failed,
+    sustained_steps_to_threshold,
+)
 
 
 def test_sustained_steps_to_threshold_ignores_a_lucky_spike():
@@ -21,6 +26,17 @@ def test_sustained_steps_to_threshold_ignores_a_lucky_spike():
     assert sustained_steps_to_threshold([0, 1, 2, 3], [0, 0, 500, 500], 500) is None
     assert sustained_steps_to_threshold([0, 1, 2], [500, 500, 500], 500) == 0
     assert sustained_steps_to_threshold([], [], 1) is None
+
+
+def test_a_seed_failed_when_its_last_evaluations_all_stay_below_the_bar():
+    # the collapsed CartPole shape: pushed one way from 5k steps on, 8.7 to the end
+    assert seed_failed([36.4, 8.7, 8.7, 8.7, 8.7], 50)
+    # a dip at the end, or a recovery before it, is not a failure
+    assert not seed_failed([450, 480, 9.0, 9.0], 50)
+    assert not seed_failed([9.0, 9.0, 9.0, 83.0], 50)
+    assert not seed_failed([9.0, 9.0, 50.0], 50)  # the bar itself is not below it
+    assert seed_failed([9.0, 9.0, 9.0, 9.0], 50, last=4)
+    assert seed_failed([9.0], 50) and not seed_failed([], 50)
 
 
 def test_on_grid_snaps_late_evaluations_so_seeds_share_the_last_point():

@@ -90,7 +90,8 @@ def lines_table(ev: Evidence, lines: Sequence[LineStats], expert: str,
                 also: float | None = None) -> list[str]:
     """Per line: the final policies on the shared episodes and against the expert, per
     seed; steps to the threshold (sustained, first crossing) and to the lower bar ``also``
-    (sustained); AUC; the IQM of the final training-time evaluations."""
+    (sustained); AUC; the IQM of the final training-time evaluations; the seeds that ended
+    failed (:attr:`LineStats.failed`)."""
     if not lines:
         return []
     thr = steps_label(lines[0].threshold) if lines[0].threshold else "threshold"
@@ -99,7 +100,8 @@ def lines_table(ev: Evidence, lines: Sequence[LineStats], expert: str,
     second = f" steps to {also:g}, sustained |" if also is not None else ""
     out = [f"| line | seeds | final return, shared episodes (per seed) | − {versus} (per seed) | "
            f"steps to {thr}, sustained | first crossing |{second} AUC (norm.) | "
-           "last evaluation: IQM |", "|---|---|---|---|---|---|" + "---|" * (3 if also else 2)]
+           f"last evaluation: IQM | failed{_failed_title(lines[0])} |",
+           "|---|---|---|---|---|---|" + "---|" * (4 if also else 3)]
     for ln in lines:
         diffs: list[float | None] = []
         if ln.expert != "none" or expert:
@@ -111,8 +113,18 @@ def lines_table(ev: Evidence, lines: Sequence[LineStats], expert: str,
                    f"{reached_cell(ln.first, steps_label)} | "
                    + (f"{reached_cell(ln.sustained_at(also), steps_label)} | " if also else "")
                    + f"{finite_median(ln.aucs):.3f} | "
-                   f"{ln.iqm.cell(0)} |")
+                   f"{ln.iqm.cell(0)} | {_failed_cell(ln)} |")
     return out
+
+
+def _failed_title(line: LineStats) -> str:
+    if line.failed_bar is None:
+        return ""
+    return f" (last {line.FAILED_LAST} evaluations below {line.failed_bar:g})"
+
+
+def _failed_cell(line: LineStats) -> str:
+    return "–" if line.failed is None else f"{line.failed} of {line.n}"
 
 
 _IN_WORDS = {

@@ -96,6 +96,13 @@ def sustained_steps_to_threshold(steps: Sequence[float], values: Sequence[float]
     return None
 
 
+def seed_failed(values: Sequence[float], bar: float, last: int = 3) -> bool:
+    """Whether a seed ended failed: each of its last ``last`` evaluations is below ``bar``
+    (a curve shorter than ``last`` is judged on what it has; an empty one has not failed)."""
+    tail = list(values)[-last:]
+    return bool(tail) and all(v < bar for v in tail)
+
+
 def censored_median(values: Sequence[float | None]) -> float | None:
     """Median with None = "not reached" (+inf); None when at most half the seeds reached."""
     if not values:

@@ -24,6 +24,7 @@ from tte.platform.report.metrics import (
     auc_normalised,
     censored_median,
     ratio_lower_bound,
+    seed_failed,
     steps_to_threshold,
     sustained_steps_to_threshold,
 )
@@ -93,6 +94,23 @@ class LineStats:
         """Steps to the threshold, sustained: the first evaluation from which the next two
         also reach it."""
         return self._hits(2)
+
+    #: a seed whose last evaluations all stay below this share of the threshold failed
+    FAILED_SHARE = 0.1
+    FAILED_LAST = 3
+
+    @property
+    def failed_bar(self) -> float | None:
+        """The return below which a seed's last evaluations count as failed."""
+        return None if self.threshold is None else self.FAILED_SHARE * self.threshold
+
+    @property
+    def failed(self) -> int | None:
+        """Seeds whose last ``FAILED_LAST`` evaluations are all below :attr:`failed_bar`
+        (a seed that collapsed and did not recover); None without a threshold."""
+        if self.failed_bar is None:
+            return None
+        return sum(seed_failed(v, self.failed_bar, self.FAILED_LAST) for _, v in self.curves)
 
     def sustained_at(self, bar: float) -> list[float | None]:
         """Steps to the return ``bar`` instead of the threshold, sustained as above."""

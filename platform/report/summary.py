@@ -104,7 +104,7 @@ class LineStats:
         """The return below which a seed's last evaluations count as failed."""
         return None if self.threshold is None else self.FAILED_SHARE * self.threshold
 
-    @property
+    @cached_property
     def failed(self) -> int | None:
         """Seeds whose last ``FAILED_LAST`` evaluations are all below :attr:`failed_bar`
         (a seed that collapsed and did not recover); None without a threshold."""

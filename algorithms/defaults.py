@@ -56,6 +56,9 @@ class Hyperparameters:
     """Skip-critic target, ``eq4`` or ``critic``; None: the method's (``methods.py``)."""
     actor_critic: str | None = None
     """The critic the actor maximises, ``skip`` or ``separate``; None: the method's."""
+    actor_preact_penalty: float = 0.0
+    """λ of ``λ E[‖u‖²]`` on the actor's outputs before tanh (``losses.preact_penalty``);
+    0: none, as in TD3 and the paper."""
     terminal_subskips: bool = True
     """A skip ended by termination also teaches the longer skips it cut short."""
     eval_interval: int = 5000
@@ -115,7 +118,7 @@ class Hyperparameters:
         for name in ("actor_lr", "critic_lr", "updates_per_step"):
             if not (math.isfinite(getattr(self, name)) and getattr(self, name) > 0):
                 raise ValueError(f"{name} must be positive, got {getattr(self, name)!r}")
-        for name in ("exploration_noise", "target_noise", "noise_clip"):
+        for name in ("exploration_noise", "target_noise", "noise_clip", "actor_preact_penalty"):
             if not (math.isfinite(getattr(self, name)) and getattr(self, name) >= 0):
                 raise ValueError(f"{name} must be >= 0, got {getattr(self, name)!r}")
         if self.expert_timeout_s is not None and not (self.expert_timeout_s > 0):

@@ -73,17 +73,34 @@ def twin_skip_loss(m: Any, batch: dict, target_noise: float, noise_clip: float) 
     return F.mse_loss(pred[0], y) + F.mse_loss(pred[1], y)
 
 
-def skip_actor_loss(m: Any, batch: dict) -> torch.Tensor:
+def preact_penalty(pre: torch.Tensor) -> torch.Tensor:
+    """``E_s[‖u(s)‖²]`` of the actor's outputs before tanh, ``u [B, act_dim]``.
+
+    Added to an actor loss with a weight λ (the setting ``actor_preact_penalty``), it keeps ``u`` from
+    drifting where ``tanh'(u) ≈ 0``: a saturated actor gets no gradient from the critic
+    (``tanh'(u)`` is exactly 0 in fp32 from ``|u| ≈ 9``), but always ``2λu/B`` from this (``B`` the batch size).
+    """
+    return pre.pow(2).sum(-1).mean()
+
+
+def skip_actor_loss(m: Any, batch: dict, preact_weight: float = 0.0) -> torch.Tensor:
     """The actor through the skip critic alone (Lemma 1: ``Q̄*(s, a, 1) = Q*(s, a)``):
-    ``-E[Q̄_1(s, π(s), 1)]``."""
+    ``-E[Q̄_1(s, π(s), 1)]``, plus ``preact_weight ·`` :func:`preact_penalty` where it is > 0."""
     obs = batch["obs"]
-    return -m.skip_q.q1(obs, m.pi(obs))[:, 0].mean()
+    if preact_weight == 0.0:
+        return -m.skip_q.q1(obs, m.pi(obs))[:, 0].mean()
+    pre = m.pi.pre_tanh(obs)
+    return -m.skip_q.q1(obs, torch.tanh(pre))[:, 0].mean() + preact_weight * preact_penalty(pre)
 
 
-def actor_loss(m: Any, batch: dict) -> torch.Tensor:
-    """Deterministic policy gradient ``-E[Q1(s, π(s))]``."""
+def actor_loss(m: Any, batch: dict, preact_weight: float = 0.0) -> torch.Tensor:
+    """Deterministic policy gradient ``-E[Q1(s, π(s))]``, plus ``preact_weight ·``
+    :func:`preact_penalty` where it is > 0."""
     obs = batch["obs"]
-    return -m.q.q1(obs, m.pi(obs)).mean()
+    if preact_weight == 0.0:
+        return -m.q.q1(obs, m.pi(obs)).mean()
+    pre = m.pi.pre_tanh(obs)
+    return -m.q.q1(obs, torch.tanh(pre)).mean() + preact_weight * preact_penalty(pre)
 
 
 def imitation_loss(m: Any, batch: dict) -> torch.Tensor:

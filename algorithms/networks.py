@@ -59,6 +59,10 @@ class Actor(nn.Module):
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
         return self.net(obs)
 
+    def pre_tanh(self, obs: torch.Tensor) -> torch.Tensor:
+        """``[B, act_dim]``: the output before the squashing, ``π(s) = tanh(u)``."""
+        return self.net[:-1](obs)
+
 
 class TwinCritic(nn.Module):
     """Two independent ``Q(s, a)`` MLPs evaluated together with batched matmuls.

@@ -127,8 +127,9 @@ class StackedNet:
         return StackedNet([w.detach().clone() for w in self.weights],
                           [b.detach().clone() for b in self.biases], twin=self.twin, tanh=self.tanh)
 
-    def __call__(self, x: torch.Tensor) -> torch.Tensor:
-        """``x [K, B, in]`` -> ``[K, B, out]`` (``[K, 2, B, out]`` for a twin)."""
+    def __call__(self, x: torch.Tensor, *, squash: bool = True) -> torch.Tensor:
+        """``x [K, B, in]`` -> ``[K, B, out]`` (``[K, 2, B, out]`` for a twin); ``squash``
+        False: an actor's output before its tanh."""
         last = len(self.weights) - 1
         if self.twin:
             K, B, d = x.shape
@@ -142,7 +143,7 @@ class StackedNet:
         for i, (w, b) in enumerate(zip(self.weights, self.biases, strict=True)):
             x = F.linear(x[0], w[0], b[0]).unsqueeze(0) if one else _BatchedLinear.apply(x, w, b)
             x = torch.relu(x) if i < last else x
-        return torch.tanh(x) if self.tanh else x
+        return torch.tanh(x) if self.tanh and squash else x
 
     def first(self, x: torch.Tensor) -> torch.Tensor:
         """``x [K, B, in]`` -> ``[K, B, out]``: each member's first twin alone (the actor's

@@ -31,6 +31,7 @@ import torch
 import torch.nn.functional as F
 
 from tte.algorithms.faults import NonFiniteLossError
+from tte.algorithms.losses import preact_penalty
 from tte.algorithms.population import Population, critic_input
 from tte.algorithms.skip_math import (
     skip_target_critic,
@@ -62,6 +63,7 @@ class UpdateSettings:
     noise_clip: float = 0.5
     skip_target: str = "eq4"
     actor_critic: str = "separate"
+    actor_preact_penalty: float = 0.0
     imitation: bool = False
     fused_adam: bool = True
 
@@ -141,16 +143,21 @@ def twin_skip_losses(pop: Population, b: dict, members: list[int], s: UpdateSett
     return {k: _mse(pred[:, 0], y, k) + _mse(pred[:, 1], y, k) for k in members}
 
 
-def actor_losses(pop: Population, b: dict, members: list[int]) -> dict[int, torch.Tensor]:
+def actor_losses(pop: Population, b: dict, members: list[int], preact_weight: float = 0.0,
+                 ) -> dict[int, torch.Tensor]:
     """``-E[Q_1(s, π(s))]`` per member; through ``Q̄_1(s, π(s), 1)`` in the ``"skip"`` layout
-    (``losses.actor_loss`` / ``losses.skip_actor_loss``)."""
+    (``losses.actor_loss`` / ``losses.skip_actor_loss``), plus ``preact_weight ·
+    E[‖u‖²]`` on the pre-tanh outputs ``u`` where it is > 0 (``losses.preact_penalty``)."""
     obs = b["obs"]
-    x = critic_input(obs, pop.nets["pi"](obs))
+    pre = pop.nets["pi"](obs, squash=False)  # [K, B, act_dim]
+    x = critic_input(obs, torch.tanh(pre))
     if "q" in pop.nets:
         v = pop.nets["q"].first(x).squeeze(-1)  # [K, B]
+    else:
+        v = pop.nets["skip_q"].first(x)[..., 0]  # [K, B] of [K, B, J]
+    if preact_weight == 0.0:
         return {k: -v[k].mean() for k in members}
-    v = pop.nets["skip_q"].first(x)  # [K, B, J]
-    return {k: -v[k][:, 0].mean() for k in members}
+    return {k: -v[k].mean() + preact_weight * preact_penalty(pre[k]) for k in members}
 
 
 def imitation_losses(pop: Population, b: dict, members: list[int]) -> dict[int, torch.Tensor]:
@@ -203,7 +210,7 @@ class PopulationLearner:
             if "skip_q" in pop.nets and "skip_obs" in b:
                 out["skip_critic"] = skip_losses(pop, b, members, s)
         if actor_members:
-            out["actor"] = actor_losses(pop, b, actor_members)
+            out["actor"] = actor_losses(pop, b, actor_members, s.actor_preact_penalty)
         return out
 
     def update(self, batch: dict[str, torch.Tensor], mask: torch.Tensor | None = None) -> dict[str, torch.Tensor]:

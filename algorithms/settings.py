@@ -109,6 +109,14 @@ def actor_critic_of(method: Method, requested: str | None, max_skip: int) -> str
     return requested or method.actor_critic
 
 
+def check_preact_penalty(method: Method, weight: float) -> None:
+    """``ValueError`` where ``method``'s actor has no loss that ``actor_preact_penalty``
+    (``weight`` > 0) adds to: DAgger regresses on labels, residual RL has its own actor loss."""
+    if weight > 0 and (method.imitation or method.residual):
+        raise ValueError(f"actor_preact_penalty applies to the actor losses of TD3 and the skip "
+                         f"critic, not to {method.name}'s actor")
+
+
 def beta_floor_of(method: Method, beta_schedule: str | None, beta_kwargs: dict | None) -> float | None:
     """The floor of the β schedule ``method`` runs (None: its schedule has none, or it uses no
     expert)."""

@@ -23,9 +23,10 @@ N_UPDATES = 6  # three actor steps at policy_delay 2: every branch of the update
 LAYOUTS = ["ours", "temporl", "td3", "dagger"]  # skip; separate + skip critic; no skips; imitation
 
 
-def filled_algo(method: str, seed: int):
+def filled_algo(method: str, seed: int, **settings):
     """A single-seed algorithm whose buffer holds 300 real steps and that has not learned."""
-    algo = small_config(method, seed=seed, learning_starts=10**6, steps_per_iteration=300).build_algo()
+    algo = small_config(method, seed=seed, learning_starts=10**6, steps_per_iteration=300,
+                        **settings).build_algo()
     algo.train()
     return algo
 
@@ -60,9 +61,10 @@ def max_diff(a: dict[str, torch.Tensor], b: dict[str, torch.Tensor]) -> float:
     return max(float((a[k] - b[k]).abs().max()) for k in a)
 
 
-@pytest.mark.parametrize("method", LAYOUTS)
-def test_one_member_reproduces_the_single_seed_learner_exactly(ray_local, method):
-    algo = filled_algo(method, seed=3)
+@pytest.mark.parametrize("method,settings", [(m, {}) for m in LAYOUTS] + [
+    ("ours", {"actor_preact_penalty": 0.01}), ("td3", {"actor_preact_penalty": 0.01})])
+def test_one_member_reproduces_the_single_seed_learner_exactly(ray_local, method, settings):
+    algo = filled_algo(method, seed=3, **settings)
     B = algo.config.train_batch_size_per_learner
     batches = minibatches(algo, N_UPDATES, B)
     # The single-seed learner draws its target noise from torch's global RNG: a generator in
@@ -78,7 +80,7 @@ def test_one_member_reproduces_the_single_seed_learner_exactly(ray_local, method
     member = learner.pop.member_state_dict(0)
     assert max_diff(member, single) == 0.0
     assert any(not torch.equal(member[k], v) for k, v in  # the updates did change the weights
-               population_of([filled_algo(method, seed=3)]).pop.member_state_dict(0).items())
+               population_of([filled_algo(method, seed=3, **settings)]).pop.member_state_dict(0).items())
     assert learner.num_updates == [N_UPDATES]
     algo.stop()
 
@@ -177,3 +179,19 @@ def test_acting_matches_the_single_seed_module(ray_local):
     torch.testing.assert_close(a_det[0], module.pi(obs[0]), **close)
     assert torch.equal(j_det[0], module.skip_q.pessimistic(obs[0], a_det[0]).argmax(-1))
     algo.stop()
+
+
+def test_the_preact_penalty_changes_only_the_actors_step(ray_local):
+    """Two updates (the second steps the actor, ``policy_delay`` 2) on the same minibatches
+    with and without ``actor_preact_penalty``: the critics' steps are equal, the actors'
+    differ (the penalty reaches the learner's loss)."""
+    plain, penalised = filled_algo("ours", seed=3), filled_algo("ours", seed=3, actor_preact_penalty=0.5)
+    batch = minibatches(plain, 2, plain.config.train_batch_size_per_learner)
+    for algo in (plain, penalised):
+        torch.manual_seed(7)  # the target noise
+        single_seed_updates(algo, batch)
+    a, b = learner_module(plain).state_dict(), learner_module(penalised).state_dict()
+    assert all(torch.equal(a[k], b[k]) for k in a if k.startswith("skip_q."))
+    assert any(not torch.equal(a[k], b[k]) for k in a if k.startswith("pi."))
+    for algo in (plain, penalised):
+        algo.stop()

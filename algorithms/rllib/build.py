@@ -14,7 +14,12 @@ from tte.algorithms.degradation import Degradation
 from tte.algorithms.rllib.algorithm import TTE
 from tte.algorithms.rllib.config import LEARNER_SETTINGS, SKIP_ENV, TTEConfig
 from tte.algorithms.schedules import SCHEDULES
-from tte.algorithms.settings import SkipEnvSettings, actor_critic_of, default_max_skip
+from tte.algorithms.settings import (
+    SkipEnvSettings,
+    actor_critic_of,
+    check_preact_penalty,
+    default_max_skip,
+)
 
 
 def build_config(
@@ -80,6 +85,7 @@ def build_config(
         degradation=degradation, expert_timeout_s=hp.expert_timeout_s, expert_failure_fraction=hp.expert_failure_fraction,
         drop_nonfinite_episodes=hp.drop_nonfinite_episodes, residual_scale=hp.residual_scale,
         share_expert=hp.share_expert)
+    check_preact_penalty(row, hp.actor_preact_penalty)
     actor_critic = actor_critic_of(row, hp.actor_critic, skip_env.max_skip)
     skip_target = hp.skip_target or row.skip_target
     if actor_critic == "skip" and skip_target != "eq4":

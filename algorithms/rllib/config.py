@@ -28,7 +28,7 @@ register_env(SKIP_ENV, make_skip_env)
 #: ``train_batch_size_per_learner``.
 LEARNER_SETTINGS = ("tau", "actor_lr", "critic_lr", "adam_betas", "policy_delay", "target_noise",
                     "noise_clip", "learning_starts", "buffer_capacity", "updates_per_step",
-                    "skip_target", "actor_critic", "terminal_subskips", "imitation",
+                    "skip_target", "actor_critic", "actor_preact_penalty", "terminal_subskips", "imitation",
                     "steps_per_iteration", "eval_interval",
                     "eval_episodes", "torch_num_threads", "fused_adam", "bf16_autocast",
                     "compile_losses", "jsrl_stages", "jsrl_window", "jsrl_tolerance",

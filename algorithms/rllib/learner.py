@@ -12,6 +12,8 @@ With ``actor_critic="separate"`` (TempoRL's layout):
   or TempoRL's ``R + γ^j Q~(s', π~(s'))`` (``skip_target="critic"``);
 - actor ``π``: ``-Q1(s, π(s))`` every ``policy_delay`` steps, then Polyak targets (τ).
 
+``actor_preact_penalty`` λ > 0 adds ``λ E[‖u‖²]`` on the actor's pre-tanh outputs to either
+actor loss (:func:`~tte.algorithms.losses.preact_penalty`).
 For DAgger imitation the actor instead regresses ``MSE(π(s), expert(s))`` every step.
 IBRL and residual RL swap in their own 1-step critic (and actor) losses
 (:func:`~tte.algorithms.losses.expert_method_losses`).
@@ -22,6 +24,7 @@ gradients are applied: the trial stops instead of training on NaN weights.
 
 from __future__ import annotations
 
+from functools import partial
 from typing import Any
 
 import torch
@@ -55,6 +58,10 @@ class TTETorchLearner(TorchLearner):
         self._loss_fns = {"critic": critic_loss, "skip": skip_loss, "actor": actor_loss,
                           "imitation": imitation_loss, "twin_skip": twin_skip_loss,
                           "skip_actor": skip_actor_loss}
+        if self.config.actor_preact_penalty > 0:  # λ E[‖u‖²] on the actor's pre-tanh outputs
+            weight = self.config.actor_preact_penalty
+            self._loss_fns |= {"actor": partial(actor_loss, preact_weight=weight),
+                               "skip_actor": partial(skip_actor_loss, preact_weight=weight)}
         self._loss_fns |= expert_method_losses(self.config.expert_target, self.config.residual_scale)
         if self.config.compile_losses:  # forward + backward graphs fused by inductor (C++ on CPU)
             self._loss_fns = {k: compile_loss(f) for k, f in self._loss_fns.items()}

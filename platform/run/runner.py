@@ -38,9 +38,10 @@ from typing import Any
 import ray
 from ray import tune
 
+from tte.algorithms import methods
 from tte.algorithms.defaults import TABLE2, check_overrides
 from tte.algorithms.faults import one_line
-from tte.algorithms.settings import check_env
+from tte.algorithms.settings import check_env, check_preact_penalty
 from tte.platform.locations import archive_root, results_dir, sweep_root
 from tte.platform.run import tune_compat
 from tte.platform.run.grid import (
@@ -292,6 +293,10 @@ def check_inputs(spec: SweepSpec) -> None:
         except ValueError as exc:
             raise SweepError(f"sweep {spec.name!r}: {point.method}: {exc} (override "
                              "actor_critic=separate too, or --methods without it)") from None
+        try:
+            check_preact_penalty(methods.get(point.method), float(checked.get("actor_preact_penalty", 0.0)))
+        except ValueError as exc:
+            raise SweepError(f"sweep {spec.name!r}: {exc} (--methods without it)") from None
     needs = [(keyword, option) for keyword, option, used in (
         ("member_seeds", "seed packs (--pack-seeds)", packs.pack_size(spec) > 1),
         ("device", "--gpus-per-trial", getattr(spec, "gpus_per_trial", 0) > 0)) if used]

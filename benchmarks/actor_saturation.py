@@ -8,15 +8,18 @@ fixed probe states (a random-action rollout, reset seed 10000, actions from
 (``tanh'(u) < 0.01``) and the mean action.  An actor stuck at ``|u| ≳ 9`` gets no gradient
 from any critic (``tanh'(u)`` is exactly 0 in fp32); ``--override actor_preact_penalty=λ``
 trains the same seed with the penalty ``λ E[‖u‖²]``.
+``--out PATH`` also writes the rows as JSON with their provenance (commit, date, CPU).
 Usage: ``python benchmarks/actor_saturation.py --seed 2 --beta-schedule exponential
-[--steps 100000] [--override actor_preact_penalty=0.001]``.
+[--steps 100000] [--override actor_preact_penalty=0.001] [--out results/actor_saturation/x.json]``.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 import torch
@@ -53,6 +56,7 @@ def main() -> int:
     p.add_argument("--steps", type=int, default=20_000)
     p.add_argument("--override", action="append", default=[], metavar="KEY=VALUE",
                    help="a learner setting (VALUE read as YAML), repeatable")
+    p.add_argument("--out", type=Path, default=None, help="also write the rows here (JSON)")
     args = p.parse_args()
     settings = {"eval_interval": 5000, "eval_episodes": 10, "steps_per_iteration": 1000, "sample_chunk": 1}
     for item in args.override:
@@ -64,6 +68,7 @@ def main() -> int:
     import ray
 
     from tte.algorithms import build_config
+    from tte.platform import provenance
 
     try:
         cfg = build_config(args.method, args.env, args.expert, seed=args.seed, beta_horizon=args.beta_horizon,
@@ -80,13 +85,23 @@ def main() -> int:
     print(f"{'steps':>7} {'eval':>7} {'med |u|':>8} {'|u|>3':>6} {'mean a':>7} {'wall s':>7}", flush=True)
     t0 = time.perf_counter()
     module = algo.learner_group._learner.module["default_policy"]
+    rows = []
     while True:
         r = algo.train()["tte"]
         with torch.no_grad():
             u = module.pi.pre_tanh(states)
-        print(f"{r['real_env_steps']:7d} {r['eval_return_mean']:7.1f} {u.abs().median():8.2f} "
-              f"{(u.abs() > 3).float().mean():6.2f} {torch.tanh(u).mean():+7.2f} "
-              f"{time.perf_counter() - t0:7.0f}", flush=True)
+        rows.append({"steps": int(r["real_env_steps"]), "eval_return_mean": float(r["eval_return_mean"]),
+                     "median_abs_u": float(u.abs().median()), "share_abs_u_above_3": float((u.abs() > 3).float().mean()),
+                     "mean_action": float(torch.tanh(u).mean()), "wall_s": round(time.perf_counter() - t0, 1)})
+        row = rows[-1]
+        print(f"{row['steps']:7d} {row['eval_return_mean']:7.1f} {row['median_abs_u']:8.2f} "
+              f"{row['share_abs_u_above_3']:6.2f} {row['mean_action']:+7.2f} {row['wall_s']:7.0f}", flush=True)
+        if args.out is not None:  # after every iteration: a stopped run keeps what it measured
+            args.out.parent.mkdir(parents=True, exist_ok=True)
+            args.out.write_text(json.dumps({
+                **provenance.stamp(), "method": args.method, "env": args.env, "expert": args.expert,
+                "seed": args.seed, "beta_schedule": args.beta_schedule, "beta_horizon": args.beta_horizon,
+                "settings": settings, "probe_states": PROBE_STATES, "rows": rows}, indent=1) + "\n")
         if r["real_env_steps"] >= args.steps:
             break
     algo.stop()

@@ -365,7 +365,7 @@ NEW = {"actor_critic": "skip", "beta_horizon": "1000", "beta_floor": "0.05",
        "terminal_subskips": "True", "sample_chunk": "1"}
 
 
-def test_trials_of_other_learner_options_never_share_a_median():
+def test_trials_of_other_learner_options_or_overrides_never_share_a_median():
     from tte.platform.report.group import lines_of
 
     old = [_trial("ours", s) for s in range(2)]  # archived before the options were recorded
@@ -383,6 +383,11 @@ def test_trials_of_other_learner_options_never_share_a_median():
     ours_o = [_trial("ours_o", s) for s in range(2)]
     assert list(lines_of(new + ours_o, ["method"], {}, labels)) == ["Ours", "Ours_O [earlier learner]"]
     assert list(lines_of(old + ours_o, ["method"], {}, labels)) == ["Ours", "Ours_O"]  # all earlier
+    # an overridden learner setting splits a line too; the trials without it are "default"
+    penalised = [_trial("ours", s, **NEW, **{"override.actor_preact_penalty": "0.001"}) for s in range(2)]
+    assert {k: len(v) for k, v in lines_of(new + penalised, ["method"], {}, labels).items()} == {
+        "Ours [actor_preact_penalty=default]": 3, "Ours [actor_preact_penalty=0.001]": 2}
+    assert list(lines_of(penalised, ["method"], {}, labels)) == ["Ours"]  # one setting
 
 
 def test_the_ablation_includes_the_other_sweeps_trials_that_differ_only_in_its_line_key():

@@ -130,8 +130,9 @@ def sort_key(run: RunData) -> tuple:
 def lines_of(runs: Sequence[RunData], keys: Sequence[str], labels: Mapping[str, str],
              method_labels: Mapping[str, str]) -> dict[str, list[RunData]]:
     """Runs per line label, methods in the paper's order.  Trials of one label that ran other
-    learner options (``LEARNER_OPTIONS``: the critic layout, β horizon and floor, ...) are
-    never pooled: each set gets its own line, labelled by the options that differ.  Where
+    learner options (``LEARNER_OPTIONS``: the critic layout, β horizon and floor, ...) or
+    overrode other learner settings (``--override``) are never pooled: each set gets its own
+    line, labelled by the options that differ (``default``: not overridden).  Where
     ``runs`` hold trials of the current learner, every line of the earlier learner's trials
     says so (``[earlier learner]``), also a line that has no current trial beside it."""
     out: dict[str, list[RunData]] = {}
@@ -140,18 +141,20 @@ def lines_of(runs: Sequence[RunData], keys: Sequence[str], labels: Mapping[str, 
     current = any(_options(r) != _UNRECORDED for r in runs)
     split: dict[str, list[RunData]] = {}
     for label, rs in out.items():
-        options = {_options(r) for r in rs}
-        if len(options) == 1:
-            earlier = current and options == {_UNRECORDED}
+        if len({_options(r) for r in rs}) == 1 and len({_overridden(r) for r in rs}) == 1:
+            earlier = current and _options(rs[0]) == _UNRECORDED
             split[f"{label} [earlier learner]" if earlier else label] = rs
             continue
-        recorded = {o for o in options if o != _UNRECORDED}
-        differ = [k for i, k in enumerate(LEARNER_OPTIONS) if len({o[i] for o in recorded}) > 1]
+        recorded = [_settings_of(r) for r in rs if _options(r) != _UNRECORDED]
+        differ = [k for k in dict.fromkeys(k for o in recorded for k in o)
+                  if len({o.get(k, "default") for o in recorded}) > 1]
         for r in sorted(rs, key=lambda r: _options(r) == _UNRECORDED):  # the current first
             if _options(r) == _UNRECORDED:
-                name = f"{label} [earlier learner]"
+                name = f"{label} [earlier learner]" if current else label
             else:
-                name = f"{label} [{', '.join(f'{k}={r.get(k)}' for k in differ)}]" if differ else label
+                o = _settings_of(r)
+                shown = ", ".join(f"{k}={o.get(k, 'default')}" for k in differ)
+                name = f"{label} [{shown}]" if differ else label
             split.setdefault(name, []).append(r)
     return split
 
@@ -166,3 +169,14 @@ def options_recorded(run: RunData) -> bool:
 
 def _options(run: RunData) -> tuple[str, ...]:
     return tuple(run.get(k) for k in LEARNER_OPTIONS)
+
+
+def _overridden(run: RunData) -> tuple[tuple[str, str], ...]:
+    """The learner settings outside ``LEARNER_OPTIONS`` that the trial overrode, sorted."""
+    return tuple(sorted((k.removeprefix("override."), v) for k, v in run.params.items()
+                        if k.startswith("override.") and k.removeprefix("override.") not in LEARNER_OPTIONS))
+
+
+def _settings_of(run: RunData) -> dict[str, str]:
+    """The trial's learner options and its other overridden settings, by name."""
+    return dict(zip(LEARNER_OPTIONS, _options(run), strict=True)) | dict(_overridden(run))

@@ -25,6 +25,8 @@ import numpy as np
 import torch
 import yaml
 
+from tte.algorithms.defaults import check_overrides  # pure: no Ray, no RLlib
+
 PROBE_STATES = 200
 
 
@@ -63,7 +65,12 @@ def main() -> int:
         key, sep, value = item.partition("=")
         if not sep:
             p.error(f"--override {item!r}: expected KEY=VALUE")
-        settings[key] = yaml.safe_load(value)
+        try:
+            settings.update(check_overrides({key: yaml.safe_load(value)}))
+        except yaml.YAMLError:
+            p.error(f"--override {item!r}: VALUE is not YAML")
+        except ValueError as exc:
+            p.error(f"--override {exc}")
 
     import ray
 

@@ -192,6 +192,35 @@ def test_a_run_in_progress_is_the_newest_parent(store, tmp_path):
     assert read.parent_runs("active", store)[0].data.tags["tte.experiment_dir"] == str(running)
 
 
+
+def test_a_failed_trials_error_is_read_before_tune_syncs_it_to_storage(tmp_path, ray_local):
+    """``on_trial_error`` can run before Tune has synced the trial's error files to storage
+    (``get_pickled_error`` then finds nothing): ``trial_error`` reads Tune's staging copy.
+    The storage copies are removed in the callback to make that case certain."""
+    from ray import tune
+
+    from tte.algorithms.faults import one_line
+    from tte.platform.track.callback import trial_error
+
+    seen: dict = {}
+
+    def fails(config):  # defined here: Ray ships it by value (workers cannot import tests)
+        raise ValueError("the trial's own fault")
+
+    class Probe(tune.Callback):
+        def on_trial_error(self, iteration, trials, trial, **info):
+            meta = trial.run_metadata
+            for name in (meta.pickled_error_filename, meta.error_filename):
+                (Path(trial.path) / name).unlink(missing_ok=True)
+            seen["storage"] = trial.get_pickled_error() or trial.get_error()
+            seen["error"] = trial_error(trial)
+
+    tune.Tuner(fails, run_config=tune.RunConfig(name="fails", storage_path=str(tmp_path),
+                                                 callbacks=[Probe()], verbose=0)).fit()
+    assert seen["storage"] is None
+    assert one_line(seen["error"]) == "ValueError: the trial's own fault"
+
+
 @pytest.mark.slow
 def test_tune_sweep_makes_parent_and_nested_children(tmp_path, ray_local, monkeypatch):
     """A 3-trial synthetic sweep through the real runner: 1 parent + 3 children, params, steps."""

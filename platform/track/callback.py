@@ -25,6 +25,7 @@ key as its own ``log_metric`` call, steps on ``timesteps_total`` or iterations),
 
 from __future__ import annotations
 
+import contextlib
 import math
 import time
 from collections.abc import Callable, Mapping
@@ -63,6 +64,26 @@ def default_trial_params(config: Mapping[str, Any]) -> dict[str, str]:
 def default_trial_services(config: Mapping[str, Any]) -> list[str]:
     """Names of the expert services a trial uses (``config["tte"]["services"]``)."""
     return list((config.get("tte") or {}).get("services") or []) if isinstance(config, Mapping) else []
+
+
+def trial_error(trial: Any) -> BaseException | str | None:
+    """The last error of a failed Tune ``Trial``: the exception Tune pickled, else the text
+    it wrote, else None.
+
+    Tune's ``Trial.handle_error`` writes both into the driver's staging copy of the trial
+    directory (``trial.local_path``) before it calls ``on_trial_error``, and syncs that copy
+    to storage (``trial.path``) later; ``get_pickled_error`` and ``get_error`` read storage
+    only, so under load they can find nothing yet.  The staging copy is read first.
+    """
+    # checked against Ray 2.61: Trial.handle_error, pickled_error_file, error_file
+    from ray import cloudpickle
+
+    with contextlib.suppress(OSError, AttributeError):
+        if (pickled := trial.pickled_error_file) and Path(pickled).is_file():
+            return cloudpickle.loads(Path(pickled).read_bytes())
+        if (text := trial.error_file) and Path(text).is_file():
+            return Path(text).read_text()
+    return trial.get_pickled_error() or trial.get_error()
 
 
 class MLflowTrackingCallback(Callback):
@@ -340,7 +361,7 @@ class MLflowTrackingCallback(Callback):
 
     def on_trial_error(self, iteration: int, trials: list, trial: Any, **info: Any) -> None:
         try:
-            error = one_line(trial.get_pickled_error() or trial.get_error())
+            error = one_line(trial_error(trial))
         except Exception:  # noqa: BLE001 - the status matters, the text is a bonus
             error = None
         for tracked in self._tracked(trial):

@@ -192,7 +192,6 @@ def test_a_run_in_progress_is_the_newest_parent(store, tmp_path):
     assert read.parent_runs("active", store)[0].data.tags["tte.experiment_dir"] == str(running)
 
 
-
 def test_a_failed_trials_error_is_read_before_tune_syncs_it_to_storage(tmp_path, ray_local):
     """``on_trial_error`` can run before Tune has synced the trial's error files to storage
     (``get_pickled_error`` then finds nothing): ``trial_error`` reads Tune's staging copy.

@@ -18,7 +18,7 @@ SWEEP_ARGS = --scale $(SCALE) $(if $(SEEDS),--seeds $(SEEDS)) $(if $(STEPS),--st
              $(if $(PACK),--pack-seeds $(PACK)) $(if $(GPUS),--gpus-per-trial $(GPUS)) \
              $(if $(METHODS),--methods $(METHODS)) \
              $(if $(EXPERTS),--experts $(EXPERTS)) $(if $(BETAS),--betas $(BETAS)) $(if $(ENVS),--envs $(ENVS)) \
-             $(if $(RESUME),--resume) \
+             $(if $(CELLS),--cells $(CELLS)) $(if $(RESUME),--resume) \
              $(foreach o,$(OVERRIDES),--override $(o))
 
 .PHONY: help install test lint sweep report benchmark report-check repro repro-cartpole repro-ablation repro-lunarlander repro-wind repro-beta plot skipmap mlflow-ui expert band-configs experts-table \
@@ -45,7 +45,7 @@ test: $(STAMP)  ## run the test suite (what CI runs)
 lint: $(STAMP)  ## ruff
 	$(VENV)/bin/ruff check .
 
-sweep: $(STAMP)  ## run a sweep: make sweep EXP=cartpole [SCALE=smoke|paper] [SEEDS=] [STEPS=] [PACK=K] [GPUS=g] [METHODS=a,b] [EXPERTS=] [BETAS=] [ENVS=] [OVERRIDES="k=v k=v"] [RESUME=1]
+sweep: $(STAMP)  ## run a sweep: make sweep EXP=cartpole [SCALE=smoke|paper] [SEEDS=] [STEPS=] [PACK=K] [GPUS=g] [METHODS=a,b] [EXPERTS=] [BETAS=] [ENVS=] [CELLS=none,bias:0.25] [OVERRIDES="k=v k=v"] [RESUME=1]
 	$(PY) -m tte.platform.cli sweep $(EXP) $(SWEEP_ARGS)
 
 repro: repro-cartpole repro-ablation repro-lunarlander repro-wind repro-beta  ## the reproduction runs of docs/results.md (days on 2 cores); re-run to continue (a fresh clone too)

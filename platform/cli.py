@@ -78,6 +78,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--experts", help="comma-separated experts replacing the grid's")
     s.add_argument("--betas", help="comma-separated beta schedules replacing the grid's")
     s.add_argument("--envs", help="comma-separated envs replacing the grid's")
+    s.add_argument("--cells", help="comma-separated degradation cells replacing the grid's, "
+                   "KIND:SIGMA or none, e.g. none,bias:0.25,mismatch:0.3 (the degrade sweep)")
     s.add_argument("--override", action="append", default=[], metavar="KEY=VALUE",
                    help="a learner setting for every trial (repeatable; VALUE is read as YAML), "
                         "e.g. --override bf16_autocast=true; a trial's params record it")
@@ -150,6 +152,10 @@ def sweep_spec(args: argparse.Namespace) -> Any:
     axes = {"methods": args.methods, "experts": args.experts, "beta_schedules": args.betas,
             "envs": args.envs}
     chosen: dict[str, Any] = {axis: _csv(text) for axis, text in axes.items() if text}
+    if getattr(args, "cells", None):
+        from tte.sweeps.definitions import parse_cells
+
+        chosen["degrade"] = parse_cells(args.cells)
     if args.override:
         chosen["overrides"] = {**spec.overrides, **dict(map(_override, args.override))}
     if getattr(args, "gpus_per_trial", None):
@@ -184,11 +190,13 @@ def resume_command(args: argparse.Namespace) -> str:
     line, e.g. ``make sweep EXP=lunarlander SCALE=paper METHODS=td3 RESUME=1 (or tte sweep
     lunarlander --scale paper --methods td3 --resume)``."""
     grid = [("seeds", "SEEDS"), ("steps", "STEPS"), ("pack_seeds", "PACK"), ("gpus_per_trial", "GPUS"),
-            ("methods", "METHODS"), ("experts", "EXPERTS"), ("betas", "BETAS"), ("envs", "ENVS")]
+            ("methods", "METHODS"), ("experts", "EXPERTS"), ("betas", "BETAS"), ("envs", "ENVS"), ("cells", "CELLS")]
     tte = ["tte", "sweep", args.name, "--scale", args.scale]
     make = ["make", "sweep", f"EXP={args.name}", f"SCALE={args.scale}"]
     for flag, var in grid:
         value = getattr(args, flag, None)
+        if isinstance(value, str):  # a comma-separated list: without spaces, one make word
+            value = ",".join(_csv(value))
         if value is not None:
             tte += [f"--{flag.replace('_', '-')}", str(value)]
             make.append(f"{var}={value}")

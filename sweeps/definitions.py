@@ -128,6 +128,29 @@ def degrade_cells(cells: list | None, where: str) -> list[tuple[str, float] | No
     return out
 
 
+def parse_cells(text: str) -> list[tuple[str, float] | None]:
+    """A command line's degradation cells, ``"none, bias:0.25, mismatch:0.3"`` ->
+    ``[("none", 0.0), ("bias", 0.25), ("mismatch", 0.3)]`` (``kind`` or ``kind:sigma``, as
+    ``grid.degrade`` in YAML); their values are checked by the spec."""
+    cells: list[dict[str, Any]] = []
+    for item in (part.strip() for part in text.split(",")):
+        if not item:
+            continue
+        kind, sep, sigma = (s.strip() for s in item.partition(":"))
+        cell: dict[str, Any] = {"kind": kind}
+        if sep:
+            try:
+                cell["sigma"] = float(sigma)
+            except ValueError:
+                raise SweepError(f"--cells {item!r}: sigma must be a number") from None
+        elif kind != "none":
+            raise SweepError(f"--cells {item!r}: give the level as {kind}:SIGMA")
+        cells.append(cell)
+    if not cells:
+        raise SweepError("--cells: name at least one cell, e.g. none,bias:0.25")
+    return degrade_cells(cells, "--cells")
+
+
 def scales(name: str) -> list[str]:
     """The scales a sweep defines (``paper``, ``smoke``, ...)."""
     return list(read_definition(name)["scales"])

@@ -388,7 +388,7 @@ def _check_degrade(spec: SweepSpec, where: str) -> None:
             raise SweepError(f"{where}: {exc}") from None
         if cell[0] != "none" and cell[1] == degradations.CLEAN_LEVEL[cell[0]]:
             raise SweepError(f"{where}: degrade cell {cell[0]} at sigma {cell[1]:g} is the clean "
-                             f"expert; list it as {{kind: none}}")
+                             f"expert; list it as the cell none ({{kind: none}} in YAML)")
         if cell[0] == "mismatch" and (list(spec.envs), list(spec.experts)) != (["cartpole"], ["mpc"]):
             raise SweepError(f"{where}: a mismatch cell swaps CartPole's MPC for a mismatched one; "
                              f"it needs envs [cartpole] and experts [mpc], got {spec.envs!r} "

@@ -152,6 +152,28 @@ def test_yaml_grid_cells_times_methods_plus_two_references():
     assert len(smoke.points()) == 7 * (len(smoke.methods) - 1) + 1
 
 
+def test_cells_on_the_command_line_pick_those_cells_with_the_full_grids_settings():
+    from tte.platform.cli import build_parser, resume_command, sweep_spec
+    from tte.platform.report.archive import setting_key
+
+    argv = ["sweep", "degrade", "--scale", "paper", "--cells", "none, mismatch:0.15"]
+    args = build_parser().parse_args(argv)
+    spec = sweep_spec(args)
+    assert spec.degrade == [("none", 0.0), ("mismatch", 0.15)]
+    full = {p.name: setting_key(p.params()) for p in load("degrade", "paper").points()}
+    picked = {p.name: setting_key(p.params()) for p in spec.points()}
+    assert len(picked) == (2 * 5 + 2) * 3  # 2 cells x 5 guided methods + td3 and temporl, 3 seeds
+    assert "ours-mpc_mismatched_strong-cartpole-mismatch0.15-s2" in picked
+    assert not any("bias" in name or "obs_noise" in name for name in picked)
+    # the same experiments as the full grid's: one archive fills from runs of different cells
+    assert all(full[name] == key for name, key in picked.items())
+    make, tte = resume_command(args).removesuffix(")").split(" (or ")
+    assert "CELLS=none,mismatch:0.15" in make.split() and "--cells none,mismatch:0.15" in tte
+    make_n = subprocess.run(["make", "-n", *make.split()[1:]], cwd=REPO, capture_output=True,
+                            text=True, check=True).stdout
+    assert "--cells none,mismatch:0.15" in make_n and "--resume" in make_n
+
+
 @pytest.mark.parametrize("cell, message", [
     (("blur", 0.1), "unknown degradation kind 'blur'"),
     (("bias", -0.25), "sigma must be a number >= 0"),

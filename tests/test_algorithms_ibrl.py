@@ -101,7 +101,8 @@ def test_ibrl_learns_point_reach_and_reports_the_hybrid(ray_local):
         r = algo.train()["tte"]
     algo.stop()
     assert r["eval_return_mean"] > -4.0, f"IBRL did not learn: {r['eval_return_mean']:.2f}"
-    assert np.isfinite(r["hybrid_return_mean"]) and 0.0 < r["expert_fraction"] < 1.0
+    assert np.isfinite(r["eval_hybrid_return_mean"]) and 0.0 < r["expert_fraction"] < 1.0
+    assert all(np.isfinite(e["eval_hybrid_return_mean"]) for e in r["evaluations"])
 
 
 class HandCritic(torch.nn.Module):

@@ -312,9 +312,9 @@ def test_report_on_a_synthetic_archive(tmp_path, monkeypatch):
     text = (out / "benchmark.md").read_text()
     assert "J_ref = 450.0" in text and "Ours" in text  # ours 450 > td3 405 in the clean cell
     # bias 0.5, Ours: scores (300-250)/(450-250) = 0.25 and 0.5; IQM of two = their mean
-    assert "| bias 0.5 | 250.0 | Ours | 2 | 325.0 | – | 0.38 (range 0.25 to 0.50) | – |" in text
+    assert "| bias 0.5 | 250.0 | Ours | 2 | 325.0 | – | – | 0.38 (range 0.25 to 0.50) | – |" in text
     # DAgger: -0.25 both seeds; P(Ours > DAgger) = 1
-    assert "| bias 0.5 | 250.0 | DAgger | 2 | 200.0 | – | -0.25 (range -0.25 to -0.25) | " \
+    assert "| bias 0.5 | 250.0 | DAgger | 2 | 200.0 | – | – | -0.25 (range -0.25 to -0.25) | " \
            "1.00 (no interval) |" in text
     assert "Residual (uses expert at deployment)" in text
     assert "| clean | 400.0 | Ours | 2 |" in text  # the unfinished third seed left out

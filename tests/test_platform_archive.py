@@ -69,8 +69,25 @@ def test_an_observation_noise_trials_noisy_evaluations_are_archived_and_tabled(t
     report = degrade_report.Report(list(back.values()), {("obs_noise", 0.3, 0): 10.0,
                                                          ("none", 0.0, 1): 10.0})
     rows = degrade_report.scores_table(report)
-    assert any(r.startswith("| obs_noise 0.3 |") and "| 20.5 | 7.5 |" in r for r in rows), rows
-    assert any(r.startswith("| clean |") and "| 20.5 | – |" in r for r in rows), rows
+    assert any(r.startswith("| obs_noise 0.3 |") and "| 20.5 | 7.5 | – |" in r for r in rows), rows
+    assert any(r.startswith("| clean |") and "| 20.5 | – | – |" in r for r in rows), rows
+
+
+def test_ibrls_hybrid_evaluations_are_archived_and_tabled(tmp_path):
+    from tte.platform.report import degrade_report
+
+    params = {"method": "ibrl", "seed": "0", "steps": "1000", "expert": "mpc",
+              "degrade_kind": "none", "degrade_sigma": "0"}
+    ibrl = replace(_trial("ibrl-s0", params, 1000.0), eval_hybrid=([500, 1000], [30.0, 40.0]))
+    ours = _trial("ours-s0", {**params, "method": "ours"}, 1000.0)
+    archive.save(SweepData("s", "p", "smoke-1", "smoke", [ibrl, ours]), root=tmp_path)
+    back = {r.name: r for r in archive.load("s", "smoke", tmp_path)}
+    assert back["ibrl-s0"].eval_hybrid == ([500, 1000], [30.0, 40.0])
+    assert back["ours-s0"].eval_hybrid == ([], []) and "eval_hybrid" not in archive.to_record(ours)
+    report = degrade_report.Report(list(back.values()), {("none", 0.0, 0): 10.0})
+    rows = degrade_report.scores_table(report)
+    assert any("| IBRL |" in r and "| 20.5 | – | 40.0 |" in r for r in rows), rows  # its last
+    assert any("| Ours |" in r and "| 20.5 | – | – |" in r for r in rows), rows
 
 
 def test_a_grid_point_is_done_only_with_the_same_setting_and_the_whole_budget():

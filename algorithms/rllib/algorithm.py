@@ -258,8 +258,8 @@ class TTE(Algorithm):
                                     self._noisy_eval_env, self.config.eval_episodes,
                                     self._eval_seed, self._drop_nonfinite)
             self._last_eval["eval_noisy_return_mean"] = float(np.nanmean(noisy))
+        self._last_eval |= self._guidance.after_evaluation(self, self.actor())  # IBRL's hybrid
         self._evaluations.append(dict(self._last_eval))
-        self._guidance.after_evaluation(self, self.actor())
         interval = self.config.eval_interval  # on a fixed grid: 0, K, 2K, ... real steps
         self._next_eval = (self.real_steps // interval + 1) * interval
 

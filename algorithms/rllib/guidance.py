@@ -13,7 +13,8 @@ says (through the config: ``jump_start``, ``expert_target``, ``evaluate_with_exp
 - ``curriculum_step``, every ``jsrl_eval_interval`` real steps (its own cadence, see
   ``next_curriculum_step``): JSRL evaluates the combined policy at the current ``h`` as it
   trains (the trial's expert and training env) and feeds the advancement rule;
-- ``after_evaluation``: IBRL evaluates its hybrid with the clean expert (an extra metric);
+- ``after_evaluation``: IBRL evaluates its hybrid with the clean expert (an evaluation key of
+  its own, ``eval_hybrid_return_mean``, archived as the record's ``eval_hybrid`` curve);
 - ``metrics`` / ``get_state`` / ``set_state``: the extra ``result["tte"]`` keys and the
   checkpointed curriculum.
 
@@ -169,15 +170,15 @@ class ExpertGuidance:
         self._metrics |= {"guide_stage": float(self.curriculum.stage),
                           "next_guide_steps": float(self.curriculum.guide_steps)}
 
-    def after_evaluation(self, algo: Any, actor: Any) -> None:
-        """IBRL: the hybrid's return with the clean expert."""
-        if self.hybrid:
-            learner = compat.local_learner(algo.learner_group)
-            if learner is not None:  # the target critic lives with a local learner only
-                m = learner.module[DEFAULT_MODULE_ID].unwrapped()
-                self._metrics["hybrid_return_mean"] = self._mean_return(
-                    HybridPolicy(actor, m.target_q, self.expert), self.eval_env,
-                    self.config.eval_episodes)
+    def after_evaluation(self, algo: Any, actor: Any) -> dict[str, float]:
+        """The evaluation's extra keys: IBRL's ``eval_hybrid_return_mean``, the hybrid's
+        return with the clean expert on the evaluation's episodes; ``{}`` otherwise."""
+        learner = compat.local_learner(algo.learner_group) if self.hybrid else None
+        if learner is None:  # the target critic lives with a local learner only
+            return {}
+        m = learner.module[DEFAULT_MODULE_ID].unwrapped()
+        return {"eval_hybrid_return_mean": self._mean_return(
+            HybridPolicy(actor, m.target_q, self.expert), self.eval_env, self.config.eval_episodes)}
 
     def _mean_return(self, policy: Any, env: gym.Env, episodes: int) -> float:
         returns = evaluate_policy(policy, env, episodes, self.eval_seed,
@@ -188,8 +189,7 @@ class ExpertGuidance:
     def metrics(self) -> dict[str, float]:
         """Extra ``result["tte"]`` keys: ``expert_horizon`` (H0), ``guide_steps`` (h of the
         last combined evaluation), ``guide_stage``, ``next_guide_steps``,
-        ``combined_return_mean``, ``combined_evaluations`` (JSRL); ``hybrid_return_mean``
-        (IBRL)."""
+        ``combined_return_mean``, ``combined_evaluations`` (JSRL)."""
         extra = dict(self._metrics)
         if self.horizon is not None:
             extra["expert_horizon"] = self.horizon

@@ -10,6 +10,7 @@ trial is its archive record, one small JSON file::
      "eval": [[step, return], ...], "train": [[step, return], ...]}
 
 (and ``"eval_noisy"``, the same pairs on the noisy env, for an observation-noise trial;
+``"eval_hybrid"``, IBRL's hybrid with the clean expert on the evaluations' episodes;
 ``"skip_length"`` and ``"expert_fraction"``, ``[step, value]`` per training iteration:
 real env steps per agent decision and the expert's share of the real steps, where the
 trial logged them, see :mod:`tte.platform.report.skip_use`)
@@ -51,7 +52,7 @@ def trials_dir(sweep: str, scale: str, root: Path | None = None) -> Path:
 
 
 #: the curves a record holds only where its trial has them (RunData fields, record keys)
-OPTIONAL_CURVES = ("eval_noisy", "skip_length", "expert_fraction")
+OPTIONAL_CURVES = ("eval_noisy", "eval_hybrid", "skip_length", "expert_fraction")
 
 #: params that do not make a trial another experiment (the seed pack it trained in)
 NOT_SETTING = ("seeds_per_trial",)
@@ -70,8 +71,9 @@ def setting_key(params: dict[str, str]) -> tuple:
 
 def to_record(run: RunData) -> dict[str, Any]:
     """The JSON record of one trial: curves as ``[real env steps, episode return]`` pairs,
-    ``wall_s`` in seconds (0.1 s; ``null`` if unknown); ``eval_noisy`` only where the trial
-    has such evaluations; ``skip_length`` and ``expert_fraction`` only where it logged them."""
+    ``wall_s`` in seconds (0.1 s; ``null`` if unknown); ``eval_noisy`` and ``eval_hybrid``
+    only where the trial has such evaluations; ``skip_length`` and ``expert_fraction`` only
+    where it logged them."""
     record = {"name": run.name, "params": dict(sorted(run.params.items())),
               "steps_done": run.steps_done,
               "wall_s": None if math.isnan(run.wall_s) else round(run.wall_s, 1),

@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 
 EVAL_KEY, TRAIN_KEY = "tte/eval_return_mean", "tte/train_return_mean"
 NOISY_KEY = "tte/eval_noisy_return_mean"  # an observation-noise trial's policy on its noisy env
+HYBRID_KEY = "tte/eval_hybrid_return_mean"  # IBRL's hybrid (agent or clean expert) at each evaluation
 SKIP_LENGTH_KEY = "tte/mean_skip_length"  # per iteration: real env steps / agent decisions
 EXPERT_FRACTION_KEY = "tte/expert_fraction"  # per iteration: expert-acted / all real env steps
 ARCHIVE_ONLY = "archive"  # SweepData.parent_id of a sweep drawn from the trial archive alone
@@ -39,6 +40,7 @@ class RunData:
     provenance: dict[str, str] = field(default_factory=dict)  # commit, cpu, started, finished
     status: str = ""  # the tracked run's MLflow status (FAILED: never archived); "" if untracked
     eval_noisy: Curve = ((), ())  # the evaluations on the noisy env (observation-noise trials)
+    eval_hybrid: Curve = ((), ())  # IBRL: its hybrid with the clean expert, on the same episodes
     skip_length: Curve = ((), ())  # per training iteration: real env steps per agent decision
     expert_fraction: Curve = ((), ())  # per training iteration: the expert's share of real steps
 

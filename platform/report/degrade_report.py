@@ -121,16 +121,18 @@ class Report:
         return float(np.mean(values)) if values else math.nan
 
 
-def _finals(report: Report, method: str, cell: Cell, noisy: bool = False) -> str:
-    j = _mean_final(report, method, cell, noisy)
+def _finals(report: Report, method: str, cell: Cell, curve: str = "eval") -> str:
+    j = _mean_final(report, method, cell, curve)
     return "–" if math.isnan(j) else f"{j:.1f}"
 
 
 def scores_table(report: Report) -> list[str]:
-    """Per cell and method: seeds, mean final return (on the clean env, and on the noisy
-    env for an observation-noise trial), IQM normalised score, P(Ours > it)."""
+    """Per cell and method: seeds, mean final return (on the clean env, on the noisy env for
+    an observation-noise trial, and IBRL's hybrid with the clean expert), IQM normalised
+    score, P(Ours > it)."""
     rows = ["| cell | J_expert | method | seeds | final return (mean) | on the noisy env (mean) | "
-            "normalised score (IQM) | P(Ours > method) |", "|---|---|---|---|---|---|---|---|"]
+            "IBRL's hybrid, clean expert (mean) | normalised score (IQM) | P(Ours > method) |",
+            "|---|---|---|---|---|---|---|---|---|"]
     for cell in report.cells:
         for method in report.methods:
             if (method, cell) not in report.scores:
@@ -138,7 +140,8 @@ def scores_table(report: Report) -> list[str]:
             poi = report.improvement(method, cell)
             rows.append(f"| {cell_name(cell)} | {report.cell_expert(cell):.1f} | {label(method)} | "
                         f"{len(report.scores[(method, cell)])} | {_finals(report, method, cell)} | "
-                        f"{_finals(report, method, cell, noisy=True)} | "
+                        f"{_finals(report, method, cell, 'eval_noisy')} | "
+                        f"{_finals(report, method, cell, 'eval_hybrid')} | "
                         f"{report.iqm(method, cell).cell(2)} | "
                         f"{'–' if poi is None else poi.cell(2)} |")
     return rows
@@ -215,11 +218,11 @@ def answer_text(report: Report, scale: str, all_ran: bool) -> list[str]:
     return out
 
 
-def _mean_final(report: Report, method: str, cell: Cell, noisy: bool = False) -> float:
-    """The mean final return of ``method``'s trials in ``cell`` on the clean env (``noisy``:
-    on the noisy env; NaN: none)."""
+def _mean_final(report: Report, method: str, cell: Cell, curve: str = "eval") -> float:
+    """The mean final return of ``method``'s trials in ``cell`` on ``curve`` (the clean env;
+    see :func:`~tte.platform.report.degrade_scores.final_return`; NaN: none)."""
     js = [j for r in report.runs if r.get("method") == method and cell_of(r) == cell
-          and math.isfinite(j := final_return(r, noisy))]
+          and math.isfinite(j := final_return(r, curve))]
     return float(np.mean(js)) if js else math.nan
 
 

@@ -47,10 +47,10 @@ def cell_of(run: RunData) -> Cell:
     return kind, float(run.get("degrade_sigma"))
 
 
-def final_return(run: RunData, noisy: bool = False) -> float:
-    """The trial's last finite evaluation return (``noisy``: on its noisy env; NaN if it has
-    none)."""
-    values = run.eval_noisy[1] if noisy else run.eval[1]
+def final_return(run: RunData, curve: str = "eval") -> float:
+    """The trial's last finite evaluation return (NaN if it has none) on ``curve``: ``eval``
+    (the clean env), ``eval_noisy`` (its noisy env) or ``eval_hybrid`` (IBRL's hybrid)."""
+    values = getattr(run, curve)[1]
     finite = [float(v) for v in values if math.isfinite(float(v))]
     return finite[-1] if finite else math.nan
 

@@ -19,6 +19,7 @@ from tte.platform.report.data import (
     ARCHIVE_ONLY,
     EVAL_KEY,
     EXPERT_FRACTION_KEY,
+    HYBRID_KEY,
     NOISY_KEY,
     SKIP_LENGTH_KEY,
     TRAIN_KEY,
@@ -60,11 +61,11 @@ def load_sweep(name: str, scale: str | None = None, run_id: str | None = None,
         tried = read.attempts(r.info.run_id, mlflow_client=c)  # once per run, both curves
         curves = [read.metric_curve(r.info.run_id, key, mlflow_client=c, trial_attempts=tried)
                   for key in (EVAL_KEY, TRAIN_KEY)]
-        noisy, skips, expert = (
+        noisy, hybrid, skips, expert = (
             read.metric_curve(r.info.run_id, key, mlflow_client=c, trial_attempts=tried)
             if key in r.data.metrics else ((), ())
-            for key in (NOISY_KEY, SKIP_LENGTH_KEY, EXPERT_FRACTION_KEY))
-        runs.append(RunData(dict(r.data.params), *curves, eval_noisy=noisy,
+            for key in (NOISY_KEY, HYBRID_KEY, SKIP_LENGTH_KEY, EXPERT_FRACTION_KEY))
+        runs.append(RunData(dict(r.data.params), *curves, eval_noisy=noisy, eval_hybrid=hybrid,
                             skip_length=skips, expert_fraction=expert,
                             steps_done=float(r.data.metrics.get("tte/real_env_steps", math.nan)),
                             wall_s=float(r.data.metrics.get("time_total_s", math.nan)),

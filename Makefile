@@ -54,9 +54,11 @@ repro-cartpole: $(STAMP)  ## claims 1-2: CartPole at the paper's protocol, 10 se
 	$(PY) -m tte.platform.cli sweep cartpole --scale paper --resume-or-start
 	$(PY) -m tte.platform.cli plot cartpole
 
-repro-ablation: $(STAMP)  ## the actor's critic: Ours with a separate 1-step critic, 5 seeds x 1e5 (vs repro-cartpole's Ours)
+repro-ablation: $(STAMP)  ## the actor's critic (a separate 1-step critic, 5 seeds) and lagging updates (sample_chunk=8, 3 seeds), x 1e5 (vs repro-cartpole's Ours)
 	$(PY) -m tte.platform.cli sweep ablation --scale paper --resume-or-start
 	$(PY) -m tte.platform.cli plot ablation --include cartpole
+	$(PY) -m tte.platform.cli sweep ablation_chunk --scale paper --resume-or-start
+	$(PY) -m tte.platform.cli plot ablation_chunk --include cartpole
 
 repro-lunarlander: $(STAMP)  ## claim 3: LunarLander without wind, 3 seeds x 3e5 steps (continues where it stopped; the windy trials: repro-wind)
 	$(PY) -m tte.platform.cli sweep lunarlander --scale paper --seeds 3 --steps 300000 \

@@ -146,8 +146,8 @@ class PlotSpec:
 #: The learner options every trial records, resolved (:meth:`TrialPoint.learner_options`).
 LEARNER_OPTIONS = ("actor_critic", "beta_horizon", "beta_floor", "terminal_subskips",
                    "sample_chunk")
-GROUP_KEYS = ("method", "env", "expert", "beta_schedule", "actor_critic", "degrade_kind",
-              "degrade_sigma")
+GROUP_KEYS = ("method", "env", "expert", "beta_schedule", "actor_critic", "sample_chunk",
+              "degrade_kind", "degrade_sigma")
 
 
 @dataclass

@@ -240,34 +240,41 @@ def test_a_claim_says_its_key_test_in_words_and_gives_steps_to_a_second_bar(tmp_
     assert "| 20k (range 20k–20k; 3/3) | 20k (range 20k–20k; 3/3) | 5k (range 5k–5k; 3/3) |" in text
 
 
+@pytest.mark.parametrize("ablation_id, sweep, option, subject, reference, lines, title, test", [
+    ("A1", "ablation", "actor_critic", "skip", "separate", ["method", "actor_critic"],
+     "the critic the actor maximises", "the skip critic rises faster"),
+    ("A2", "ablation_chunk", "sample_chunk", "1", "8", ["method", "sample_chunk"],
+     "updates that lag acting", "one decision per chunk rises as fast"),
+])
 def test_an_ablation_compares_two_learner_options_and_words_its_verdict_without_the_paper(
-        tmp_path):
-    """The ablation sweep's Ours (a separate critic) against the cartpole sweep's (the skip
-    critic), lent by ``include``: two lines told apart by ``actor_critic``."""
+        tmp_path, ablation_id, sweep, option, subject, reference, lines, title, test):
+    """The ablation sweep's Ours (another learner option) against the cartpole sweep's, lent
+    by ``include``: two lines told apart by the option."""
     from tte.platform.report.document_parts import claim_section
 
-    def add(sweep: str, seed: int, values: list[float], critic: str) -> None:
+    def add(sweep: str, seed: int, values: list[float], value: str) -> None:
         run = _trial(tmp_path, sweep, "ours", seed, values, expert="mpc")
-        run.params["actor_critic"] = critic
+        run.params[option] = value
         path = archive.record_path(run, sweep, "paper", tmp_path)
         path.write_text(json.dumps(archive.to_record(run)))
         (path.parent / archive.PLOT_FILE).write_text(json.dumps(
-            {"panels": ["env", "expert"], "lines": ["method", "actor_critic"], "labels": {},
+            {"panels": ["env", "expert"], "lines": lines, "labels": {},
              "threshold": 500, "method_labels": {"ours": "Ours"}}))
 
     for s in range(5):
-        add("cartpole", s, _curve(4), "skip")
-        add("ablation", s, [*_curve(12)[:-1], 400.0], "separate")  # later, and ends lower
-    (ablation,) = [a for a in yaml.safe_load(CLAIMS_FILE.read_text())["ablations"]]
+        add("cartpole", s, _curve(4), subject)
+        add(sweep, s, [*_curve(12)[:-1], 400.0], reference)  # later, and ends lower
+    (ablation,) = [a for a in yaml.safe_load(CLAIMS_FILE.read_text())["ablations"]
+                   if a["id"] == ablation_id]
     ev = gather([ablation], tmp_path)
     outcomes = run_tests(ev, ablation)
     assert [o.verdict for o in outcomes] == [REPRODUCED, REPRODUCED], outcomes
     assert (outcomes[0].subject.n, outcomes[0].reference.n) == (5, 5)
     text = claim_section(ev, ablation, outcomes)
-    assert "#### Ablation A1: the critic the actor maximises" in text
-    assert "| the skip critic rises faster | " in text and "| *holds* |" in text
+    assert f"#### Ablation {ablation_id}: {title}" in text
+    assert f"| {test} | " in text and "| *holds* |" in text
     assert "reproduced" not in text
-    assert "Ours [actor_critic=separate]" in text and "Ours [actor_critic=skip]" in text
+    assert f"Ours [{option}={reference}]" in text and f"Ours [{option}={subject}]" in text
 
 
 def test_fill_rewrites_only_the_generated_blocks():

@@ -202,6 +202,34 @@ ablations:
       - {kind: higher_final, name: the skip critic ends higher,
          subject: {method: ours, expert: mpc, actor_critic: skip},
          reference: {method: ours, expert: mpc, actor_critic: separate}}
+  - id: A2
+    title: updates that lag acting
+    question: >-
+      The paper does not say how acting and updating interleave. The learner acts a chunk of
+      skip decisions and then runs their updates, one per real env step; by default a chunk
+      is 8 decisions, so up to 8·J real steps are acted on a policy that their updates have
+      not yet changed. Does Ours learn as fast with one decision per chunk (sample_chunk=1,
+      the paper scale's setting)?
+    sweep: ablation_chunk
+    include: [cartpole]
+    figures: [ablation_chunk/eval_return.png]
+    command: make repro-ablation
+    note: >-
+      Both lines run the current learner on the constrained CartPole with the nominal MPC and
+      differ only in `sample_chunk`; the one-decision line is the cartpole sweep's Ours, trial
+      for trial. The line of longer chunks runs fewer seeds, enough to show a large effect and
+      too few for an interval. What one decision per chunk costs in real steps per second is
+      measured by `make bench-learner`, its rows with one decision per chunk beside the
+      default's (`results/bench_sample_chunk.json` holds one run of them on LunarLander).
+    key: one decision per chunk rises as fast
+    also_threshold: 300
+    tests:
+      - {kind: higher_auc, name: one decision per chunk rises as fast,
+         subject: {method: ours, expert: mpc, sample_chunk: 1},
+         reference: {method: ours, expert: mpc, sample_chunk: 8}}
+      - {kind: higher_final, name: one decision per chunk ends as high,
+         subject: {method: ours, expert: mpc, sample_chunk: 1},
+         reference: {method: ours, expert: mpc, sample_chunk: 8}}
 
 # The pooled view of the summary: final returns over the expert's score on each task, for
 # the methods every task ran (a performance profile and the IQM across tasks).

@@ -289,7 +289,8 @@ def test_docs_results_is_regenerated_from_the_committed_results(tmp_path, report
     equals its regeneration (after new runs land: `make report`)."""
     assert render(out=tmp_path) == DOC.read_text(), "docs/results.md is out of date: make report"
     verdicts = json.loads((tmp_path / "verdicts.json").read_text())
-    assert len(verdicts["claims"]) == 7 and len(verdicts["ablations"]) == 1
+    ablations = yaml.safe_load(CLAIMS_FILE.read_text())["ablations"]
+    assert len(verdicts["claims"]) == 7 and len(verdicts["ablations"]) == len(ablations) == 2
 
 
 def test_a_claim_takes_the_current_learners_trials_once_they_are_as_many(tmp_path):

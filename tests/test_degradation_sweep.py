@@ -263,6 +263,10 @@ def test_normalised_score_on_hand_computed_numbers():
     assert normalised_score(400.0, 300.0, 500.0) == 0.5
     assert normalised_score(300.0, 300.0, 500.0) == 0.0
     assert normalised_score(200.0, 300.0, 500.0) == -0.5
+    # an expert above the reference: the reference scores -1, a higher return still scores higher
+    assert normalised_score(450.0, 500.0, 450.0) == -1.0
+    assert normalised_score(400.0, 500.0, 450.0) == -2.0
+    assert normalised_score(500.0, 500.0, 450.0) == 0.0
     assert math.isnan(normalised_score(500.0, 500.0, 500.0))  # J_ref = J_expert: undefined
     assert math.isnan(normalised_score(math.nan, 300.0, 500.0))
     runs = [_run("td3", None, 0, [10, 420]), _run("td3", None, 1, [10, 380]),   # mean 400

@@ -177,8 +177,9 @@ def setup_text(report: Report, scale: str) -> list[str]:
            "J_ref = J_expert."]
     above = [cell_name(c) for c in report.cells if report.cell_expert(c) > report.j_ref]
     if above:
-        out.append(f"J_expert > J_ref in {', '.join(above)}: there the score's sign flips "
-                   "(1 is J_ref, 0 the expert, and a return above the expert's scores below 0).")
+        out.append(f"J_expert > J_ref in {', '.join(above)}: there the expert beats the "
+                   "reference, which scores −1 (the score divides by |J_ref − J_expert|, so a "
+                   "higher return is a higher score in every cell).")
     return out
 
 

@@ -5,7 +5,7 @@ A trial's **cell** is ``(kind, sigma)`` from its params ``degrade_kind`` / ``deg
 (:mod:`tte.algorithms.degradation`); the expert-free references (TD3, TempoRL) record none
 and belong to the clean cell ``("none", 0.0)``.
 
-The **normalised score** of a trial is ``(J − J_expert) / (J_ref − J_expert)``:
+The **normalised score** of a trial is ``(J − J_expert) / |J_ref − J_expert|``:
 
 - ``J``: the trial's final return, its last evaluation on the clean env (the agent alone;
   residual RL with the clean expert).
@@ -16,8 +16,11 @@ The **normalised score** of a trial is ``(J − J_expert) / (J_ref − J_expert)
 - ``J_ref``: the best act-alone line of the clean cell (every method but those that need
   the expert at deployment, the references included), by its mean final return over seeds.
 
-0 is the degraded expert, 1 the reference; it is undefined (NaN) where ``J_ref = J_expert``
-(e.g. the clean MPC and a reference that both score the maximum).
+0 is the degraded expert; the reference is 1 where it beats the expert and −1 where the
+expert beats it (the clean MPC on CartPole does). The absolute value keeps a higher return a
+higher score in every cell, so that cells pool and rank alike; without it a cell whose expert
+beats the reference would rank the methods upside down. It is undefined (NaN) where
+``J_ref = J_expert`` (e.g. the clean MPC and a reference that both score the maximum).
 """
 
 from __future__ import annotations
@@ -60,8 +63,9 @@ def seed_of(run: RunData) -> int:
 
 
 def normalised_score(j: float, j_expert: float, j_ref: float) -> float:
-    """``(j − j_expert) / (j_ref − j_expert)``; NaN where ``j_ref = j_expert`` or any is NaN."""
-    den = j_ref - j_expert
+    """``(j − j_expert) / |j_ref − j_expert|``, increasing in ``j``; NaN where
+    ``j_ref = j_expert`` or any is NaN."""
+    den = abs(j_ref - j_expert)
     if not all(math.isfinite(x) for x in (j, j_expert, j_ref)) or abs(den) < 1e-9:
         return math.nan
     return (j - j_expert) / den

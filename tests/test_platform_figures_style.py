@@ -25,7 +25,7 @@ def test_every_method_keeps_its_table_colour_and_variants_get_another_dash():
                           LineKey("Ours_M", OURS, "paper", expert_rank=1),
                           LineKey("Ours (linear)", OURS, "linear"),
                           LineKey("Ours [earlier]", OURS, "paper", earlier=True),
-                          LineKey("Ours [separate]", OURS, "paper", other_critic=True)])
+                          LineKey("Ours [separate]", OURS, "paper", ablated=True)])
     assert styles["Ours"].color == to_rgb(methods.METHODS[OURS].color)
     assert styles["TD3"].color == to_rgb(methods.METHODS[TD3].color)
     assert styles["Ours_M"].linestyle != styles["Ours"].linestyle
@@ -96,3 +96,17 @@ def test_a_trial_ending_a_step_past_its_budget_does_not_drop_the_median():
     assert grid.tolist() == [0, 5_000, 10_000, 15_000] and med[-1] == 300.0
     raw = _band_of([r.eval for r in runs])  # without the grid: one seed alone at 15,001
     assert raw[0][-1] == 15_001 and len(raw[0]) == 5
+
+
+def test_a_line_of_longer_chunks_is_drawn_darker_only_beside_a_line_of_one_decision():
+    from tte.platform.report.figures import style_keys
+
+    def run(chunk: str) -> RunData:
+        params = {"method": OURS, "expert": "mpc", "beta_schedule": "default",
+                  "actor_critic": "skip", "sample_chunk": chunk}
+        return RunData(params, ([0], [0.0]), ([0], [0.0]))
+
+    keys = {k.label: k for k in style_keys({"Ours (1)": [run("1")], "Ours (8)": [run("8")]})}
+    assert (keys["Ours (1)"].ablated, keys["Ours (8)"].ablated) == (False, True)
+    (alone,) = style_keys({"Ours": [run("8")]})  # e.g. a smoke run: nothing to tell apart
+    assert not alone.ablated

@@ -190,14 +190,18 @@ def style_keys(groups: Mapping[str, Sequence[RunData]]) -> list[LineKey]:
         ranks = experts.setdefault(rs[0].get("method"), [])
         if rs[0].get("expert") not in ranks:
             ranks.append(rs[0].get("expert"))
-    def other_critic(run: RunData) -> bool:
+    one_decision = {rs[0].get("method") for rs in groups.values() if rs[0].get("sample_chunk") == "1"}
+
+    def ablated(run: RunData) -> bool:
         row = methods.METHODS.get(run.get("method"))
-        return row is not None and run.get("actor_critic") not in ("none", row.actor_critic)
+        return row is not None and (
+            run.get("actor_critic") not in ("none", row.actor_critic)
+            or (run.get("sample_chunk") not in ("none", "1") and run.get("method") in one_decision))
 
     return [LineKey(label, rs[0].get("method"), ran_beta_schedule(rs[0]),
                     experts[rs[0].get("method")].index(rs[0].get("expert")),
                     not options_recorded(rs[0]) and rs[0].get("method") in current,
-                    other_critic(rs[0]))
+                    ablated(rs[0]))
             for label, rs in groups.items()]
 
 

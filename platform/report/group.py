@@ -86,6 +86,10 @@ def _key(run: RunData, keys: Sequence[str]) -> tuple[str, ...]:
     return tuple(run.get(k) for k in keys)
 
 
+#: line keys whose values are bare numbers: a label names them (``Ours (sample_chunk=8)``)
+NAMED_VALUES = ("sample_chunk",)
+
+
 def line_label(run: RunData, keys: Sequence[str], labels: Mapping[str, str],
                method_labels: Mapping[str, str]) -> str:
     """``labels["ours/mpc_mismatched"]`` if given, else ``Ours (mpc_mismatched)``.
@@ -101,7 +105,8 @@ def line_label(run: RunData, keys: Sequence[str], labels: Mapping[str, str],
             return labels[name]
     method = run.get("method")
     base = method_labels.get(method, method) if "method" in keys else ""
-    extras = [p for k, p in zip(keys, [run.get(k) for k in keys], strict=True)
+    extras = [f"{k}={p}" if k in NAMED_VALUES else p
+              for k, p in zip(keys, [run.get(k) for k in keys], strict=True)
               if k != "method" and p not in ("none", "default")]
     if not base:
         return ", ".join(extras) or method_labels.get(method, method)

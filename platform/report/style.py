@@ -100,15 +100,16 @@ class LineStyle:
 class LineKey:
     """What a line's style is read from: its method, the β schedule it ran, the rank of its
     expert among the method's experts in the figure, whether it ran the earlier learner
-    beside lines of the current one, and whether its actor learned from another critic than
-    the method's own (``actor_critic``, the ablation)."""
+    beside lines of the current one, and whether it ablates a learner choice (an actor that
+    learned from another critic than the method's own, ``actor_critic``; chunks of more than
+    one skip decision beside a line of one, ``sample_chunk``)."""
 
     label: str
     method: str
     schedule: str = "none"
     expert_rank: int = 0
     earlier: bool = False
-    other_critic: bool = False
+    ablated: bool = False
 
 
 def line_styles(lines: Sequence[LineKey]) -> dict[str, LineStyle]:
@@ -116,7 +117,7 @@ def line_styles(lines: Sequence[LineKey]) -> dict[str, LineStyle]:
     (``methods.METHODS[..].color``), or a β schedule's other than the method's own
     (:data:`SCHEDULE_COLORS`); solid for the method's first expert, dashed, dash-dotted, ...
     for the next; lighter for the earlier learner's trials beside the current learner's,
-    darker for an actor trained on another critic than the method's own."""
+    darker for a line that ablates a learner choice (:attr:`LineKey.ablated`)."""
     out: dict[str, LineStyle] = {}
     for key in lines:
         row = methods.METHODS.get(key.method)
@@ -124,7 +125,7 @@ def line_styles(lines: Sequence[LineKey]) -> dict[str, LineStyle]:
         if row is not None and row.uses_expert and key.schedule not in (row.beta_schedule, "none") \
                 and key.schedule in SCHEDULE_COLORS:
             base = SCHEDULE_COLORS[key.schedule]
-        shade = 0.45 if key.earlier else -0.45 if key.other_critic else 0.0
+        shade = 0.45 if key.earlier else -0.45 if key.ablated else 0.0
         out[key.label] = LineStyle(_shade(base, shade),
                                    _LINESTYLES[key.expert_rank % len(_LINESTYLES)])
     return out

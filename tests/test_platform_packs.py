@@ -473,3 +473,34 @@ def test_the_learner_trainable_passes_the_members_and_follows_the_slowest(monkey
     single = TTETrainable(config={"tte": point_config(
         replace(spec, seeds_per_trial=1).points()[0], set())})
     assert "member_seeds" not in calls[-1] and single.member_seeds is None
+
+
+def test_a_pack_left_with_one_seed_reports_it_as_its_only_member(monkeypatch):
+    """A pack of one (the last of a cut, or the one left after the archive took the others)
+    trains as a single-seed trial (``build_config`` with one member seed): the trainable
+    still reports it as the pack's one member, as the tracking of a pack expects."""
+    import tte.algorithms
+    from tte.platform.run.trainables import TTETrainable
+
+    class SingleAlgo:  # what build_config gives for member_seeds=[4]: no "tte_pack"
+        def train(self):
+            return {"tte": {"real_env_steps": 1000, "eval_return_mean": 7.0}}
+
+        def stop(self):
+            pass
+
+    class FakeConfig:
+        @staticmethod
+        def algo_class(config, storage):
+            return SingleAlgo()
+
+    monkeypatch.setattr(tte.algorithms, "build_config", lambda *a, **k: FakeConfig(),
+                        raising=False)
+    spec = sweeps.custom("fake", env="cartpole", methods=["td3"], seeds=5, steps=1000,
+                         seeds_per_trial=2)
+    last = _configs(spec)[-1]
+    assert [m["seed"] for m in last["members"]] == [4]
+    result = TTETrainable(config={"tte": last}).step()
+    (member,) = result["tte_pack"]
+    assert (member["seed"], member["status"], member["eval_return_mean"]) == (4, "running", 7.0)
+    assert result["tte"]["real_env_steps"] == 1000 and result["done"]

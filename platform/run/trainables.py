@@ -30,7 +30,7 @@ from tte.algorithms import faults, methods
 from tte.algorithms.faults import TrialFault
 from tte.platform.run.pack_results import all_failed_message, member_seeds, pack_result
 from tte.platform.run.tune_compat import is_placeholder
-from tte.platform.track.store import PACK_KEY
+from tte.platform.track.store import MEMBER_RUNNING, PACK_KEY
 
 FAULT_FILE = "tte_fault.txt"  # a trial's fault in this run (see the module docstring)
 
@@ -93,7 +93,11 @@ class TTETrainable(tune.Trainable):
             raise
         out = {k: v for k, v in result.items() if k not in _TUNE_KEYS | {PACK_KEY}}
         if self.member_seeds is not None:  # every member's dict, and the slowest in "tte"
-            return out | pack_result(result[PACK_KEY], self.attempt, self.total_steps)
+            members = result.get(PACK_KEY)
+            if members is None:  # a pack left with one seed: build_config trains it alone
+                members = [{"seed": self.member_seeds[0], "status": MEMBER_RUNNING,
+                            "error": None, **result["tte"]}]
+            return out | pack_result(members, self.attempt, self.total_steps)
         # which attempt this is (read.final_trajectory drops what abandoned ones logged)
         out["tte"] = {**result["tte"], **self.attempt}
         out["done"] = result["tte"]["real_env_steps"] >= self.total_steps

@@ -417,6 +417,8 @@ def test_evaluate_reads_each_member_of_a_pack(monkeypatch, tmp_path):
         {"seed": 0, "name": "td3-cartpole-s0"}, {"seed": 1, "name": "td3-cartpole-s1"}]}
     assert trials.agents(config, "dir") == [("td3-cartpole-s0", 0), ("td3-cartpole-s1", 1)]
     assert trials.agents({"name": "td3-cartpole-s0"}, "dir") == [("td3-cartpole-s0", None)]
+    one = {"name": "td3-cartpole-s4", "members": [{"seed": 4, "name": "td3-cartpole-s4"}]}
+    assert trials.agents(one, "dir") == [("td3-cartpole-s4", None)]  # trained alone
     ckpt = tmp_path / "checkpoint_000001"
     monkeypatch.setattr(trials, "load_policy", lambda checkpoint, member=0: (checkpoint, member))
     assert trials.newest_policy([ckpt], member=1) == ((ckpt, 1), ckpt)

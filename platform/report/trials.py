@@ -61,10 +61,13 @@ def trial_params(checkpoint: Path) -> dict[str, Any]:
 def agents(params: dict[str, Any], default: str) -> list[tuple[str, int | None]]:
     """``[(title, member)]``: the agents a trial's checkpoint holds: one, titled by the
     trial's name (``default`` if unknown), ``member`` None; or for a seed pack's trial
-    (``params["members"]``), each member by its own trial name and its index in the pack."""
+    (``params["members"]``), each member by its own trial name and its index in the pack; a
+    pack left with one member trained it alone, so it holds that one agent as a single trial."""
     members = params.get("members")
-    if members:
+    if members and len(members) > 1:
         return [(str(m["name"]), i) for i, m in enumerate(members)]
+    if members:
+        return [(str(members[0]["name"]), None)]
     return [(str(params.get("name", default)), None)]
 
 

@@ -428,11 +428,32 @@ def test_evaluate_reads_each_member_of_a_pack(monkeypatch, tmp_path):
     assert trials.newest_policy([ckpt]) == (ckpt, ckpt)
 
 
+def _use_fake_learner(monkeypatch, algo: object, calls: list[dict] | None = None) -> None:
+    """``tte.algorithms.build_config`` builds ``algo`` (its kwargs appended to ``calls``)."""
+    import tte.algorithms
+
+    class FakeConfig:
+        @staticmethod
+        def algo_class(config, storage):
+            return algo
+
+    def build_config(method, env, expert=None, **kwargs):
+        if calls is not None:
+            calls.append(kwargs)
+        return FakeConfig()
+
+    monkeypatch.setattr(tte.algorithms, "build_config", build_config, raising=False)
+
+
+class _StoppableAlgo:
+    def stop(self):
+        pass
+
+
 def test_the_learner_trainable_passes_the_members_and_follows_the_slowest(monkeypatch):
     """``TTETrainable`` with a stand-in learner: ``member_seeds`` reaches ``build_config``;
     ``result["tte"]`` is the running member with the fewest steps; done once every running
     member has run its budget (a failed member no longer counts)."""
-    import tte.algorithms
     from tte.platform.run.trainables import TTETrainable
 
     calls: list[dict] = []
@@ -441,7 +462,7 @@ def test_the_learner_trainable_passes_the_members_and_follows_the_slowest(monkey
         [(0, "running", 1000), (1, "failed", 250)],
     ])
 
-    class FakeAlgo:
+    class FakeAlgo(_StoppableAlgo):
         real_steps = [1000, 250]
 
         def train(self):
@@ -449,19 +470,7 @@ def test_the_learner_trainable_passes_the_members_and_follows_the_slowest(monkey
                      "real_env_steps": n} for s, st, n in next(results)]
             return {"tte": dict(pack[0]), "tte_pack": pack}
 
-        def stop(self):
-            pass
-
-    class FakeConfig:
-        @staticmethod
-        def algo_class(config, storage):
-            return FakeAlgo()
-
-    def build_config(method, env, expert=None, **kwargs):
-        calls.append(kwargs)
-        return FakeConfig()
-
-    monkeypatch.setattr(tte.algorithms, "build_config", build_config, raising=False)
+    _use_fake_learner(monkeypatch, FakeAlgo(), calls)
     spec = sweeps.custom("fake", env="cartpole", methods=["td3"], seeds=2, steps=1000,
                          seeds_per_trial=2)
     (config,) = _configs(spec)
@@ -481,23 +490,13 @@ def test_a_pack_left_with_one_seed_reports_it_as_its_only_member(monkeypatch):
     """A pack of one (the last of a cut, or the one left after the archive took the others)
     trains as a single-seed trial (``build_config`` with one member seed): the trainable
     still reports it as the pack's one member, as the tracking of a pack expects."""
-    import tte.algorithms
     from tte.platform.run.trainables import TTETrainable
 
-    class SingleAlgo:  # what build_config gives for member_seeds=[4]: no "tte_pack"
+    class SingleAlgo(_StoppableAlgo):  # what build_config gives for member_seeds=[4]: no "tte_pack"
         def train(self):
             return {"tte": {"real_env_steps": 1000, "eval_return_mean": 7.0}}
 
-        def stop(self):
-            pass
-
-    class FakeConfig:
-        @staticmethod
-        def algo_class(config, storage):
-            return SingleAlgo()
-
-    monkeypatch.setattr(tte.algorithms, "build_config", lambda *a, **k: FakeConfig(),
-                        raising=False)
+    _use_fake_learner(monkeypatch, SingleAlgo())
     spec = sweeps.custom("fake", env="cartpole", methods=["td3"], seeds=5, steps=1000,
                          seeds_per_trial=2)
     last = _configs(spec)[-1]

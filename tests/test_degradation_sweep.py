@@ -367,8 +367,36 @@ def test_the_answer_is_stated_from_the_numbers_once_every_paper_point_ran(tmp_pa
     assert "bias at its strongest (bias 0.5): highest IQM Ours (1.00" in answer
     assert "mismatch at its strongest (mismatch 0.15)" in answer
     assert "Residual" not in answer  # never ranked among the act-alone methods
-    short = degrade_report.Report(runs[:-1], j_expert)
-    assert degrade_report.NOT_RUN in degrade_report.blocks(short, "paper", [])["answer"]
+    short = degrade_report.Report(runs[:-1], j_expert)  # one seed short: provisional
+    assert degrade_report.blocks(short, "paper", [])["answer"].startswith("Provisional:")
+
+
+def test_a_partial_archive_answers_provisionally_over_the_cells_with_every_method():
+    from tte.platform.report import degrade_report
+
+    finals = {"ours": 480.0, "dagger": 300.0, "jsrl": 350.0, "ibrl": 420.0, "residual": 500.0,
+              "td3": 400.0, "temporl": 380.0}
+    runs = [_run(m, CLEAN, 0, [0, j]) for m, j in finals.items()]
+    biased = {"ours": 450.0, "dagger": 150.0, "jsrl": 250.0, "ibrl": 320.0, "residual": 500.0}
+    runs += [_run(m, ("bias", 0.5), 0, [0, j]) for m, j in biased.items()]
+    runs.append(_run("ours", ("obs_noise", 0.3), 0, [0, 10]))  # a cell with Ours alone
+    j_expert = {(k, s, 0): 250.0 for k, s in [CLEAN, ("bias", 0.5), ("obs_noise", 0.3)]}
+    report = degrade_report.Report(runs, j_expert)
+    assert degrade_report.provisional_cells(report, "paper") == [("bias", 0.5)]
+    (head, line) = degrade_report.blocks(report, "paper", [])["answer"].splitlines()
+    assert head.startswith("Provisional: not every seed") and "bias 0.5, with the clean" in head
+    # bias 0.5, J_ref 480 (Ours, clean): Ours (450 - 250) / 230 = 0.87 is the highest; JSRL
+    # at the expert's 250 scores 0, so only IBRL (320) also beats it; Ours alone beats TD3's 400
+    assert line.startswith("- bias at its strongest level run (bias 0.5): highest IQM Ours (0.87")
+    assert "above the degraded expert (score > 0): Ours, IBRL;" in line
+    assert "pays off (a final return above the best method without one, TD3 at 400.0) for: Ours;" in line
+    assert "smallest drop in final return from the clean cell: Ours (+30.0, largest DAgger +150.0)" in line
+    assert "obs_noise" not in line  # that cell lacks methods: not read
+    without_ibrl = degrade_report.Report([r for r in runs if r.name != "ibrl-('bias', 0.5)-s0"],
+                                         j_expert)
+    assert degrade_report.provisional_cells(without_ibrl, "paper") == []
+    assert degrade_report.blocks(without_ibrl, "paper", [])["answer"].strip() == degrade_report.NOT_RUN
+    assert degrade_report.blocks(report, "smoke", [])["answer"].strip() == degrade_report.NOT_RUN
 
 
 def test_a_pack_member_is_degraded_as_its_single_seed_trial():

@@ -48,6 +48,9 @@ EXPERT_EPISODES = 5  # J_expert's episodes per training seed where the trials' o
 NOT_RUN = ("Not yet run at budget: the archive holds no paper-scale trial of every method in "
            "every cell (`make sweep EXP=degrade SCALE=paper`), so this question has no answer "
            "here yet.")
+PROVISIONAL = ("Provisional: not every seed of every cell has run yet (the seeds per line are in "
+               "the table above). Read over the cells that have every method, {cells}, with the "
+               "clean cell:")
 
 
 def cell_name(cell: Cell) -> str:
@@ -183,23 +186,28 @@ def setup_text(report: Report, scale: str) -> list[str]:
     return out
 
 
-def answer_text(report: Report, scale: str, all_ran: bool) -> list[str]:
-    """The plain-words answer, stated from the numbers only at the paper scale with every
-    line present; else the not-yet-run statement."""
-    if scale != "paper" or not all_ran:
+def answer_text(report: Report, scale: str, all_ran: bool,
+                cells: Sequence[Cell] | None = None) -> list[str]:
+    """The plain-words answer, stated from the numbers only at the paper scale: over every
+    cell once every line is present (``all_ran``), else over ``cells``, the degraded cells
+    that have every method (:func:`provisional_cells`), under a line that says it is
+    provisional; the not-yet-run statement where neither holds."""
+    if scale != "paper" or not (all_ran or cells):
         return [NOT_RUN]
-    out = []
+    out = [] if all_ran else [PROVISIONAL.format(cells=", ".join(cell_name(c) for c in cells))]
     alone = [m for m in report.methods if acts_alone(m) and method_table.get(m).uses_expert]
     free = [m for m in report.methods if not method_table.get(m).uses_expert]
     best_free = max(free, key=lambda m: _mean_final(report, m, CLEAN), default=None)
+    strongest = "at its strongest" if all_ran else "at its strongest level run"
     for kind in AXES:
-        points = [c for _, c in axis_cells(report.cells, kind) if c != CLEAN]
+        points = [c for _, c in axis_cells(report.cells, kind)
+                  if c != CLEAN and (all_ran or c in cells)]
         if not points:
             continue
         worst = points[-1] if kind != "mismatch" else points[0]
         ranked = sorted(alone, key=lambda m: -_point(report.iqm(m, worst)))
         beats = [m for m in alone if _point(report.iqm(m, worst)) > 0]
-        text = (f"- {kind} at its strongest ({cell_name(worst)}): highest IQM "
+        text = (f"- {kind} {strongest} ({cell_name(worst)}): highest IQM "
                 f"{label(ranked[0])} ({report.iqm(ranked[0], worst).cell(2)}); above the "
                 f"degraded expert (score > 0): {', '.join(label(m) for m in beats) or 'none'}")
         if best_free is not None:
@@ -217,6 +225,20 @@ def answer_text(report: Report, scale: str, all_ran: bool) -> list[str]:
                      f"{max(drops.values()):+.1f})")
         out.append(text + ".")
     return out
+
+
+def provisional_cells(report: Report, scale: str) -> list[Cell]:
+    """The degraded cells in which every method of the sweep's grid at ``scale`` has a
+    finished trial, each with a finished trial in the clean cell too (the drops and the bar
+    of the answer are read there); none while any method lacks its clean-cell trial."""
+    from tte.sweeps.definitions import load
+
+    grid = {p.method for p in load(SWEEP, scale).points()}
+    if not grid or not all((m, CLEAN) in report.scores for m in grid):
+        return []
+    expert_using = [m for m in grid if method_table.get(m).uses_expert]
+    return [c for c in report.cells if c != CLEAN
+            and all((m, c) in report.scores for m in expert_using)]
 
 
 def _mean_final(report: Report, method: str, cell: Cell, curve: str = "eval") -> float:
@@ -298,11 +320,12 @@ def complete(report: Report, scale: str) -> bool:
 def blocks(report: Report, scale: str, figures: Sequence[str]) -> dict[str, str]:
     """The generated blocks of ``benchmark.md``: ``setup``, ``scores``, ``pooled``,
     ``figures``, ``answer``."""
+    all_ran = scale == "paper" and complete(report, scale)
     return {"setup": "\n".join(setup_text(report, scale)) + "\n",
             "scores": "\n".join(scores_table(report)) + "\n",
             "pooled": "\n".join(pooled_table(report)) + "\n",
             "figures": "".join(f"![{Path(f).stem}]({f})\n" for f in figures),
-            "answer": "\n".join(answer_text(report, scale, scale == "paper" and complete(report, scale)))
+            "answer": "\n".join(answer_text(report, scale, all_ran, provisional_cells(report, scale)))
             + "\n"}
 
 

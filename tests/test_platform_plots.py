@@ -274,6 +274,9 @@ def test_line_labels_name_the_trial_whatever_the_lines_are_drawn_by():
     assert line_label(ours_m, ["beta_schedule"], {}, method_labels) == "Ours"
     ours.params["sample_chunk"] = "8"  # a bare number says which setting it is
     assert line_label(ours, ["method", "sample_chunk"], {}, method_labels) == "Ours (sample_chunk=8)"
+    ibrl = RunData(params={"method": "ibrl", "expert": "mpc", "degrade_sigma": "0.5"},
+                   eval=([], []), train=([], []))
+    assert line_label(ibrl, ["method", "degrade_sigma"], {}, {"ibrl": "IBRL"}) == "IBRL (σ=0.5)"
 
 
 def test_include_trials_adds_the_matching_cell_with_its_schedule_written_out():

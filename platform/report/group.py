@@ -86,8 +86,9 @@ def _key(run: RunData, keys: Sequence[str]) -> tuple[str, ...]:
     return tuple(run.get(k) for k in keys)
 
 
-#: line keys whose values are bare numbers: a label names them (``Ours (sample_chunk=8)``)
-NAMED_VALUES = ("sample_chunk",)
+#: line keys whose values are bare numbers, and the name a label gives them
+#: (``Ours (sample_chunk=8)``, ``IBRL (σ=0.5)``)
+NAMED_VALUES = {"sample_chunk": "sample_chunk", "degrade_sigma": "σ"}
 
 
 def line_label(run: RunData, keys: Sequence[str], labels: Mapping[str, str],
@@ -105,7 +106,7 @@ def line_label(run: RunData, keys: Sequence[str], labels: Mapping[str, str],
             return labels[name]
     method = run.get("method")
     base = method_labels.get(method, method) if "method" in keys else ""
-    extras = [f"{k}={p}" if k in NAMED_VALUES else p
+    extras = [f"{NAMED_VALUES[k]}={p}" if k in NAMED_VALUES else p
               for k, p in zip(keys, [run.get(k) for k in keys], strict=True)
               if k != "method" and p not in ("none", "default")]
     if not base:

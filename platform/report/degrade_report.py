@@ -241,11 +241,64 @@ def provisional_cells(report: Report, scale: str) -> list[Cell]:
             and all((m, c) in report.scores for m in expert_using)]
 
 
+#: what each query-time baseline's paper reports that the clean cell tests: the method
+#: against the same TD3 learner trained from scratch (TD3, no expert), on the clean env
+PAPER_CLAIMS = (
+    ("jsrl", "Uchendu et al. (2022) report Jump-Start RL above the same learner from scratch"),
+    ("ibrl", "Hu et al. (2023) report IBRL above RL from scratch"),
+    ("residual", "Silver et al. (2018) report residual RL above RL from scratch"),
+)
+SCRATCH = "td3"
+
+
+def paper_verdict(p: stats.Estimate) -> str:
+    """What P(method > TD3) says of a paper's "above RL from scratch": with its CI, agrees
+    (CI above 1/2), contradicts (below) or neither; without one, the direction only."""
+    if p.interval:
+        if p.lo > 0.5:
+            return "agrees"
+        return "contradicts it" if p.hi < 0.5 else "neither agrees nor contradicts (CI spans 1/2)"
+    if p.point == 0.5:
+        return "level, direction only"
+    return ("agrees" if p.point > 0.5 else "contradicts it") + ", direction only"
+
+
+def papers_text(report: Report) -> list[str]:
+    """Per query-time baseline, its paper's claim against this sweep's clean cell: its mean
+    final return, TD3's, P(it > TD3) on the final returns and what that says of the claim
+    (IBRL: its RL policy alone and its hybrid with the clean expert)."""
+    scratch = _final_list(report, SCRATCH, CLEAN)
+    if not scratch:
+        return ["No finished TD3 trial in the clean cell yet: the papers' claims are not tested."]
+    out = []
+    for method, claim in PAPER_CLAIMS:
+        for curve, what in [("eval", ""), ("eval_hybrid", "'s hybrid (clean expert)")][
+                :2 if method == "ibrl" else 1]:
+            finals = _final_list(report, method, CLEAN, curve)
+            if not finals:
+                continue
+            p = stats.probability_of_improvement(np.asarray(finals), np.asarray(scratch))
+            out.append(f"- {claim}. Clean cell: {label(method)}{what} ends at "
+                       f"{np.mean(finals):.1f} (mean of {_seeds(len(finals))}), TD3 at "
+                       f"{np.mean(scratch):.1f} ({_seeds(len(scratch))}); P(> TD3) {p.cell(2)}: "
+                       f"{paper_verdict(p)}.")
+    return out or ["No finished JSRL, IBRL or residual trial in the clean cell yet."]
+
+
+def _seeds(n: int) -> str:
+    return f"{n} seed" + ("" if n == 1 else "s")
+
+
+def _final_list(report: Report, method: str, cell: Cell, curve: str = "eval") -> list[float]:
+    """The finite final returns of ``method``'s trials in ``cell`` on ``curve``."""
+    return [j for r in report.runs if r.get("method") == method and cell_of(r) == cell
+            and math.isfinite(j := final_return(r, curve))]
+
+
 def _mean_final(report: Report, method: str, cell: Cell, curve: str = "eval") -> float:
     """The mean final return of ``method``'s trials in ``cell`` on ``curve`` (the clean env;
     see :func:`~tte.platform.report.degrade_scores.final_return`; NaN: none)."""
-    js = [j for r in report.runs if r.get("method") == method and cell_of(r) == cell
-          and math.isfinite(j := final_return(r, curve))]
+    js = _final_list(report, method, cell, curve)
     return float(np.mean(js)) if js else math.nan
 
 
@@ -319,11 +372,12 @@ def complete(report: Report, scale: str) -> bool:
 
 def blocks(report: Report, scale: str, figures: Sequence[str]) -> dict[str, str]:
     """The generated blocks of ``benchmark.md``: ``setup``, ``scores``, ``pooled``,
-    ``figures``, ``answer``."""
+    ``papers``, ``figures``, ``answer``."""
     all_ran = scale == "paper" and complete(report, scale)
     return {"setup": "\n".join(setup_text(report, scale)) + "\n",
             "scores": "\n".join(scores_table(report)) + "\n",
             "pooled": "\n".join(pooled_table(report)) + "\n",
+            "papers": "\n".join(papers_text(report)) + "\n",
             "figures": "".join(f"![{Path(f).stem}]({f})\n" for f in figures),
             "answer": "\n".join(answer_text(report, scale, all_ran, provisional_cells(report, scale)))
             + "\n"}

@@ -399,6 +399,36 @@ def test_a_partial_archive_answers_provisionally_over_the_cells_with_every_metho
     assert degrade_report.blocks(report, "smoke", [])["answer"].strip() == degrade_report.NOT_RUN
 
 
+def test_a_cell_whose_expert_still_scores_j_ref_has_no_score_and_says_so():
+    from tte.platform.report import degrade_report
+
+    runs = [_run("td3", None, 0, [0, 400]), _run("dagger", CLEAN, 0, [0, 500]),
+            _run("ours", CLEAN, 0, [0, 480]), _run("ours", ("bias", 0.5), 0, [0, 450]),
+            _run("dagger", ("bias", 0.5), 0, [0, 300])]
+    report = degrade_report.Report(runs, {(k, s, 0): 500.0 for k, s in (CLEAN, ("bias", 0.5))})
+    assert report.expert_at_reference(("bias", 0.5)) and not report.expert_at_reference(("bias", 0.25))
+    assert "J_expert = J_ref for every seed in clean, bias 0.5:" in " ".join(
+        degrade_report.setup_text(report, "paper"))
+    (line,) = degrade_report.answer_text(report, "paper", all_ran=True)
+    assert line.startswith("- bias at its strongest (bias 0.5): no score is defined (the degraded "
+                           "expert scores 500.0, J_ref itself); trusting the expert pays off (a "
+                           "final return above the best method without one, TD3 at 400.0) for: Ours;")
+    assert "Ours (+30.0, largest DAgger +200.0)" in line
+
+
+def test_the_experts_table_lists_every_cell_and_seed_of_the_grid():
+    from tte.platform.report import degrade_report
+
+    grid = degrade_report.grid_experts("paper")
+    assert len(grid) == 7 * 3 and ("mismatch", 0.15, 2) in grid and ("none", 0.0, 0) in grid
+    report = degrade_report.Report([_run("td3", None, 0, [0, 400])],
+                                   {("none", 0.0, 0): 500.0, ("bias", 0.5, 0): 480.0,
+                                    ("bias", 0.5, 1): 460.0})
+    assert degrade_report.experts_table(report) == [
+        "| cell | J_expert, seed 0 | J_expert, seed 1 | mean |", "|---|---|---|---|",
+        "| clean | 500.0 | – | 500.0 |", "| bias 0.5 | 480.0 | 460.0 | 470.0 |"]
+
+
 def test_each_baselines_paper_claim_is_set_against_td3_in_the_clean_cell():
     from tte.platform.report import degrade_report, stats
 

@@ -118,6 +118,12 @@ class Report:
         return stats.probability_of_improvement(self.matrix(method_table.PROPOSED, cells),
                                                 self.matrix(method, cells), pooled=True)
 
+    def expert_at_reference(self, cell: Cell) -> bool:
+        """Every measured seed's degraded expert scores J_ref in ``cell``: no score there is
+        defined."""
+        values = [v for (k, s, _), v in self.j_expert.items() if (k, s) == cell]
+        return bool(values) and all(abs(v - self.j_ref) < 1e-9 for v in values)
+
     def cell_expert(self, cell: Cell) -> float:
         """Mean J_expert of a cell over the seeds measured."""
         values = [v for (k, s, _), v in self.j_expert.items() if (k, s) == cell]
@@ -183,6 +189,11 @@ def setup_text(report: Report, scale: str) -> list[str]:
         out.append(f"J_expert > J_ref in {', '.join(above)}: there the expert beats the "
                    "reference, which scores −1 (the score divides by |J_ref − J_expert|, so a "
                    "higher return is a higher score in every cell).")
+    level = [cell_name(c) for c in report.cells if report.expert_at_reference(c)]
+    if level:
+        out.append(f"J_expert = J_ref for every seed in {', '.join(level)}: there the degraded "
+                   "expert still scores the reference, so no score is defined and only the "
+                   "final returns compare the methods.")
     return out
 
 
@@ -207,9 +218,13 @@ def answer_text(report: Report, scale: str, all_ran: bool,
         worst = points[-1] if kind != "mismatch" else points[0]
         ranked = sorted(alone, key=lambda m: -_point(report.iqm(m, worst)))
         beats = [m for m in alone if _point(report.iqm(m, worst)) > 0]
-        text = (f"- {kind} {strongest} ({cell_name(worst)}): highest IQM "
-                f"{label(ranked[0])} ({report.iqm(ranked[0], worst).cell(2)}); above the "
-                f"degraded expert (score > 0): {', '.join(label(m) for m in beats) or 'none'}")
+        if ranked and math.isfinite(report.iqm(ranked[0], worst).point):
+            text = (f"- {kind} {strongest} ({cell_name(worst)}): highest IQM "
+                    f"{label(ranked[0])} ({report.iqm(ranked[0], worst).cell(2)}); above the "
+                    f"degraded expert (score > 0): {', '.join(label(m) for m in beats) or 'none'}")
+        else:
+            text = (f"- {kind} {strongest} ({cell_name(worst)}): no score is defined (the "
+                    f"degraded expert scores {report.cell_expert(worst):.1f}, J_ref itself)")
         if best_free is not None:
             bar = _mean_final(report, best_free, CLEAN)
             pays = [m for m in alone if _mean_final(report, m, worst) > bar]
@@ -307,8 +322,10 @@ def _point(e: stats.Estimate) -> float:
 
 
 def plot_axes(report: Report, out: Path) -> list[Path]:
-    """``degrade_<kind>.png``: IQM normalised score against σ, one line per expert-using
-    method (band: the CI, or the range below 5 seeds), the references as dashed levels."""
+    """``degrade_<kind>.png``, two panels against σ, one line per expert-using method: the
+    IQM normalised score (band: the CI, or the range below 5 seeds; a note where no score
+    is defined) and the mean final return on the clean env (band: the seeds' range) with
+    the degraded expert's J_expert; the references as dotted levels on both."""
     import matplotlib.pyplot as plt
 
     paths = []
@@ -316,24 +333,39 @@ def plot_axes(report: Report, out: Path) -> list[Path]:
         points = axis_cells(report.cells, kind)
         if len(points) < 2:
             continue
-        fig, ax = plt.subplots(figsize=(5.5, 3.8))
+        xs = [x for x, _ in points]
+        fig, (score_ax, return_ax) = plt.subplots(1, 2, figsize=(10.5, 3.9), sharex=True)
         for method in report.methods:
             row = method_table.get(method)
             if not row.uses_expert:
-                e = report.iqm(method, CLEAN)
+                e, j = report.iqm(method, CLEAN), _mean_final(report, method, CLEAN)
                 if math.isfinite(e.point):
-                    ax.axhline(e.point, color=row.color, ls=":", label=f"{label(method)} (no expert)")
+                    score_ax.axhline(e.point, color=row.color, ls=":")
+                if math.isfinite(j):
+                    return_ax.axhline(j, color=row.color, ls=":", label=f"{label(method)} (no expert)")
                 continue
-            est = [report.iqm(method, c) for _, c in points]
-            xs = [x for x, _ in points]
             style = "--" if row.needs_expert_at_deployment else "-"
-            ax.plot(xs, [e.point for e in est], style, marker="o", color=row.color, label=label(method))
-            ax.fill_between(xs, [e.lo for e in est], [e.hi for e in est], color=row.color, alpha=0.15)
-        ax.axhline(0.0, color="0.5", lw=0.8)
-        ax.axhline(1.0, color="0.5", lw=0.8, ls="--")
-        ax.set(xlabel=xlabel, ylabel="normalised score (IQM)",
-               title=f"CartPole, {kind} (0: degraded expert, 1: J_ref)")
-        ax.legend(fontsize=7)
+            est = [report.iqm(method, c) for _, c in points]
+            score_ax.plot(xs, [e.point for e in est], style, marker="o", color=row.color)
+            score_ax.fill_between(xs, [e.lo for e in est], [e.hi for e in est], color=row.color, alpha=0.15)
+            finals = [_final_list(report, method, c) for _, c in points]
+            return_ax.plot(xs, [np.mean(f) if f else math.nan for f in finals], style, marker="o",
+                           color=row.color, label=label(method))
+            return_ax.fill_between(xs, [min(f) if f else math.nan for f in finals],
+                                   [max(f) if f else math.nan for f in finals], color=row.color, alpha=0.15)
+        return_ax.plot(xs, [report.cell_expert(c) for _, c in points], "k--", marker="x",
+                       label="degraded expert alone (J_expert)")
+        if not any(math.isfinite(report.iqm(m, c).point) for m in report.methods for _, c in points
+                   if c != CLEAN):
+            score_ax.text(0.5, 0.5, "no score defined:\nJ_expert = J_ref in every cell run",
+                          transform=score_ax.transAxes, ha="center", va="center", color="0.4")
+        score_ax.axhline(0.0, color="0.5", lw=0.8)
+        score_ax.axhline(1.0, color="0.5", lw=0.8, ls="--")
+        score_ax.set(xlabel=xlabel, ylabel="normalised score (IQM)",
+                     title=f"CartPole, {kind} (0: degraded expert, 1: J_ref)")
+        return_ax.set(xlabel=xlabel, ylabel="final return, clean env (mean over seeds)",
+                      title=f"CartPole, {kind}: the agent alone")
+        return_ax.legend(fontsize=7)
         fig.tight_layout()
         path = out / f"degrade_{kind}.png"
         fig.savefig(path, dpi=120)
@@ -352,14 +384,37 @@ def expert_episodes(runs: Sequence[RunData]) -> int:
     return EXPERT_EPISODES
 
 
-def build(runs: Sequence[RunData], out: Path, episodes: int | None = None) -> Report:
+def build(runs: Sequence[RunData], out: Path, episodes: int | None = None,
+          grid: Sequence[tuple[str, float, int]] = ()) -> Report:
     """The report of ``runs``, J_expert measured (or read from ``out/expert_returns.json``)
-    over ``episodes`` per seed (default :func:`expert_episodes`)."""
+    over ``episodes`` per seed (default :func:`expert_episodes`) for their cells and seeds
+    and for ``grid``'s ``(kind, sigma, seed)`` (:func:`grid_experts`)."""
     episodes = episodes or expert_episodes(runs)
     needed = [(*cell_of(r), seed_of(r)) for r in runs if method_table.get(r.get("method")).uses_expert]
     needed += [(*CLEAN, seed_of(r)) for r in runs]
-    j_expert = expert_returns(needed, episodes, out / "expert_returns.json")
+    j_expert = expert_returns([*needed, *grid], episodes, out / "expert_returns.json")
     return Report(runs, j_expert, episodes)
+
+
+def grid_experts(scale: str = "paper") -> list[tuple[str, float, int]]:
+    """Every ``(kind, sigma, seed)`` of the sweep's grid at ``scale`` whose degraded expert
+    a method trains with (the experts' table lists them before their trials run)."""
+    from tte.sweeps.definitions import load
+
+    return sorted({(*p.degrade, p.seed) for p in load(SWEEP, scale).points() if p.degrade})
+
+
+def experts_table(report: Report) -> list[str]:
+    """Per cell: J_expert of each seed measured and their mean, the clean cell first."""
+    cells = sorted({(k, s) for k, s, _ in report.j_expert}, key=lambda c: (c != CLEAN, c))
+    seeds = sorted({seed for _, _, seed in report.j_expert})
+    rows = ["| cell | " + " | ".join(f"J_expert, seed {s}" for s in seeds) + " | mean |",
+            "|---|" + "---|" * (len(seeds) + 1)]
+    for cell in cells:
+        per = [report.j_expert.get((*cell, s)) for s in seeds]
+        rows.append(f"| {cell_name(cell)} | " + " | ".join("–" if v is None else f"{v:.1f}" for v in per)
+                    + f" | {report.cell_expert(cell):.1f} |")
+    return rows
 
 
 def complete(report: Report, scale: str) -> bool:
@@ -371,10 +426,11 @@ def complete(report: Report, scale: str) -> bool:
 
 
 def blocks(report: Report, scale: str, figures: Sequence[str]) -> dict[str, str]:
-    """The generated blocks of ``benchmark.md``: ``setup``, ``scores``, ``pooled``,
+    """The generated blocks of ``benchmark.md``: ``setup``, ``experts``, ``scores``, ``pooled``,
     ``papers``, ``figures``, ``answer``."""
     all_ran = scale == "paper" and complete(report, scale)
     return {"setup": "\n".join(setup_text(report, scale)) + "\n",
+            "experts": "\n".join(experts_table(report)) + "\n",
             "scores": "\n".join(scores_table(report)) + "\n",
             "pooled": "\n".join(pooled_table(report)) + "\n",
             "papers": "\n".join(papers_text(report)) + "\n",
@@ -389,12 +445,14 @@ def fill(text: str, bodies: Mapping[str, str]) -> str:
                      + m.group(4), text)
 
 
-def write_report(runs: Sequence[RunData], scale: str, out: Path, doc: Path | None = None) -> list[Path]:
+def write_report(runs: Sequence[RunData], scale: str, out: Path, doc: Path | None = None,
+                 every_cell: bool = False) -> list[Path]:
     """Figures and ``benchmark.md`` for the finished ``runs``: into ``doc`` (default:
-    ``out/benchmark.md``, a copy of the page's blocks), returns the paths written."""
+    ``out/benchmark.md``, a copy of the page's blocks), returns the paths written;
+    ``every_cell``: J_expert of every cell and seed of the grid at ``scale``, run or not."""
     finished = [r for r in runs if is_finished(r)]
     out.mkdir(parents=True, exist_ok=True)
-    report = build(finished, out)
+    report = build(finished, out, grid=grid_experts(scale) if every_cell else ())
     figures = plot_axes(report, out)
     doc = doc or out / "benchmark.md"
     rel = [os.path.relpath(p, doc.parent) for p in figures]
@@ -413,7 +471,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     before = DOC.read_text()
     runs = archive.load(SWEEP, "paper")
-    write_report(runs, "paper", RESULTS_DIR / SWEEP, doc=DOC)
+    write_report(runs, "paper", RESULTS_DIR / SWEEP, doc=DOC, every_cell=True)
     if args.check and DOC.read_text() != before:
         DOC.write_text(before)
         print("docs/benchmark.md is out of date: run `make benchmark`", file=sys.stderr)

@@ -77,7 +77,8 @@ def plot_sweep(name: str, scale: str | None = None, run_id: str | None = None,
         from tte.platform.report import degrade_report
 
         doc = degrade_report.DOC if data.scale == "paper" and out_dir is None else None
-        paths += degrade_report.write_report(data.runs, data.scale, out, doc=doc)
+        paths += degrade_report.write_report(data.runs, data.scale, out, doc=doc,
+                                             every_cell=doc is not None)
     if data.parent_id != ARCHIVE_ONLY:
         _attach(data, paths, tracking_uri)
     for n in sorted(set(notes)):

@@ -427,6 +427,8 @@ def test_the_experts_table_lists_every_cell_and_seed_of_the_grid():
     assert degrade_report.experts_table(report) == [
         "| cell | J_expert, seed 0 | J_expert, seed 1 | mean |", "|---|---|---|---|",
         "| clean | 500.0 | – | 500.0 |", "| bias 0.5 | 480.0 | 460.0 | 470.0 |"]
+    report.runs.append(_run("ours", ("bias", 0.5), 0, [0, 450]))
+    assert report.line_expert("ours", ("bias", 0.5)) == 480.0  # its seed's, not the cell's mean
 
 
 def test_each_baselines_paper_claim_is_set_against_td3_in_the_clean_cell():

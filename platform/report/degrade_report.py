@@ -124,6 +124,13 @@ class Report:
         values = [v for (k, s, _), v in self.j_expert.items() if (k, s) == cell]
         return bool(values) and all(abs(v - self.j_ref) < 1e-9 for v in values)
 
+    def line_expert(self, method: str, cell: Cell) -> float:
+        """Mean J_expert over the seeds of ``method``'s trials in ``cell`` (the experts its
+        scores are measured against)."""
+        values = [self.j_expert[key] for r in self.runs if r.get("method") == method
+                  and cell_of(r) == cell and (key := (*cell, seed_of(r))) in self.j_expert]
+        return float(np.mean(values)) if values else math.nan
+
     def cell_expert(self, cell: Cell) -> float:
         """Mean J_expert of a cell over the seeds measured."""
         values = [v for (k, s, _), v in self.j_expert.items() if (k, s) == cell]
@@ -136,18 +143,18 @@ def _finals(report: Report, method: str, cell: Cell, curve: str = "eval") -> str
 
 
 def scores_table(report: Report) -> list[str]:
-    """Per cell and method: seeds, mean final return (on the clean env, on the noisy env for
-    an observation-noise trial, and IBRL's hybrid with the clean expert), IQM normalised
-    score, P(Ours > it)."""
-    rows = ["| cell | J_expert | method | seeds | final return (mean) | on the noisy env (mean) | "
-            "IBRL's hybrid, clean expert (mean) | normalised score (IQM) | P(Ours > method) |",
+    """Per cell and method: the mean J_expert of the line's seeds, seeds, mean final return
+    (on the clean env, on the noisy env for an observation-noise trial, and IBRL's hybrid
+    with the clean expert), IQM normalised score, P(Ours > it)."""
+    rows = ["| cell | J_expert (its seeds) | method | seeds | final return (mean) | "
+            "on the noisy env (mean) | IBRL's hybrid, clean expert (mean) | normalised score (IQM) | P(Ours > method) |",
             "|---|---|---|---|---|---|---|---|---|"]
     for cell in report.cells:
         for method in report.methods:
             if (method, cell) not in report.scores:
                 continue
             poi = report.improvement(method, cell)
-            rows.append(f"| {cell_name(cell)} | {report.cell_expert(cell):.1f} | {label(method)} | "
+            rows.append(f"| {cell_name(cell)} | {report.line_expert(method, cell):.1f} | {label(method)} | "
                         f"{len(report.scores[(method, cell)])} | {_finals(report, method, cell)} | "
                         f"{_finals(report, method, cell, 'eval_noisy')} | "
                         f"{_finals(report, method, cell, 'eval_hybrid')} | "
@@ -334,7 +341,7 @@ def plot_axes(report: Report, out: Path) -> list[Path]:
         if len(points) < 2:
             continue
         xs = [x for x, _ in points]
-        fig, (score_ax, return_ax) = plt.subplots(1, 2, figsize=(10.5, 3.9), sharex=True)
+        fig, (score_ax, return_ax) = plt.subplots(1, 2, figsize=(12.5, 3.9), sharex=True)
         for method in report.methods:
             row = method_table.get(method)
             if not row.uses_expert:
@@ -365,7 +372,7 @@ def plot_axes(report: Report, out: Path) -> list[Path]:
                      title=f"CartPole, {kind} (0: degraded expert, 1: J_ref)")
         return_ax.set(xlabel=xlabel, ylabel="final return, clean env (mean over seeds)",
                       title=f"CartPole, {kind}: the agent alone")
-        return_ax.legend(fontsize=7)
+        return_ax.legend(fontsize=7, loc="center left", bbox_to_anchor=(1.02, 0.5))
         fig.tight_layout()
         path = out / f"degrade_{kind}.png"
         fig.savefig(path, dpi=120)

@@ -64,6 +64,10 @@ class Method:
     expert_target: bool = False
     """The 1-step critic's target takes the max over ``{π~(s') + ε, expert(s')}`` of the
     pessimistic target twins (IBRL), with ``expert(s')`` recorded at collection."""
+    paper_claim: str | None = None
+    """What its own paper reports against reinforcement learning from scratch
+    (:data:`FROM_SCRATCH`): ``docs/benchmark.md`` sets it against the degradation sweep's
+    clean cell."""
 
     def __post_init__(self) -> None:
         if self.mode not in MODES:
@@ -123,10 +127,13 @@ _ROWS = (
            beta_kwargs={"floor": 0.0}, imitation=True),
     Method("temporl", "TempoRL", "tab:green", "repeat", skip_target="critic"),
     Method("td3", "TD3", "tab:red", "none"),
-    Method("jsrl", "JSRL", "tab:brown", "jump_start", jump_start="curriculum"),
+    Method("jsrl", "JSRL", "tab:brown", "jump_start", jump_start="curriculum",
+           paper_claim="Uchendu et al. (2022) report Jump-Start RL above the same learner from scratch"),
     Method("jsrl_random", "JSRL_random", "tab:pink", "jump_start", jump_start="random"),
-    Method("ibrl", "IBRL", "tab:olive", "propose", expert_target=True),
-    Method("residual", "Residual", "tab:cyan", "add_to_expert", needs_expert_at_deployment=True),
+    Method("ibrl", "IBRL", "tab:olive", "propose", expert_target=True,
+           paper_claim="Hu et al. (2023) report IBRL above RL from scratch"),
+    Method("residual", "Residual", "tab:cyan", "add_to_expert", needs_expert_at_deployment=True,
+           paper_claim="Silver et al. (2018) report residual RL above RL from scratch"),
 )
 
 #: name -> row, in the order figures and tables list the methods.
@@ -171,6 +178,8 @@ SPEEDUP_BASELINES = ("td3", "temporl")
 #: The method the paper proposes: the degradation report's probability of improvement
 #: compares it with each other method.
 PROPOSED = "ours"
+#: the backbone learner without an expert: the baselines' papers' "RL from scratch"
+FROM_SCRATCH = "td3"
 
 #: The methods a custom sweep (``tte.sweeps.run_custom``) compares unless told otherwise.
 CUSTOM_DEFAULT = ("ours", "td3")

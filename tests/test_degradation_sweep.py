@@ -432,7 +432,7 @@ def test_the_experts_table_lists_every_cell_and_seed_of_the_grid():
 
 
 def test_each_baselines_paper_claim_is_set_against_td3_in_the_clean_cell():
-    from tte.platform.report import degrade_report, stats
+    from tte.platform.report import degrade_papers, degrade_report, stats
 
     runs = [_run("td3", None, s, [0, j]) for s, j in enumerate([400, 410, 420])]
     runs.append(_run("jsrl", CLEAN, 0, [0, 300]))
@@ -440,17 +440,17 @@ def test_each_baselines_paper_claim_is_set_against_td3_in_the_clean_cell():
     ibrl.eval_hybrid = ([0, 100000], [0, 500])  # its hybrid with the clean expert
     runs.append(ibrl)
     report = degrade_report.Report(runs, {})
-    jsrl, ibrl_alone, hybrid = degrade_report.papers_text(report)
+    jsrl, ibrl_alone, hybrid = degrade_papers.papers_text(report)
     assert jsrl == ("- Uchendu et al. (2022) report Jump-Start RL above the same learner from "
                     "scratch. Clean cell: JSRL ends at 300.0 (mean of 1 seed), TD3 at 410.0 "
                     "(3 seeds); P(> TD3) 0.00 (no interval): contradicts it, direction only.")
     assert "IBRL ends at 405.0" in ibrl_alone and "P(> TD3) 0.33 (no interval)" in ibrl_alone
     assert "IBRL's hybrid (clean expert) ends at 500.0" in hybrid and hybrid.endswith(
         "P(> TD3) 1.00 (no interval): agrees, direction only.")
-    assert degrade_report.paper_verdict(stats.Estimate(0.3, 0.1, 0.45, 5, True)) == "contradicts it"
-    assert degrade_report.paper_verdict(stats.Estimate(0.7, 0.55, 0.9, 5, True)) == "agrees"
-    assert "CI spans" in degrade_report.paper_verdict(stats.Estimate(0.7, 0.4, 0.9, 5, True))
-    assert degrade_report.papers_text(degrade_report.Report(runs[3:], {}))[0].startswith(
+    assert degrade_papers.paper_verdict(stats.Estimate(0.3, 0.1, 0.45, 5, True)) == "contradicts it"
+    assert degrade_papers.paper_verdict(stats.Estimate(0.7, 0.55, 0.9, 5, True)) == "agrees"
+    assert "CI spans" in degrade_papers.paper_verdict(stats.Estimate(0.7, 0.4, 0.9, 5, True))
+    assert degrade_papers.papers_text(degrade_report.Report(runs[3:], {}))[0].startswith(
         "No finished TD3 trial")
 
 

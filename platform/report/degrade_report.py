@@ -4,9 +4,12 @@
 tte.platform.report.degrade_report`` (``make benchmark``) regenerates the generated blocks
 of ``docs/benchmark.md`` from the paper scale's trial archive alone (``--check``: fail while
 the page is out of date).  The numbers are those of :mod:`tte.platform.report.degrade_scores`
-(normalised score, ``J_ref``) and :mod:`tte.platform.report.degrade_experts` (``J_expert``);
-statistics across seeds come from :mod:`tte.platform.report.stats` (``rliable``: IQM with
-stratified-bootstrap CIs from 5 seeds, the range below; probability of improvement).
+(normalised score, ``J_ref``) and :mod:`tte.platform.report.degrade_experts` (``J_expert``),
+per line in :mod:`tte.platform.report.degrade_lines`; statistics across seeds come from
+:mod:`tte.platform.report.stats` (``rliable``: IQM with stratified-bootstrap CIs from 5 seeds,
+the range below; probability of improvement).  The figures are
+:mod:`tte.platform.report.degrade_figures`'s, the papers' claims
+:mod:`tte.platform.report.degrade_papers`'.
 Residual RL is evaluated with the clean expert and carries the flag "uses expert at
 deployment" wherever it is shown; it is never ranked among the act-alone methods.
 """
@@ -20,13 +23,20 @@ import sys
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
-import numpy as np
-
 from tte.algorithms import methods as method_table
 from tte.platform.locations import REPO_ROOT, RESULTS_DIR
 from tte.platform.report import archive, stats
 from tte.platform.report.data import RunData, is_finished
 from tte.platform.report.degrade_experts import expert_returns
+from tte.platform.report.degrade_figures import plot_axes
+from tte.platform.report.degrade_lines import (
+    EXPERT_EPISODES,
+    Report,
+    cell_name,
+    label,
+    mean_final,
+)
+from tte.platform.report.degrade_papers import papers_text
 from tte.platform.report.degrade_scores import (
     AXES,
     CLEAN,
@@ -34,17 +44,12 @@ from tte.platform.report.degrade_scores import (
     acts_alone,
     axis_cells,
     cell_of,
-    final_return,
-    reference_return,
-    scores_by_line,
     seed_of,
 )
 from tte.platform.report.document import BLOCK
-from tte.platform.report.style import deployment_note
 
 SWEEP = "degrade"
 DOC = REPO_ROOT / "docs" / "benchmark.md"
-EXPERT_EPISODES = 5  # J_expert's episodes per training seed where the trials' own count differs
 NOT_RUN = ("Not yet run at budget: the archive holds no paper-scale trial of every method in "
            "every cell (`make sweep EXP=degrade SCALE=paper`), so this question has no answer "
            "here yet.")
@@ -53,92 +58,8 @@ PROVISIONAL = ("Provisional: not every seed of every cell has run yet (the seeds
                "clean cell:")
 
 
-def cell_name(cell: Cell) -> str:
-    """``clean``, ``bias 0.25``, ``obs_noise 0.3``, ``mismatch 0.15``."""
-    return "clean" if cell == CLEAN else f"{cell[0]} {cell[1]:g}"
-
-
-def label(method: str) -> str:
-    """The method's label with the deployment flag where it needs the expert there."""
-    return method_table.get(method).label + deployment_note(method)
-
-
-class Report:
-    """A degradation sweep's trials with every number its figures and tables need."""
-
-    def __init__(self, runs: Sequence[RunData], j_expert: Mapping[tuple[str, float, int], float],
-                 expert_episodes: int = EXPERT_EPISODES):
-        self.runs = list(runs)
-        self.j_expert = dict(j_expert)
-        self.expert_episodes = expert_episodes
-        self.ref_method, self.j_ref = reference_return(self.runs)
-        self.scores = scores_by_line(self.runs, self.j_expert, self.j_ref)
-        self.methods = sorted({m for m, _ in self.scores}, key=method_table.order)
-        self.cells = sorted({c for _, c in self.scores}, key=lambda c: (c != CLEAN, c))
-
-    def iqm(self, method: str, cell: Cell) -> stats.Estimate:
-        """IQM of the normalised score over the line's seeds (NaN scores left out)."""
-        values = [s for s in self.scores.get((method, cell), []) if math.isfinite(s)]
-        return stats.iqm(np.asarray(values, dtype=np.float64))
-
-    def improvement(self, method: str, cell: Cell) -> stats.Estimate | None:
-        """P(Ours > ``method``) on the normalised scores of ``cell``; None where either has
-        no finite score or ``method`` is Ours."""
-        ours = [s for s in self.scores.get((method_table.PROPOSED, cell), []) if math.isfinite(s)]
-        other = [s for s in self.scores.get((method, cell), []) if math.isfinite(s)]
-        if method == method_table.PROPOSED or not ours or not other:
-            return None
-        return stats.probability_of_improvement(np.asarray(ours), np.asarray(other))
-
-    def degraded_cells(self, *methods: str) -> list[Cell]:
-        """The cells other than clean where every one of ``methods`` has a finite score."""
-        return [c for c in self.cells if c != CLEAN and all(
-            any(math.isfinite(v) for v in self.scores.get((m, c), [])) for m in methods)]
-
-    def matrix(self, method: str, cells: Sequence[Cell]) -> np.ndarray:
-        """``[seeds, cells]`` normalised scores of ``method`` (finite ones, as many seeds per
-        cell as the cell with fewest)."""
-        return stats.score_matrix([[v for v in self.scores[(method, c)] if math.isfinite(v)]
-                                   for c in cells])
-
-    def pooled_iqm(self, method: str) -> tuple[stats.Estimate, int]:
-        """IQM of ``method``'s normalised scores over every degraded cell it ran (a
-        stratified bootstrap over cells), and the count of those cells."""
-        cells = self.degraded_cells(method)
-        if not cells:
-            return stats.Estimate(math.nan, math.nan, math.nan, 0, False), 0
-        return stats.iqm(self.matrix(method, cells), pooled=True), len(cells)
-
-    def pooled_improvement(self, method: str) -> stats.Estimate | None:
-        """P(Ours > ``method``) over the degraded cells both ran (averaged over cells);
-        None for Ours itself or where they share no cell."""
-        cells = self.degraded_cells(method_table.PROPOSED, method)
-        if method == method_table.PROPOSED or not cells:
-            return None
-        return stats.probability_of_improvement(self.matrix(method_table.PROPOSED, cells),
-                                                self.matrix(method, cells), pooled=True)
-
-    def expert_at_reference(self, cell: Cell) -> bool:
-        """Every measured seed's degraded expert scores J_ref in ``cell``: no score there is
-        defined."""
-        values = [v for (k, s, _), v in self.j_expert.items() if (k, s) == cell]
-        return bool(values) and all(abs(v - self.j_ref) < 1e-9 for v in values)
-
-    def line_expert(self, method: str, cell: Cell) -> float:
-        """Mean J_expert over the seeds of ``method``'s trials in ``cell`` (the experts its
-        scores are measured against)."""
-        values = [self.j_expert[key] for r in self.runs if r.get("method") == method
-                  and cell_of(r) == cell and (key := (*cell, seed_of(r))) in self.j_expert]
-        return float(np.mean(values)) if values else math.nan
-
-    def cell_expert(self, cell: Cell) -> float:
-        """Mean J_expert of a cell over the seeds measured."""
-        values = [v for (k, s, _), v in self.j_expert.items() if (k, s) == cell]
-        return float(np.mean(values)) if values else math.nan
-
-
 def _finals(report: Report, method: str, cell: Cell, curve: str = "eval") -> str:
-    j = _mean_final(report, method, cell, curve)
+    j = mean_final(report, method, cell, curve)
     return "–" if math.isnan(j) else f"{j:.1f}"
 
 
@@ -215,7 +136,7 @@ def answer_text(report: Report, scale: str, all_ran: bool,
     out = [] if all_ran else [PROVISIONAL.format(cells=", ".join(cell_name(c) for c in cells))]
     alone = [m for m in report.methods if acts_alone(m) and method_table.get(m).uses_expert]
     free = [m for m in report.methods if not method_table.get(m).uses_expert]
-    best_free = max(free, key=lambda m: _mean_final(report, m, CLEAN), default=None)
+    best_free = max(free, key=lambda m: mean_final(report, m, CLEAN), default=None)
     strongest = "at its strongest" if all_ran else "at its strongest level run"
     for kind in AXES:
         points = [c for _, c in axis_cells(report.cells, kind)
@@ -233,12 +154,12 @@ def answer_text(report: Report, scale: str, all_ran: bool,
             text = (f"- {kind} {strongest} ({cell_name(worst)}): no score is defined (the "
                     f"degraded expert scores {report.cell_expert(worst):.1f}, J_ref itself)")
         if best_free is not None:
-            bar = _mean_final(report, best_free, CLEAN)
-            pays = [m for m in alone if _mean_final(report, m, worst) > bar]
+            bar = mean_final(report, best_free, CLEAN)
+            pays = [m for m in alone if mean_final(report, m, worst) > bar]
             text += (f"; trusting the expert pays off (a final return above the best method "
                      f"without one, {label(best_free)} at {bar:.1f}) for: "
                      f"{', '.join(label(m) for m in pays) or 'none'}")
-        drops = {m: _mean_final(report, m, CLEAN) - _mean_final(report, m, worst) for m in alone}
+        drops = {m: mean_final(report, m, CLEAN) - mean_final(report, m, worst) for m in alone}
         drops = {m: d for m, d in drops.items() if math.isfinite(d)}
         if drops:
             gentle = min(drops, key=drops.get)
@@ -263,122 +184,8 @@ def provisional_cells(report: Report, scale: str) -> list[Cell]:
             and all((m, c) in report.scores for m in expert_using)]
 
 
-#: what each query-time baseline's paper reports that the clean cell tests: the method
-#: against the same TD3 learner trained from scratch (TD3, no expert), on the clean env
-PAPER_CLAIMS = (
-    ("jsrl", "Uchendu et al. (2022) report Jump-Start RL above the same learner from scratch"),
-    ("ibrl", "Hu et al. (2023) report IBRL above RL from scratch"),
-    ("residual", "Silver et al. (2018) report residual RL above RL from scratch"),
-)
-SCRATCH = "td3"
-
-
-def paper_verdict(p: stats.Estimate) -> str:
-    """What P(method > TD3) says of a paper's "above RL from scratch": with its CI, agrees
-    (CI above 1/2), contradicts (below) or neither; without one, the direction only."""
-    if p.interval:
-        if p.lo > 0.5:
-            return "agrees"
-        return "contradicts it" if p.hi < 0.5 else "neither agrees nor contradicts (CI spans 1/2)"
-    if p.point == 0.5:
-        return "level, direction only"
-    return ("agrees" if p.point > 0.5 else "contradicts it") + ", direction only"
-
-
-def papers_text(report: Report) -> list[str]:
-    """Per query-time baseline, its paper's claim against this sweep's clean cell: its mean
-    final return, TD3's, P(it > TD3) on the final returns and what that says of the claim
-    (IBRL: its RL policy alone and its hybrid with the clean expert)."""
-    scratch = _final_list(report, SCRATCH, CLEAN)
-    if not scratch:
-        return ["No finished TD3 trial in the clean cell yet: the papers' claims are not tested."]
-    out = []
-    for method, claim in PAPER_CLAIMS:
-        for curve, what in [("eval", ""), ("eval_hybrid", "'s hybrid (clean expert)")][
-                :2 if method == "ibrl" else 1]:
-            finals = _final_list(report, method, CLEAN, curve)
-            if not finals:
-                continue
-            p = stats.probability_of_improvement(np.asarray(finals), np.asarray(scratch))
-            out.append(f"- {claim}. Clean cell: {label(method)}{what} ends at "
-                       f"{np.mean(finals):.1f} (mean of {_seeds(len(finals))}), TD3 at "
-                       f"{np.mean(scratch):.1f} ({_seeds(len(scratch))}); P(> TD3) {p.cell(2)}: "
-                       f"{paper_verdict(p)}.")
-    return out or ["No finished JSRL, IBRL or residual trial in the clean cell yet."]
-
-
-def _seeds(n: int) -> str:
-    return f"{n} seed" + ("" if n == 1 else "s")
-
-
-def _final_list(report: Report, method: str, cell: Cell, curve: str = "eval") -> list[float]:
-    """The finite final returns of ``method``'s trials in ``cell`` on ``curve``."""
-    return [j for r in report.runs if r.get("method") == method and cell_of(r) == cell
-            and math.isfinite(j := final_return(r, curve))]
-
-
-def _mean_final(report: Report, method: str, cell: Cell, curve: str = "eval") -> float:
-    """The mean final return of ``method``'s trials in ``cell`` on ``curve`` (the clean env;
-    see :func:`~tte.platform.report.degrade_scores.final_return`; NaN: none)."""
-    js = _final_list(report, method, cell, curve)
-    return float(np.mean(js)) if js else math.nan
-
-
 def _point(e: stats.Estimate) -> float:
     return e.point if math.isfinite(e.point) else -math.inf
-
-
-def plot_axes(report: Report, out: Path) -> list[Path]:
-    """``degrade_<kind>.png``, two panels against σ, one line per expert-using method: the
-    IQM normalised score (band: the CI, or the range below 5 seeds; a note where no score
-    is defined) and the mean final return on the clean env (band: the seeds' range) with
-    the degraded expert's J_expert; the references as dotted levels on both."""
-    import matplotlib.pyplot as plt
-
-    paths = []
-    for kind, (xlabel, _) in AXES.items():
-        points = axis_cells(report.cells, kind)
-        if len(points) < 2:
-            continue
-        xs = [x for x, _ in points]
-        fig, (score_ax, return_ax) = plt.subplots(1, 2, figsize=(12.5, 3.9), sharex=True)
-        for method in report.methods:
-            row = method_table.get(method)
-            if not row.uses_expert:
-                e, j = report.iqm(method, CLEAN), _mean_final(report, method, CLEAN)
-                if math.isfinite(e.point):
-                    score_ax.axhline(e.point, color=row.color, ls=":")
-                if math.isfinite(j):
-                    return_ax.axhline(j, color=row.color, ls=":", label=f"{label(method)} (no expert)")
-                continue
-            style = "--" if row.needs_expert_at_deployment else "-"
-            est = [report.iqm(method, c) for _, c in points]
-            score_ax.plot(xs, [e.point for e in est], style, marker="o", color=row.color)
-            score_ax.fill_between(xs, [e.lo for e in est], [e.hi for e in est], color=row.color, alpha=0.15)
-            finals = [_final_list(report, method, c) for _, c in points]
-            return_ax.plot(xs, [np.mean(f) if f else math.nan for f in finals], style, marker="o",
-                           color=row.color, label=label(method))
-            return_ax.fill_between(xs, [min(f) if f else math.nan for f in finals],
-                                   [max(f) if f else math.nan for f in finals], color=row.color, alpha=0.15)
-        return_ax.plot(xs, [report.cell_expert(c) for _, c in points], "k--", marker="x",
-                       label="degraded expert alone (J_expert)")
-        if not any(math.isfinite(report.iqm(m, c).point) for m in report.methods for _, c in points
-                   if c != CLEAN):
-            score_ax.text(0.5, 0.5, "no score defined:\nJ_expert = J_ref in every cell run",
-                          transform=score_ax.transAxes, ha="center", va="center", color="0.4")
-        score_ax.axhline(0.0, color="0.5", lw=0.8)
-        score_ax.axhline(1.0, color="0.5", lw=0.8, ls="--")
-        score_ax.set(xlabel=xlabel, ylabel="normalised score (IQM)",
-                     title=f"CartPole, {kind} (0: degraded expert, 1: J_ref)")
-        return_ax.set(xlabel=xlabel, ylabel="final return, clean env (mean over seeds)",
-                      title=f"CartPole, {kind}: the agent alone")
-        return_ax.legend(fontsize=7, loc="center left", bbox_to_anchor=(1.02, 0.5))
-        fig.tight_layout()
-        path = out / f"degrade_{kind}.png"
-        fig.savefig(path, dpi=120)
-        plt.close(fig)
-        paths.append(path)
-    return paths
 
 
 def expert_episodes(runs: Sequence[RunData]) -> int:

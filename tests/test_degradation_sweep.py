@@ -256,7 +256,7 @@ def test_the_answer_says_where_trusting_the_expert_pays_off_and_who_degrades_gen
     (line,) = degrade_report.answer_text(report, "paper", all_ran=True)
     assert line.startswith("- bias at its strongest (bias 0.5): highest IQM Ours")
     assert "pays off (a final return above the best method without one, TD3 at 400.0) for: Ours;" in line
-    assert "smallest drop in final return from the clean cell: Ours (+30.0, largest DAgger +170.0)" in line
+    assert "the smallest drop: Ours 480.0 → 450.0, the largest: DAgger 470.0 → 300.0." in line
 
 
 def test_normalised_score_on_hand_computed_numbers():
@@ -390,7 +390,7 @@ def test_a_partial_archive_answers_provisionally_over_the_cells_with_every_metho
     assert line.startswith("- bias at its strongest level run (bias 0.5): highest IQM Ours (0.87")
     assert "above the degraded expert (score > 0): Ours, IBRL;" in line
     assert "pays off (a final return above the best method without one, TD3 at 400.0) for: Ours;" in line
-    assert "smallest drop in final return from the clean cell: Ours (+30.0, largest DAgger +150.0)" in line
+    assert "the smallest drop: Ours 480.0 → 450.0, the largest: DAgger 300.0 → 150.0." in line
     assert "obs_noise" not in line  # that cell lacks methods: not read
     without_ibrl = degrade_report.Report([r for r in runs if r.name != "ibrl-('bias', 0.5)-s0"],
                                          j_expert)
@@ -413,7 +413,7 @@ def test_a_cell_whose_expert_still_scores_j_ref_has_no_score_and_says_so():
     assert line.startswith("- bias at its strongest (bias 0.5): no score is defined (the degraded "
                            "expert scores 500.0, J_ref itself); trusting the expert pays off (a "
                            "final return above the best method without one, TD3 at 400.0) for: Ours;")
-    assert "Ours (+30.0, largest DAgger +200.0)" in line
+    assert "the smallest drop: Ours 480.0 → 450.0, the largest: DAgger 500.0 → 300.0." in line
 
 
 def test_the_experts_table_lists_every_cell_and_seed_of_the_grid():

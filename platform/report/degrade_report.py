@@ -162,10 +162,10 @@ def answer_text(report: Report, scale: str, all_ran: bool,
         drops = {m: mean_final(report, m, CLEAN) - mean_final(report, m, worst) for m in alone}
         drops = {m: d for m, d in drops.items() if math.isfinite(d)}
         if drops:
-            gentle = min(drops, key=drops.get)
-            text += (f"; the smallest drop in final return from the clean cell: {label(gentle)} "
-                     f"({drops[gentle]:+.1f}, largest {label(max(drops, key=drops.get))} "
-                     f"{max(drops.values()):+.1f})")
+            gentle, steep = min(drops, key=drops.get), max(drops, key=drops.get)
+            text += (f"; final return from the clean cell to this one, the smallest drop: "
+                     f"{_change(report, gentle, worst)}, the largest: "
+                     f"{_change(report, steep, worst)}")
         out.append(text + ".")
     return out
 
@@ -182,6 +182,13 @@ def provisional_cells(report: Report, scale: str) -> list[Cell]:
     expert_using = [m for m in grid if method_table.get(m).uses_expert]
     return [c for c in report.cells if c != CLEAN
             and all((m, c) in report.scores for m in expert_using)]
+
+
+def _change(report: Report, method: str, cell: Cell) -> str:
+    """``"DAgger 500.0 → 470.0"``: a method's mean final return in the clean cell, then in
+    ``cell``."""
+    return (f"{label(method)} {mean_final(report, method, CLEAN):.1f} → "
+            f"{mean_final(report, method, cell):.1f}")
 
 
 def _point(e: stats.Estimate) -> float:

@@ -506,3 +506,14 @@ def test_scores_pooled_over_the_degraded_cells_have_their_interval_at_three_seed
     assert len(rows) == 4  # TD3 uses no expert: not pooled
     assert not stats.has_interval(3, 1, pooled=True) and stats.has_interval(3, 2, pooled=True)
     assert not stats.has_interval(1, 6, pooled=True) and not stats.has_interval(3, 2)
+
+
+def test_the_figures_lines_step_aside_of_sigma_centred_on_it():
+    from tte.platform.report.degrade_figures import DODGE, dodged
+
+    xs = [0.0, 0.25, 0.5]
+    step = DODGE * 0.5
+    assert dodged(xs, 1, 3) == xs  # the middle line of three sits on the levels
+    assert dodged(xs, 0, 3) == pytest.approx([x - step for x in xs])
+    assert dodged(xs, 1, 2) == pytest.approx([x + step / 2 for x in xs])
+    assert dodged(xs, 0, 1) == xs

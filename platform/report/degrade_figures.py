@@ -11,12 +11,22 @@ from tte.algorithms import methods as method_table
 from tte.platform.report.degrade_lines import Report, final_list, label, mean_final
 from tte.platform.report.degrade_scores import AXES, CLEAN, axis_cells
 
+DODGE = 0.012  # the side step between two methods' points, a fraction of the σ range
+
+
+def dodged(xs: list[float], index: int, count: int) -> list[float]:
+    """The σ levels ``xs`` stepped aside for line ``index`` of ``count``: by ``DODGE`` of
+    their range per line, the lines centred on the levels."""
+    step = DODGE * (max(xs) - min(xs))
+    return [x + step * (index - (count - 1) / 2) for x in xs]
+
 
 def plot_axes(report: Report, out: Path) -> list[Path]:
     """``degrade_<kind>.png``, two panels against σ, one line per expert-using method: the
     IQM normalised score (band: the CI, or the range below 5 seeds; a note where no score
     is defined) and the mean final return on the clean env (band: the seeds' range) with
-    the degraded expert's J_expert; the references as dotted levels on both."""
+    the degraded expert's J_expert; the references as dotted levels on both.  Each method's
+    points sit a little to the side of σ (the ticks), so that equal values stay visible."""
     import matplotlib.pyplot as plt
 
     paths = []
@@ -25,6 +35,7 @@ def plot_axes(report: Report, out: Path) -> list[Path]:
         if len(points) < 2:
             continue
         xs = [x for x, _ in points]
+        users = [m for m in report.methods if method_table.get(m).uses_expert]
         fig, (score_ax, return_ax) = plt.subplots(1, 2, figsize=(12.5, 3.9), sharex=True)
         for method in report.methods:
             row = method_table.get(method)
@@ -36,13 +47,14 @@ def plot_axes(report: Report, out: Path) -> list[Path]:
                     return_ax.axhline(j, color=row.color, ls=":", label=f"{label(method)} (no expert)")
                 continue
             style = "--" if row.needs_expert_at_deployment else "-"
+            at = dodged(xs, users.index(method), len(users))
             est = [report.iqm(method, c) for _, c in points]
-            score_ax.plot(xs, [e.point for e in est], style, marker="o", color=row.color)
-            score_ax.fill_between(xs, [e.lo for e in est], [e.hi for e in est], color=row.color, alpha=0.15)
+            score_ax.plot(at, [e.point for e in est], style, marker="o", color=row.color)
+            score_ax.fill_between(at, [e.lo for e in est], [e.hi for e in est], color=row.color, alpha=0.15)
             finals = [final_list(report, method, c) for _, c in points]
-            return_ax.plot(xs, [np.mean(f) if f else math.nan for f in finals], style, marker="o",
+            return_ax.plot(at, [np.mean(f) if f else math.nan for f in finals], style, marker="o",
                            color=row.color, label=label(method))
-            return_ax.fill_between(xs, [min(f) if f else math.nan for f in finals],
+            return_ax.fill_between(at, [min(f) if f else math.nan for f in finals],
                                    [max(f) if f else math.nan for f in finals], color=row.color, alpha=0.15)
         return_ax.plot(xs, [report.cell_expert(c) for _, c in points], "k--", marker="x",
                        label="degraded expert alone (J_expert)")
@@ -52,6 +64,7 @@ def plot_axes(report: Report, out: Path) -> list[Path]:
                           transform=score_ax.transAxes, ha="center", va="center", color="0.4")
         score_ax.axhline(0.0, color="0.5", lw=0.8)
         score_ax.axhline(1.0, color="0.5", lw=0.8, ls="--")
+        score_ax.set_xticks(xs)
         score_ax.set(xlabel=xlabel, ylabel="normalised score (IQM)",
                      title=f"CartPole, {kind} (0: degraded expert, 1: J_ref)")
         return_ax.set(xlabel=xlabel, ylabel="final return, clean env (mean over seeds)",

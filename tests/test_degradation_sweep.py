@@ -429,6 +429,10 @@ def test_the_experts_table_lists_every_cell_and_seed_of_the_grid():
         "| clean | 500.0 | – | 500.0 |", "| bias 0.5 | 480.0 | 460.0 | 470.0 |"]
     report.runs.append(_run("ours", ("bias", 0.5), 0, [0, 450]))
     assert report.line_expert("ours", ("bias", 0.5)) == 480.0  # its seed's, not the cell's mean
+    assert report.run_expert(("bias", 0.5)) == 480.0  # the figure's: seed 0 alone has run
+    report.runs.append(_run("dagger", ("bias", 0.5), 1, [0, 300]))
+    assert report.run_expert(("bias", 0.5)) == 470.0 and report.line_expert("ours", ("bias", 0.5)) == 480.0
+    assert math.isnan(report.run_expert(("obs_noise", 0.3)))  # nothing ran there
 
 
 def test_each_baselines_paper_claim_is_set_against_td3_in_the_clean_cell():

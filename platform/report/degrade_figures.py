@@ -25,7 +25,8 @@ def plot_axes(report: Report, out: Path) -> list[Path]:
     """``degrade_<kind>.png``, two panels against σ, one line per expert-using method: the
     IQM normalised score (band: the CI, or the range below 5 seeds; a note where no score
     is defined) and the mean final return on the clean env (band: the seeds' range) with
-    the degraded expert's J_expert; the references as dotted levels on both.  Each method's
+    the degraded expert's J_expert over the seeds run; the references as dotted levels on
+    both; the expert degrades from left to right.  Each method's
     points sit a little to the side of σ (the ticks), so that equal values stay visible."""
     import matplotlib.pyplot as plt
 
@@ -56,8 +57,8 @@ def plot_axes(report: Report, out: Path) -> list[Path]:
                            color=row.color, label=label(method))
             return_ax.fill_between(at, [min(f) if f else math.nan for f in finals],
                                    [max(f) if f else math.nan for f in finals], color=row.color, alpha=0.15)
-        return_ax.plot(xs, [report.cell_expert(c) for _, c in points], "k--", marker="x",
-                       label="degraded expert alone (J_expert)")
+        return_ax.plot(xs, [report.run_expert(c) for _, c in points], "k--", marker="x",
+                       label="degraded expert alone (J_expert, the seeds run)")
         if not any(math.isfinite(report.iqm(m, c).point) for m in report.methods for _, c in points
                    if c != CLEAN):
             score_ax.text(0.5, 0.5, "no score defined:\nJ_expert = J_ref in every cell run",
@@ -65,6 +66,8 @@ def plot_axes(report: Report, out: Path) -> list[Path]:
         score_ax.axhline(0.0, color="0.5", lw=0.8)
         score_ax.axhline(1.0, color="0.5", lw=0.8, ls="--")
         score_ax.set_xticks(xs)
+        if AXES[kind][1] == max(xs):  # the clean expert at the largest σ: degrade rightwards
+            score_ax.invert_xaxis()
         score_ax.set(xlabel=xlabel, ylabel="normalised score (IQM)",
                      title=f"CartPole, {kind} (0: degraded expert, 1: J_ref)")
         return_ax.set(xlabel=xlabel, ylabel="final return, clean env (mean over seeds)",

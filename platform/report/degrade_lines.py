@@ -105,6 +105,13 @@ class Report:
                   and cell_of(r) == cell and (key := (*cell, seed_of(r))) in self.j_expert]
         return float(np.mean(values)) if values else math.nan
 
+    def run_expert(self, cell: Cell) -> float:
+        """Mean J_expert over the seeds that trials in ``cell`` ran (what its lines are
+        measured against while the cell's seeds are partly in); NaN: none ran."""
+        seeds = {seed_of(r) for r in self.runs if cell_of(r) == cell}
+        values = [v for (k, s, seed), v in self.j_expert.items() if (k, s) == cell and seed in seeds]
+        return float(np.mean(values)) if values else math.nan
+
     def cell_expert(self, cell: Cell) -> float:
         """Mean J_expert of a cell over the seeds measured."""
         values = [v for (k, s, _), v in self.j_expert.items() if (k, s) == cell]

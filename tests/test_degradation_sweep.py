@@ -521,3 +521,22 @@ def test_the_figures_lines_step_aside_of_sigma_centred_on_it():
     assert dodged(xs, 0, 3) == pytest.approx([x - step for x in xs])
     assert dodged(xs, 1, 2) == pytest.approx([x + step / 2 for x in xs])
     assert dodged(xs, 0, 1) == xs
+
+
+def test_the_grid_so_far_counts_each_lines_finished_seeds_and_says_what_is_left():
+    from tte.platform.report.degrade_progress import progress_table
+    from tte.sweeps.definitions import load
+
+    points = load("degrade", "paper").points()
+    assert len(points) == 7 * 5 * 3 + 2 * 3
+    finished = {"ours-mpc-cartpole-s0", "ours-mpc-cartpole-s2", "td3-cartpole-s1",
+                "dagger-mpc_mismatched_strong-cartpole-mismatch0.15-s0"}
+    table = progress_table(points, finished, "paper", "degrade")
+    assert table[0].startswith("| cell | Ours | DAgger | JSRL | IBRL | Residual")
+    assert table[2] == "| clean | 2/3 | 0/3 | 0/3 | 0/3 | 0/3 | 1/3 | 0/3 |"
+    assert table[3] == "| bias 0.25 | 0/3 | 0/3 | 0/3 | 0/3 | 0/3 | – | – |"  # no reference there
+    assert table[-3] == "| mismatch 0.15 | 0/3 | 1/3 | 0/3 | 0/3 | 0/3 | – | – |"
+    assert table[-1].startswith("4 of the grid's 111 seed-trials have finished.")
+    assert "runs the other 107" in table[-1]
+    every = progress_table(points, {p.name for p in points}, "paper", "degrade")
+    assert every[-1] == "All 111 seed-trials of the grid have finished."

@@ -37,6 +37,7 @@ from tte.platform.report.degrade_lines import (
     mean_final,
 )
 from tte.platform.report.degrade_papers import papers_text
+from tte.platform.report.degrade_progress import progress_table
 from tte.platform.report.degrade_scores import (
     AXES,
     CLEAN,
@@ -247,10 +248,15 @@ def complete(report: Report, scale: str) -> bool:
 
 
 def blocks(report: Report, scale: str, figures: Sequence[str]) -> dict[str, str]:
-    """The generated blocks of ``benchmark.md``: ``setup``, ``experts``, ``scores``, ``pooled``,
-    ``papers``, ``figures``, ``answer``."""
+    """The generated blocks of ``benchmark.md``: ``setup``, ``progress``, ``experts``,
+    ``scores``, ``pooled``, ``papers``, ``figures``, ``answer``."""
+    from tte.sweeps.definitions import load
+
     all_ran = scale == "paper" and complete(report, scale)
+    progress = progress_table(load(SWEEP, scale).points(), {r.name for r in report.runs},
+                              scale, SWEEP)
     return {"setup": "\n".join(setup_text(report, scale)) + "\n",
+            "progress": "\n".join(progress) + "\n",
             "experts": "\n".join(experts_table(report)) + "\n",
             "scores": "\n".join(scores_table(report)) + "\n",
             "pooled": "\n".join(pooled_table(report)) + "\n",

@@ -256,7 +256,7 @@ def test_the_answer_says_where_trusting_the_expert_pays_off_and_who_degrades_gen
     (line,) = degrade_report.answer_text(report, "paper", all_ran=True)
     assert line.startswith("- bias at its strongest (bias 0.5): highest IQM Ours")
     assert "pays off (a final return above the best method without one, TD3 at 400.0) for: Ours;" in line
-    assert "the smallest drop: Ours 480.0 → 450.0, the largest: DAgger 470.0 → 300.0." in line
+    assert "this one: Ours 480.0 → 450.0 (the gentlest), DAgger 470.0 → 300.0 (the steepest)." in line
 
 
 def test_normalised_score_on_hand_computed_numbers():
@@ -390,7 +390,7 @@ def test_a_partial_archive_answers_provisionally_over_the_cells_with_every_metho
     assert line.startswith("- bias at its strongest level run (bias 0.5): highest IQM Ours (0.87")
     assert "above the degraded expert (score > 0): Ours, IBRL;" in line
     assert "pays off (a final return above the best method without one, TD3 at 400.0) for: Ours;" in line
-    assert "the smallest drop: Ours 480.0 → 450.0, the largest: DAgger 300.0 → 150.0." in line
+    assert "this one: Ours 480.0 → 450.0 (the gentlest), DAgger 300.0 → 150.0 (the steepest)." in line
     assert "obs_noise" not in line  # that cell lacks methods: not read
     without_ibrl = degrade_report.Report([r for r in runs if r.name != "ibrl-('bias', 0.5)-s0"],
                                          j_expert)
@@ -413,7 +413,7 @@ def test_a_cell_whose_expert_still_scores_j_ref_has_no_score_and_says_so():
     assert line.startswith("- bias at its strongest (bias 0.5): no score is defined (the degraded "
                            "expert scores 500.0, J_ref itself); trusting the expert pays off (a "
                            "final return above the best method without one, TD3 at 400.0) for: Ours;")
-    assert "the smallest drop: Ours 480.0 → 450.0, the largest: DAgger 500.0 → 300.0." in line
+    assert "this one: Ours 480.0 → 450.0 (the gentlest), DAgger 500.0 → 300.0 (the steepest)." in line
 
 
 def test_the_experts_table_lists_every_cell_and_seed_of_the_grid():
@@ -429,10 +429,15 @@ def test_the_experts_table_lists_every_cell_and_seed_of_the_grid():
         "| clean | 500.0 | – | 500.0 |", "| bias 0.5 | 480.0 | 460.0 | 470.0 |"]
     report.runs.append(_run("ours", ("bias", 0.5), 0, [0, 450]))
     assert report.line_expert("ours", ("bias", 0.5)) == 480.0  # its seed's, not the cell's mean
-    assert report.run_expert(("bias", 0.5)) == 480.0  # the figure's: seed 0 alone has run
+    assert report.expert_over_run_seeds(("bias", 0.5)) == 480.0  # the figure's: seed 0 alone ran
     report.runs.append(_run("dagger", ("bias", 0.5), 1, [0, 300]))
-    assert report.run_expert(("bias", 0.5)) == 470.0 and report.line_expert("ours", ("bias", 0.5)) == 480.0
-    assert math.isnan(report.run_expert(("obs_noise", 0.3)))  # nothing ran there
+    assert report.expert_over_run_seeds(("bias", 0.5)) == 470.0
+    assert report.line_expert("ours", ("bias", 0.5)) == 480.0
+    assert math.isnan(report.expert_over_run_seeds(("obs_noise", 0.3)))  # nothing ran there
+    report.j_expert[("none", 0.0, 1)] = 300.0  # a seed only the reference TD3 ran (none here)
+    report.runs.append(_run("td3", None, 1, [0, 400]))
+    report.runs.append(_run("ours", CLEAN, 0, [0, 450]))
+    assert report.expert_over_run_seeds(CLEAN) == 500.0  # TD3's seed 1 is no line's expert
 
 
 def test_each_baselines_paper_claim_is_set_against_td3_in_the_clean_cell():
@@ -540,3 +545,22 @@ def test_the_grid_so_far_counts_each_lines_finished_seeds_and_says_what_is_left(
     assert "runs the other 107" in table[-1]
     every = progress_table(points, {p.name for p in points}, "paper", "degrade")
     assert every[-1] == "All 111 seed-trials of the grid have finished."
+
+
+def test_every_axis_degrades_rightwards_with_or_without_its_clean_cell():
+    from tte.platform.report.degrade_figures import drawn_right_to_left
+
+    assert drawn_right_to_left("mismatch", [0.15, 0.3, 0.5])
+    assert drawn_right_to_left("mismatch", [0.15, 0.3])  # no clean cell run yet
+    assert not drawn_right_to_left("bias", [0.0, 0.25, 0.5])
+    assert not drawn_right_to_left("obs_noise", [0.15, 0.3])
+
+
+def test_the_answer_names_one_method_once_when_it_alone_has_a_drop():
+    from tte.platform.report import degrade_report
+
+    runs = [_run("td3", CLEAN, 0, [0, 400]), _run("ours", CLEAN, 0, [0, 420]),
+            _run("ours", ("bias", 0.5), 0, [0, 460])]
+    report = degrade_report.Report(runs, {(k, s, 0): 200.0 for k, s in (CLEAN, ("bias", 0.5))})
+    (line,) = degrade_report.answer_text(report, "paper", all_ran=True)
+    assert line.endswith("final return from the clean cell to this one: Ours 420.0 → 460.0.")

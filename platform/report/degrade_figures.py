@@ -11,14 +11,20 @@ from tte.algorithms import methods as method_table
 from tte.platform.report.degrade_lines import Report, final_list, label, mean_final
 from tte.platform.report.degrade_scores import AXES, CLEAN, axis_cells
 
-DODGE = 0.012  # the side step between two methods' points, a fraction of the σ range
+DODGE = 0.03  # the side step between two methods' points, a fraction of the σ range
 
 
 def dodged(xs: list[float], index: int, count: int) -> list[float]:
-    """The σ levels ``xs`` stepped aside for line ``index`` of ``count``: by ``DODGE`` of
-    their range per line, the lines centred on the levels."""
+    """The σ levels ``xs`` (two or more distinct) stepped aside for line ``index`` of
+    ``count``: by ``DODGE`` of their range per line, the lines centred on the levels."""
     step = DODGE * (max(xs) - min(xs))
     return [x + step * (index - (count - 1) / 2) for x in xs]
+
+
+def drawn_right_to_left(kind: str, xs: list[float]) -> bool:
+    """Whether axis ``kind`` runs from right to left, so that its expert degrades
+    rightwards: its clean σ lies above its degraded levels (the mismatch axis's 0.5 m)."""
+    return AXES[kind][1] > min(xs)
 
 
 def plot_axes(report: Report, out: Path) -> list[Path]:
@@ -36,7 +42,8 @@ def plot_axes(report: Report, out: Path) -> list[Path]:
         if len(points) < 2:
             continue
         xs = [x for x, _ in points]
-        users = [m for m in report.methods if method_table.get(m).uses_expert]
+        expert_users = [m for m in report.methods if method_table.get(m).uses_expert]
+        lines = len(expert_users) + 1  # and the degraded expert's, the last
         fig, (score_ax, return_ax) = plt.subplots(1, 2, figsize=(12.5, 3.9), sharex=True)
         for method in report.methods:
             row = method_table.get(method)
@@ -48,7 +55,7 @@ def plot_axes(report: Report, out: Path) -> list[Path]:
                     return_ax.axhline(j, color=row.color, ls=":", label=f"{label(method)} (no expert)")
                 continue
             style = "--" if row.needs_expert_at_deployment else "-"
-            at = dodged(xs, users.index(method), len(users))
+            at = dodged(xs, expert_users.index(method), lines)
             est = [report.iqm(method, c) for _, c in points]
             score_ax.plot(at, [e.point for e in est], style, marker="o", color=row.color)
             score_ax.fill_between(at, [e.lo for e in est], [e.hi for e in est], color=row.color, alpha=0.15)
@@ -57,7 +64,8 @@ def plot_axes(report: Report, out: Path) -> list[Path]:
                            color=row.color, label=label(method))
             return_ax.fill_between(at, [min(f) if f else math.nan for f in finals],
                                    [max(f) if f else math.nan for f in finals], color=row.color, alpha=0.15)
-        return_ax.plot(xs, [report.run_expert(c) for _, c in points], "k--", marker="x",
+        return_ax.plot(dodged(xs, lines - 1, lines),
+                       [report.expert_over_run_seeds(c) for _, c in points], "k--", marker="x",
                        label="degraded expert alone (J_expert, the seeds run)")
         if not any(math.isfinite(report.iqm(m, c).point) for m in report.methods for _, c in points
                    if c != CLEAN):
@@ -66,7 +74,7 @@ def plot_axes(report: Report, out: Path) -> list[Path]:
         score_ax.axhline(0.0, color="0.5", lw=0.8)
         score_ax.axhline(1.0, color="0.5", lw=0.8, ls="--")
         score_ax.set_xticks(xs)
-        if AXES[kind][1] == max(xs):  # the clean expert at the largest σ: degrade rightwards
+        if drawn_right_to_left(kind, xs):
             score_ax.invert_xaxis()
         score_ax.set(xlabel=xlabel, ylabel="normalised score (IQM)",
                      title=f"CartPole, {kind} (0: degraded expert, 1: J_ref)")

@@ -105,10 +105,11 @@ class Report:
                   and cell_of(r) == cell and (key := (*cell, seed_of(r))) in self.j_expert]
         return float(np.mean(values)) if values else math.nan
 
-    def run_expert(self, cell: Cell) -> float:
-        """Mean J_expert over the seeds that trials in ``cell`` ran (what its lines are
-        measured against while the cell's seeds are partly in); NaN: none ran."""
-        seeds = {seed_of(r) for r in self.runs if cell_of(r) == cell}
+    def expert_over_run_seeds(self, cell: Cell) -> float:
+        """Mean J_expert over the seeds that the expert-using trials in ``cell`` ran (what
+        its lines are measured against while the cell's seeds are partly in); NaN: none."""
+        seeds = {seed_of(r) for r in self.runs if cell_of(r) == cell
+                 and method_table.get(r.get("method")).uses_expert}
         values = [v for (k, s, seed), v in self.j_expert.items() if (k, s) == cell and seed in seeds]
         return float(np.mean(values)) if values else math.nan
 

@@ -164,9 +164,9 @@ def answer_text(report: Report, scale: str, all_ran: bool,
         drops = {m: d for m, d in drops.items() if math.isfinite(d)}
         if drops:
             gentle, steep = min(drops, key=drops.get), max(drops, key=drops.get)
-            text += (f"; final return from the clean cell to this one, the smallest drop: "
-                     f"{_change(report, gentle, worst)}, the largest: "
-                     f"{_change(report, steep, worst)}")
+            text += f"; final return from the clean cell to this one: {_clean_to(report, gentle, worst)}"
+            if steep != gentle:
+                text += f" (the gentlest), {_clean_to(report, steep, worst)} (the steepest)"
         out.append(text + ".")
     return out
 
@@ -185,7 +185,7 @@ def provisional_cells(report: Report, scale: str) -> list[Cell]:
             and all((m, c) in report.scores for m in expert_using)]
 
 
-def _change(report: Report, method: str, cell: Cell) -> str:
+def _clean_to(report: Report, method: str, cell: Cell) -> str:
     """``"DAgger 500.0 → 470.0"``: a method's mean final return in the clean cell, then in
     ``cell``."""
     return (f"{label(method)} {mean_final(report, method, CLEAN):.1f} → "

@@ -32,8 +32,8 @@ def plot_axes(report: Report, out: Path) -> list[Path]:
     IQM normalised score (band: the CI, or the range below 5 seeds; a note where no score
     is defined) and the mean final return on the clean env (band: the seeds' range) with
     the degraded expert's J_expert over the seeds run; the references as dotted levels on
-    both; the expert degrades from left to right.  Each method's
-    points sit a little to the side of σ (the ticks), so that equal values stay visible."""
+    both; the expert degrades from left to right.  Each line's points sit a little to the
+    side of σ (the ticks), so that equal values stay visible."""
     import matplotlib.pyplot as plt
 
     paths = []

@@ -21,7 +21,7 @@ SWEEP_ARGS = --scale $(SCALE) $(if $(SEEDS),--seeds $(SEEDS)) $(if $(STEPS),--st
              $(if $(CELLS),--cells $(CELLS)) $(if $(RESUME),--resume) \
              $(foreach o,$(OVERRIDES),--override $(o))
 
-.PHONY: help install test lint sweep report benchmark report-check repro repro-cartpole repro-ablation repro-lunarlander repro-wind repro-beta plot skipmap mlflow-ui expert band-configs experts-table \
+.PHONY: help install test lint sweep report benchmark report-check repro repro-cartpole repro-ablation repro-lunarlander repro-wind repro-beta repro-degrade plot skipmap mlflow-ui expert band-configs experts-table \
         bench bench-expert bench-expert-batch bench-expert-calls bench-gpu bench-guided bench-learner bench-pack bench-pack-update bench-services bench-tracking clean
 
 help:  ## list the targets
@@ -73,6 +73,11 @@ repro-beta: $(STAMP)  ## claim 5: beta schedules on CartPole, 10 seeds x 1e5 ste
 	$(PY) -m tte.platform.cli sweep beta --scale paper --betas linear,exponential,sinusoidal \
 	    --resume-or-start
 	$(PY) -m tte.platform.cli plot beta --include cartpole
+
+repro-degrade: $(STAMP)  ## docs/benchmark.md: the degradation grid, 3 seeds x 1e5 steps per cell and method (days on 2 cores; continues where it stopped)
+	$(PY) -m tte.platform.cli sweep degrade --scale paper --resume-or-start
+	$(PY) -m tte.platform.cli plot degrade --scale paper --finished-only
+	$(PY) -m tte.platform.report.degrade_report
 
 plot: $(STAMP)  ## figures + markdown table from the tracked runs: make plot EXP=cartpole
 	$(PY) -m tte.platform.cli plot $(EXP)

@@ -536,15 +536,24 @@ def test_the_grid_so_far_counts_each_lines_finished_seeds_and_says_what_is_left(
     assert len(points) == 7 * 5 * 3 + 2 * 3
     finished = {"ours-mpc-cartpole-s0", "ours-mpc-cartpole-s2", "td3-cartpole-s1",
                 "dagger-mpc_mismatched_strong-cartpole-mismatch0.15-s0"}
-    table = progress_table(points, finished, "paper", "degrade")
+    table = progress_table(points, finished, "`make repro-degrade`")
     assert table[0].startswith("| cell | Ours | DAgger | JSRL | IBRL | Residual")
     assert table[2] == "| clean | 2/3 | 0/3 | 0/3 | 0/3 | 0/3 | 1/3 | 0/3 |"
     assert table[3] == "| bias 0.25 | 0/3 | 0/3 | 0/3 | 0/3 | 0/3 | – | – |"  # no reference there
     assert table[-3] == "| mismatch 0.15 | 0/3 | 1/3 | 0/3 | 0/3 | 0/3 | – | – |"
     assert table[-1].startswith("4 of the grid's 111 seed-trials have finished.")
-    assert "runs the other 107" in table[-1]
-    every = progress_table(points, {p.name for p in points}, "paper", "degrade")
+    assert "`make repro-degrade` runs the other 107" in table[-1]
+    every = progress_table(points, {p.name for p in points}, "`make repro-degrade`")
     assert every[-1] == "All 111 seed-trials of the grid have finished."
+
+
+def test_the_rest_of_the_grid_runs_with_the_target_that_continues_where_it_stopped():
+    from tte.platform.report.degrade_report import NOT_RUN, rest_command
+
+    assert rest_command("paper") == ("`make repro-degrade` (`tte sweep degrade --scale paper "
+                                     "--resume-or-start`)")
+    assert rest_command("smoke") == "`tte sweep degrade --scale smoke --resume-or-start`"
+    assert "`make repro-degrade`" in NOT_RUN
 
 
 def test_every_axis_degrades_rightwards_with_or_without_its_clean_cell():

@@ -134,12 +134,25 @@ def test_parser_accepts_the_makefile_arguments():
     assert build_parser().parse_args(["mlflow-ui"]).port == 5000
 
 
-@pytest.mark.parametrize("target", ["sweep", "plot", "mlflow-ui", "repro-cartpole",
-                                    "repro-lunarlander", "repro-wind", "repro-beta"])
-def test_makefile_targets_call_this_cli(target):
+REPRO_TARGETS = ["repro-cartpole", "repro-ablation", "repro-lunarlander", "repro-wind",
+                 "repro-beta", "repro-degrade"]
+
+
+def makefile_recipe(target: str) -> str:
+    """The recipe of a Makefile target, its continued lines joined."""
     text = (REPO / "Makefile").read_text()
-    block = text.split(f"\n{target}:", 1)[1].split("\n\n", 1)[0]
-    assert "-m tte.platform.cli" in block
+    return text.split(f"\n{target}:", 1)[1].split("\n\n", 1)[0].replace("\\\n", " ")
+
+
+@pytest.mark.parametrize("target", ["sweep", "plot", "mlflow-ui", *REPRO_TARGETS])
+def test_makefile_targets_call_this_cli(target):
+    assert "-m tte.platform.cli" in makefile_recipe(target)
+
+
+@pytest.mark.parametrize("target", REPRO_TARGETS)
+def test_every_repro_target_continues_where_it_stopped(target):
+    sweeps = [line for line in makefile_recipe(target).splitlines() if "cli sweep " in line]
+    assert sweeps and all("--resume-or-start" in line for line in sweeps), sweeps
 
 
 def test_resume_or_start_continues_only_the_same_grid():

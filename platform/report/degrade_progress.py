@@ -15,11 +15,11 @@ def point_cell(point: TrialPoint) -> Cell:
     return CLEAN if point.degrade is None else (point.degrade[0], float(point.degrade[1]))
 
 
-def progress_table(points: Sequence[TrialPoint], finished: Collection[str], scale: str,
-                   sweep: str) -> list[str]:
+def progress_table(points: Sequence[TrialPoint], finished: Collection[str],
+                   command: str) -> list[str]:
     """One row per cell of the grid, one column per method: ``finished/seeds`` of that
-    line (``–`` where the grid has no such line), then the count over the grid and the
-    command that runs what is left (a finished trial is not run again)."""
+    line (``–`` where the grid has no such line), then the count over the grid and
+    ``command``, which runs what is left (a finished trial is not run again)."""
     methods = list(dict.fromkeys(p.method for p in points))
     cells = list(dict.fromkeys(point_cell(p) for p in points))
     lines: dict[tuple[str, Cell], list[bool]] = {}
@@ -37,6 +37,6 @@ def progress_table(points: Sequence[TrialPoint], finished: Collection[str], scal
         out.append(f"All {len(points)} seed-trials of the grid have finished.")
     else:
         out.append(f"{done} of the grid's {len(points)} seed-trials have finished. "
-                   f"`tte sweep {sweep} --scale {scale} --resume-or-start` runs the other "
-                   f"{len(points) - done}; `--cells` and `--methods` run a part of them.")
+                   f"{command} runs the other {len(points) - done}; `tte sweep` with "
+                   "`--cells` and `--methods` runs a part of them.")
     return out

@@ -52,7 +52,7 @@ from tte.platform.report.document import BLOCK
 SWEEP = "degrade"
 DOC = REPO_ROOT / "docs" / "benchmark.md"
 NOT_RUN = ("Not yet run at budget: the archive holds no paper-scale trial of every method in "
-           "every cell (`make sweep EXP=degrade SCALE=paper`), so this question has no answer "
+           "every cell (`make repro-degrade`), so this question has no answer "
            "here yet.")
 PROVISIONAL = ("Provisional: not every seed of every cell has run yet (the seeds per line are in "
                "the table above). Read over the cells that have every method, {cells}, with the "
@@ -247,6 +247,12 @@ def complete(report: Report, scale: str) -> bool:
     return bool(names) and all(p.name in names for p in load(SWEEP, scale).points())
 
 
+def rest_command(scale: str) -> str:
+    """The command that runs the trials of the grid the archive does not hold yet."""
+    resume = f"tte sweep {SWEEP} --scale {scale} --resume-or-start"
+    return f"`make repro-degrade` (`{resume}`)" if scale == "paper" else f"`{resume}`"
+
+
 def blocks(report: Report, scale: str, figures: Sequence[str]) -> dict[str, str]:
     """The generated blocks of ``benchmark.md``: ``setup``, ``progress``, ``experts``,
     ``scores``, ``pooled``, ``papers``, ``figures``, ``answer``."""
@@ -254,7 +260,7 @@ def blocks(report: Report, scale: str, figures: Sequence[str]) -> dict[str, str]
 
     all_ran = scale == "paper" and complete(report, scale)
     progress = progress_table(load(SWEEP, scale).points(), {r.name for r in report.runs},
-                              scale, SWEEP)
+                              rest_command(scale))
     return {"setup": "\n".join(setup_text(report, scale)) + "\n",
             "progress": "\n".join(progress) + "\n",
             "experts": "\n".join(experts_table(report)) + "\n",

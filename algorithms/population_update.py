@@ -10,6 +10,9 @@ optimizers step and, on the actor's (delayed) steps, the targets follow by Polya
 - ``actor_critic="separate"``: TD3 twin critic; skip critic by eq. (4) or TempoRL's target
   (``skip_target="critic"``); actor ``-Q_1(s, π(s))`` every ``policy_delay`` updates.
 - ``imitation`` (DAgger): the actor regresses the expert's labels every update.
+- ``residual_scale`` (residual RL, the ``"separate"`` layout without skips): the critic's
+  target action and the actor's are ``clip(expert + scale · π, -1, 1)`` with the recorded
+  ``expert(s')`` and ``expert(s)`` (``losses.residual_critic_loss`` / ``residual_actor_loss``).
 
 Batches are ``{column: Tensor [K, B, ...]}`` (member ``k``'s minibatch at index ``k``; the
 columns of :meth:`tte.algorithms.buffer.SkipReplayBuffer.sample`).  Each member's losses are
@@ -33,6 +36,7 @@ import torch.nn.functional as F
 from tte.algorithms.faults import NonFiniteLossError
 from tte.algorithms.losses import preact_penalty
 from tte.algorithms.population import Population, critic_input
+from tte.algorithms.residual import residual_action
 from tte.algorithms.skip_math import (
     skip_target_critic,
     skip_target_eq4,
@@ -65,6 +69,7 @@ class UpdateSettings:
     actor_critic: str = "separate"
     actor_preact_penalty: float = 0.0
     imitation: bool = False
+    residual_scale: float | None = None
     fused_adam: bool = True
 
     @classmethod
@@ -102,9 +107,12 @@ def target_action(pop: Population, next_obs: torch.Tensor, members: list[int],
 
 
 def critic_losses(pop: Population, b: dict, members: list[int], s: UpdateSettings) -> dict[int, torch.Tensor]:
-    """TD3 twin-critic loss of each member (``losses.critic_loss``)."""
+    """TD3 twin-critic loss of each member (``losses.critic_loss``; residual RL's target
+    action on the recorded ``expert(s')`` with a ``residual_scale``)."""
     with torch.no_grad():
         a2 = target_action(pop, b["new_obs"], members, s)
+        if s.residual_scale is not None:
+            a2 = residual_action(b["next_expert_act"], a2, s.residual_scale)
         q_next = pop.targets["q"](critic_input(b["new_obs"], a2)).squeeze(-1)  # [K, 2, B]
         y = td3_target(b["rewards"], b["terminateds"], q_next[:, 0], q_next[:, 1], s.gamma)
     q = pop.nets["q"](critic_input(b["obs"], b["actions"])).squeeze(-1)
@@ -160,6 +168,16 @@ def actor_losses(pop: Population, b: dict, members: list[int], preact_weight: fl
     return {k: -v[k].mean() + preact_weight * preact_penalty(pre[k]) for k in members}
 
 
+def residual_actor_losses(pop: Population, b: dict, members: list[int], scale: float,
+                          ) -> dict[int, torch.Tensor]:
+    """``-E[Q_1(s, clip(expert(s) + scale · π(s), -1, 1))]`` per member
+    (``losses.residual_actor_loss``)."""
+    obs = b["obs"]
+    a = residual_action(b["expert_act"], torch.tanh(pop.nets["pi"](obs, squash=False)), scale)
+    v = pop.nets["q"].first(critic_input(obs, a)).squeeze(-1)  # [K, B]
+    return {k: -v[k].mean() for k in members}
+
+
 def imitation_losses(pop: Population, b: dict, members: list[int]) -> dict[int, torch.Tensor]:
     """DAgger's ``MSE(π(s), expert(s))`` per member (``losses.imitation_loss``)."""
     pred = pop.nets["pi"](b["obs"])
@@ -209,7 +227,9 @@ class PopulationLearner:
             out["critic"] = critic_losses(pop, b, members, s)
             if "skip_q" in pop.nets and "skip_obs" in b:
                 out["skip_critic"] = skip_losses(pop, b, members, s)
-        if actor_members:
+        if actor_members and s.residual_scale is not None:
+            out["actor"] = residual_actor_losses(pop, b, actor_members, s.residual_scale)
+        elif actor_members:
             out["actor"] = actor_losses(pop, b, actor_members, s.actor_preact_penalty)
         return out
 

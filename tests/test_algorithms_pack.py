@@ -13,6 +13,7 @@ import torch
 
 from tte.algorithms import build_config
 from tte.algorithms.checkpoint import CheckpointError, load_policy
+from tte.algorithms.evaluation import evaluate_policy
 from tte.algorithms.rllib.pack import build_member_modules
 
 from conftest import SMALL, make_point_reach, module_state, small_config
@@ -159,7 +160,29 @@ def test_each_member_takes_exactly_the_updates_it_owes(ray_local):
     algo.stop()
 
 
-@pytest.mark.parametrize("method", ["jsrl", "ibrl", "residual"])
+def test_a_residual_pack_evaluates_each_member_with_its_expert_as_its_single_seed_trial(ray_local):
+    algo = small_config("residual", member_seeds=SEEDS).build_algo()
+    members = algo.train()["tte_pack"]
+    assert all(m.buffer.with_expert_actions and len(m.buffer) > 0 for m in algo.pack.members)
+    for k, seed in enumerate(SEEDS):
+        single = small_config("residual", seed=seed).build_algo()
+        first = single.train()["tte"]["evaluations"][0]
+        single.stop()
+        # at step 0 the zero-initialised agent adds nothing: the expert's return, not the
+        # return of the agent acting alone
+        assert members[k]["evaluations"][0] == first, seed
+        assert members[k]["evaluations"][0]["eval_at_steps"] == 0
+    first = algo.pack.members[0]  # after learning too, the evaluation deploys agent + expert
+    actor, n = algo.pack.pop.member_actor(0), algo.config.eval_episodes
+    with_expert = evaluate_policy(first.guidance.deployed_policy(actor), first.eval_env, n, 10_000, False)
+    by_itself = evaluate_policy(actor, first.eval_env, n, 10_000, False)
+    last = members[0]["evaluations"][-1]["eval_return_mean"]
+    assert last == pytest.approx(float(np.mean(with_expert)))
+    assert last != pytest.approx(float(np.mean(by_itself)), abs=1e-3)
+    algo.stop()
+
+
+@pytest.mark.parametrize("method", ["jsrl", "ibrl"])
 def test_a_pack_refuses_the_methods_whose_expert_guidance_it_does_not_run(method):
     with pytest.raises(ValueError, match="--pack-seeds 1"):
         small_config(method, member_seeds=SEEDS).validate()

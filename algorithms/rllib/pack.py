@@ -8,7 +8,9 @@ with seed ``s_k`` is: its skip env (from the trial's ``SkipEnvSettings``, first 
 ``torch.manual_seed(s_k)``), its torch RNG stream (the global RNG's state right after that
 build, now a generator of its own), its evaluation env and seeds (``10_000 + 1000 s_k``).
 Nothing is shared but the batched forward and the batched update
-(:mod:`tte.algorithms.population`, :mod:`tte.algorithms.population_update`).
+(:mod:`tte.algorithms.population`, :mod:`tte.algorithms.population_update`).  A method that
+needs the expert at deployment (residual RL) evaluates each member with its own clean
+expert, as its single-seed trial does (:meth:`ExpertGuidance.deployed_policy`).
 
 Lockstep: every loop step, each live member that is not more than J − 1 real steps ahead of
 the slowest takes one skip decision (one batched forward for all; the members' expert asks
@@ -46,6 +48,7 @@ from tte.algorithms.faults import TrialFault, one_line
 from tte.algorithms.lockstep import Lockstep, pack_experts
 from tte.algorithms.population import Population
 from tte.algorithms.population_update import MemberLossError, PopulationLearner, UpdateSettings
+from tte.algorithms.rllib.guidance import ExpertGuidance
 from tte.algorithms.settings import (
     SkipEnvSettings,
     make_base_env,
@@ -72,6 +75,7 @@ class Member:
     eval_env: Any
     label: str  # "env <env>, expert <expert>" for error lines
     noisy_eval_env: Any = None  # an obs_noise trial's noisy env, evaluated beside the clean one
+    guidance: Any = None  # its ExpertGuidance: what its evaluation deploys (residual RL: + expert)
     status: str = "running"
     error: str | None = None
     obs: np.ndarray | None = None
@@ -152,10 +156,13 @@ class Pack:
             Member(seed=s, env=make_skip_env(replace(member_settings(settings, s), expert=e)), label=label,
                    buffer=SkipReplayBuffer(cfg.buffer_capacity, obs_space.shape[0], act_space[0].shape[0],
                                            self.max_skip, cfg.gamma, with_labels=cfg.imitation,
-                                           terminal_subskips=cfg.terminal_subskips, seed=s),
+                                           terminal_subskips=cfg.terminal_subskips,
+                                           with_expert_actions=cfg.records_expert_actions, seed=s),
                    eval_env=unit_action_env(make_base_env(settings.env, settings.env_kwargs)),
                    noisy_eval_env=noisy_eval_env(member_settings(settings, s)))
             for s, e in zip(self.seeds, experts, strict=True)]
+        for m in self.members:
+            m.guidance = ExpertGuidance(cfg, m.eval_env, 10_000 + 1000 * m.seed)
         self.lockstep = Lockstep([m.env for m in self.members])
         modules, generators = build_member_modules(cfg, spaces, self.seeds)
         mc = cfg.model_config
@@ -292,10 +299,11 @@ class Pack:
             if not m.running:
                 continue
             try:
-                returns = evaluate_policy(self.pop.member_actor(k), m.eval_env, self.config.eval_episodes,
+                policy = m.guidance.deployed_policy(self.pop.member_actor(k))
+                returns = evaluate_policy(policy, m.eval_env, self.config.eval_episodes,
                                           10_000 + 1000 * m.seed, self._drop_nonfinite)
                 noisy = None if m.noisy_eval_env is None else evaluate_policy(
-                    self.pop.member_actor(k), m.noisy_eval_env, self.config.eval_episodes,
+                    policy, m.noisy_eval_env, self.config.eval_episodes,
                     10_000 + 1000 * m.seed, self._drop_nonfinite)
             except Exception as exc:  # noqa: BLE001 - the member's evaluation env
                 self._fail(k, exc)

@@ -98,9 +98,9 @@ class Method:
     @property
     def packable(self) -> bool:
         """Its seeds can train together in a seed pack (``tte.algorithms.rllib.pack``); a jump
-        start and IBRL's choice between proposals train one seed per trial, whatever the
+        start (its curriculum is one per trial) trains one seed per trial, whatever the
         sweep's ``seeds_per_trial``."""
-        return self.jump_start is None and not self.expert_target
+        return self.jump_start is None
 
     @property
     def residual(self) -> bool:

@@ -281,6 +281,17 @@ class Population:
                 j = torch.where(coins, torch.stack([r for _, r in draws]), j)
             return a.cpu(), j.cpu()
 
+    def member_target_q(self, k: int) -> Any:
+        """Member ``k``'s target twin critic as a callable ``(obs [P, d], act [P, k]) -> [2, P]``
+        on the CPU (what IBRL's choice between proposals reads, ``ibrl.proposal_values``); it
+        shares the target's storage, so it follows every Polyak step."""
+        net = self.targets["q"].slice(k, k + 1)
+
+        def target_q(obs: torch.Tensor, act: torch.Tensor) -> torch.Tensor:
+            x = critic_input(obs.to(self.device)[None], act.to(self.device)[None])
+            return net(x)[0].squeeze(-1).cpu()
+        return target_q
+
     # -- members as single-seed modules ----------------------------------------------
     def member_state_dict(self, k: int) -> dict[str, torch.Tensor]:
         """Member ``k`` in the single-seed ``TTETorchRLModule`` state-dict layout (networks

@@ -10,6 +10,9 @@ optimizers step and, on the actor's (delayed) steps, the targets follow by Polya
 - ``actor_critic="separate"``: TD3 twin critic; skip critic by eq. (4) or TempoRL's target
   (``skip_target="critic"``); actor ``-Q_1(s, π(s))`` every ``policy_delay`` updates.
 - ``imitation`` (DAgger): the actor regresses the expert's labels every update.
+- ``expert_target`` (IBRL, the ``"separate"`` layout without skips): the critic's target
+  bootstraps on the better of ``π~(s') + ε`` and the recorded ``expert(s')``
+  (``losses.ibrl_critic_loss``); the actor is TD3's.
 - ``residual_scale`` (residual RL, the ``"separate"`` layout without skips): the critic's
   target action and the actor's are ``clip(expert + scale · π, -1, 1)`` with the recorded
   ``expert(s')`` and ``expert(s)`` (``losses.residual_critic_loss`` / ``residual_actor_loss``).
@@ -34,6 +37,7 @@ import torch
 import torch.nn.functional as F
 
 from tte.algorithms.faults import NonFiniteLossError
+from tte.algorithms.ibrl import ibrl_target
 from tte.algorithms.losses import preact_penalty
 from tte.algorithms.population import Population, critic_input
 from tte.algorithms.residual import residual_action
@@ -69,6 +73,7 @@ class UpdateSettings:
     actor_critic: str = "separate"
     actor_preact_penalty: float = 0.0
     imitation: bool = False
+    expert_target: bool = False
     residual_scale: float | None = None
     fused_adam: bool = True
 
@@ -108,13 +113,20 @@ def target_action(pop: Population, next_obs: torch.Tensor, members: list[int],
 
 def critic_losses(pop: Population, b: dict, members: list[int], s: UpdateSettings) -> dict[int, torch.Tensor]:
     """TD3 twin-critic loss of each member (``losses.critic_loss``; residual RL's target
-    action on the recorded ``expert(s')`` with a ``residual_scale``)."""
+    action on the recorded ``expert(s')`` with a ``residual_scale``; IBRL's target on the
+    better of the two proposals at ``s'`` with ``expert_target``)."""
     with torch.no_grad():
-        a2 = target_action(pop, b["new_obs"], members, s)
+        next_obs = b["new_obs"]
+        a2 = target_action(pop, next_obs, members, s)
         if s.residual_scale is not None:
             a2 = residual_action(b["next_expert_act"], a2, s.residual_scale)
-        q_next = pop.targets["q"](critic_input(b["new_obs"], a2)).squeeze(-1)  # [K, 2, B]
-        y = td3_target(b["rewards"], b["terminateds"], q_next[:, 0], q_next[:, 1], s.gamma)
+        q_next = pop.targets["q"](critic_input(next_obs, a2)).squeeze(-1)  # [K, 2, B]
+        if s.expert_target:
+            q_expert = pop.targets["q"](critic_input(next_obs, b["next_expert_act"])).squeeze(-1)
+            y = ibrl_target(b["rewards"], b["terminateds"], q_next.transpose(0, 1),
+                            q_expert.transpose(0, 1), s.gamma)
+        else:
+            y = td3_target(b["rewards"], b["terminateds"], q_next[:, 0], q_next[:, 1], s.gamma)
     q = pop.nets["q"](critic_input(b["obs"], b["actions"])).squeeze(-1)
     return {k: _mse(q[:, 0], y, k) + _mse(q[:, 1], y, k) for k in members}
 

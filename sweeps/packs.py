@@ -8,8 +8,7 @@ its name and its params plus ``seeds_per_trial``): every member is tracked and a
 as that trial, so packed and unpacked seeds read alike.
 
 A method that cannot train in a pack (:attr:`tte.algorithms.methods.Method.packable`:
-JSRL, IBRL) keeps one seed per trial, its grid points' ``seeds_per_trial``
-at 1.
+JSRL) keeps one seed per trial, its grid points' ``seeds_per_trial`` at 1.
 
 A member the archive holds as finished (``SweepSpec.skip``) leaves its pack: the pack
 runs for its other members only, and a pack with none left is not run.  Packs are cut

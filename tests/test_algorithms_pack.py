@@ -14,6 +14,7 @@ import torch
 from tte.algorithms import build_config
 from tte.algorithms.checkpoint import CheckpointError, load_policy
 from tte.algorithms.evaluation import evaluate_policy
+from tte.algorithms.ibrl import proposal_values
 from tte.algorithms.rllib.pack import build_member_modules
 
 from conftest import SMALL, make_point_reach, module_state, small_config
@@ -182,7 +183,36 @@ def test_a_residual_pack_evaluates_each_member_with_its_expert_as_its_single_see
     algo.stop()
 
 
-@pytest.mark.parametrize("method", ["jsrl", "ibrl"])
+def test_an_ibrl_pack_chooses_and_evaluates_each_member_with_its_own_target_critic(ray_local):
+    algo = small_config("ibrl", member_seeds=SEEDS).build_algo()
+    pack = algo.pack
+    rng = np.random.default_rng(0)
+    singles = []
+    for k, seed in enumerate(SEEDS):
+        single = small_config("ibrl", seed=seed).build_algo()
+        module = single.learner_group._learner.module["default_policy"].unwrapped()
+        for _ in range(20):  # member k's chooser is its single-seed trial's, value for value
+            obs = rng.uniform(-1, 1, pack.obs_dim).astype(np.float32)
+            proposals = rng.uniform(-1, 1, (2, pack.pop.act_dim)).astype(np.float32)
+            assert torch.equal(proposal_values(pack.pop.member_target_q(k), obs, proposals),
+                               proposal_values(module.target_q, obs, proposals))
+            assert pack.members[k].env.proposal_scorer(obs, proposals) == \
+                module.choose_proposal(obs, proposals)
+        singles.append(single)
+    members = algo.train()["tte_pack"]
+    for k, single in enumerate(singles):
+        first = single.train()["tte"]
+        # before learning the two trials' hybrids are the same: the same critic, the same expert
+        assert members[k]["evaluations"][0] == first["evaluations"][0], k
+        assert "eval_hybrid_return_mean" in members[k]["evaluations"][-1]
+        assert set(members[k]) == set(first) | {"seed", "status", "error"}
+        single.stop()
+    assert all(m.buffer.with_expert_actions for m in pack.members)
+    assert pack.learner.s.expert_target
+    algo.stop()
+
+
+@pytest.mark.parametrize("method", ["jsrl"])
 def test_a_pack_refuses_the_methods_whose_expert_guidance_it_does_not_run(method):
     with pytest.raises(ValueError, match="--pack-seeds 1"):
         small_config(method, member_seeds=SEEDS).validate()

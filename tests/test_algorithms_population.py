@@ -2,7 +2,7 @@
 
 (a) K = 1 reproduces the RLlib learner exactly; (b) member i of K = 3 matches the single-seed
 run with seed i; (c) one member's data never reaches another member; in both actor-critic
-layouts, with DAgger's imitation loss and residual RL's losses too.
+layouts, with DAgger's imitation loss, IBRL's target and residual RL's losses too.
 """
 
 from __future__ import annotations
@@ -20,8 +20,9 @@ from tte.algorithms.population_update import MemberLossError, PopulationLearner,
 from conftest import small_config
 
 N_UPDATES = 6  # three actor steps at policy_delay 2: every branch of the update runs
-#: skip; separate + skip critic; no skips; imitation; residual RL's losses on the expert's actions
-LAYOUTS = ["ours", "temporl", "td3", "dagger", "residual"]
+#: skip; separate + skip critic; no skips; imitation; IBRL's target and residual RL's losses,
+#: both on the expert's recorded actions
+LAYOUTS = ["ours", "temporl", "td3", "dagger", "ibrl", "residual"]
 
 
 def filled_algo(method: str, seed: int, **settings):

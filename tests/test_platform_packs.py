@@ -63,25 +63,25 @@ def test_one_seed_per_trial_is_the_grid_without_packs():
 
 
 def test_methods_that_cannot_pack_keep_one_seed_per_trial():
-    """JSRL and IBRL do not run in a pack (the learner refuses them): in a packed sweep (the
-    degradation sweep's paper scale) each of their seeds is its own trial, with the
-    single-seed params, and the other methods, residual RL too, are packed."""
+    """JSRL does not run in a pack (the learner refuses it): in a packed sweep (the
+    degradation sweep's paper scale) each of its seeds is its own trial, with the
+    single-seed params, and the other methods, IBRL and residual RL too, are packed."""
     spec = sweeps.load("degrade", "paper")
     assert spec.seeds_per_trial == 3
     by_method: dict[str, list] = {}
     for pack in packs(spec):
         by_method.setdefault(pack.lead.method, []).append(pack)
-    for method in ("jsrl", "ibrl"):
+    for method in ("jsrl",):
         assert all(not p.packed and len(p.members) == 1 for p in by_method[method])
         assert len(by_method[method]) == 7 * 3  # every cell, every seed
         assert all("seeds_per_trial" not in p.lead.params() for p in by_method[method])
         assert all("members" not in c for c in _configs(spec) if c["params"]["method"] == method)
-    for method in ("ours", "dagger", "residual", "td3", "temporl"):
+    for method in ("ours", "dagger", "ibrl", "residual", "td3", "temporl"):
         assert all(p.packed and p.seeds == [0, 1, 2] for p in by_method[method])
-    assert len(packs(spec)) == 5 * 7 - 2 * 6 + 2 * 7 * 3  # td3, temporl: one cell
-    assert "(ibrl, jsrl: one seed per trial)" in describe(spec)
+    assert len(packs(spec)) == 6 * 7 - 2 * 6 + 7 * 3  # td3, temporl: one cell
+    assert "(jsrl: one seed per trial)" in describe(spec)
     # a spec saved before the rule (a run resumed from it) keeps the trials it saved
-    assert len(packs(replace(spec, split_unpackable=False))) == 5 * 7 - 2 * 6 + 2 * 7
+    assert len(packs(replace(spec, split_unpackable=False))) == 6 * 7 - 2 * 6 + 7
 
 
 def test_only_the_members_that_did_not_fail_are_evaluated_as_a_pack_finishes():

@@ -176,9 +176,16 @@ class ExpertGuidance:
         learner = compat.local_learner(algo.learner_group) if self.hybrid else None
         if learner is None:  # the target critic lives with a local learner only
             return {}
-        m = learner.module[DEFAULT_MODULE_ID].unwrapped()
+        return self.hybrid_evaluation(actor, learner.module[DEFAULT_MODULE_ID].unwrapped().target_q)
+
+    def hybrid_evaluation(self, actor: Any, target_q: Any) -> dict[str, float]:
+        """IBRL: ``{"eval_hybrid_return_mean": ...}``, the hybrid of ``actor`` and the clean
+        expert chosen by ``target_q`` (a twin critic, ``ibrl.TwinQ``) on the evaluation's
+        episodes; ``{}`` for the other methods."""
+        if not self.hybrid:
+            return {}
         return {"eval_hybrid_return_mean": self._mean_return(
-            HybridPolicy(actor, m.target_q, self.expert), self.eval_env, self.config.eval_episodes)}
+            HybridPolicy(actor, target_q, self.expert), self.eval_env, self.config.eval_episodes)}
 
     def _mean_return(self, policy: Any, env: gym.Env, episodes: int) -> float:
         returns = evaluate_policy(policy, env, episodes, self.eval_seed,

@@ -10,7 +10,10 @@ build, now a generator of its own), its evaluation env and seeds (``10_000 + 100
 Nothing is shared but the batched forward and the batched update
 (:mod:`tte.algorithms.population`, :mod:`tte.algorithms.population_update`).  A method that
 needs the expert at deployment (residual RL) evaluates each member with its own clean
-expert, as its single-seed trial does (:meth:`ExpertGuidance.deployed_policy`).
+expert, as its single-seed trial does (:meth:`ExpertGuidance.deployed_policy`).  IBRL's
+members choose between their proposals with their own target critics
+(:meth:`~tte.algorithms.population.Population.member_target_q`) and each evaluates its
+hybrid with its own clean expert after every evaluation.
 
 Lockstep: every loop step, each live member that is not more than J − 1 real steps ahead of
 the slowest takes one skip decision (one batched forward for all; the members' expert asks
@@ -35,6 +38,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass, field, replace
+from functools import partial
 from typing import Any
 
 import numpy as np
@@ -45,6 +49,7 @@ from tte.algorithms.buffer import SkipReplayBuffer
 from tte.algorithms.evaluation import evaluate_policy
 from tte.algorithms.expert_calls import REASONS
 from tte.algorithms.faults import TrialFault, one_line
+from tte.algorithms.ibrl import choose_proposal, proposal_values
 from tte.algorithms.lockstep import Lockstep, pack_experts
 from tte.algorithms.population import Population
 from tte.algorithms.population_update import MemberLossError, PopulationLearner, UpdateSettings
@@ -134,6 +139,12 @@ def noisy_eval_env(settings: SkipEnvSettings) -> Any:
     return unit_action_env(noisy) if noisy is not None else None
 
 
+def choose_with(target_q: Any, obs: np.ndarray, proposals: np.ndarray) -> int:
+    """IBRL's choice at ``obs [d]`` among ``proposals [P, k]`` (the agent's first) by
+    ``target_q`` (``TTETorchRLModule.choose_proposal`` with a member's target critic)."""
+    return choose_proposal(proposal_values(target_q, obs, proposals))
+
+
 class Pack:
     """K members in lockstep; :meth:`train_iteration` is one ``train()`` of the trial."""
 
@@ -170,6 +181,9 @@ class Pack:
                          exploration_noise=mc.get("exploration_noise", 0.1),
                          skip_epsilon=mc.get("skip_epsilon", 0.1), device=cfg.learner_device)
         self.learner = PopulationLearner(pop, UpdateSettings.of(cfg), cfg.member_group_size)
+        if cfg.expert_target:  # IBRL: each member's env asks its own target critic
+            for k, m in enumerate(self.members):
+                m.env.proposal_scorer = partial(choose_with, pop.member_target_q(k))
         self.obs_dim = int(obs_space.shape[0])
 
     @property
@@ -299,12 +313,15 @@ class Pack:
             if not m.running:
                 continue
             try:
-                policy = m.guidance.deployed_policy(self.pop.member_actor(k))
+                actor = self.pop.member_actor(k)
+                policy = m.guidance.deployed_policy(actor)
                 returns = evaluate_policy(policy, m.eval_env, self.config.eval_episodes,
                                           10_000 + 1000 * m.seed, self._drop_nonfinite)
                 noisy = None if m.noisy_eval_env is None else evaluate_policy(
                     policy, m.noisy_eval_env, self.config.eval_episodes,
                     10_000 + 1000 * m.seed, self._drop_nonfinite)
+                hybrid = (m.guidance.hybrid_evaluation(actor, self.pop.member_target_q(k))
+                          if self.config.expert_target else {})  # IBRL's, with the clean expert
             except Exception as exc:  # noqa: BLE001 - the member's evaluation env
                 self._fail(k, exc)
                 continue
@@ -315,6 +332,7 @@ class Pack:
                            "eval_at_steps": m.real_steps}
             if noisy is not None:  # the reported score stays the clean env's
                 m.last_eval["eval_noisy_return_mean"] = float(np.nanmean(noisy))
+            m.last_eval |= hybrid
             m.evaluations.append(dict(m.last_eval))
             interval = self.config.eval_interval
             m.next_eval = (m.real_steps // interval + 1) * interval

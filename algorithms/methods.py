@@ -64,6 +64,10 @@ class Method:
     expert_target: bool = False
     """The 1-step critic's target takes the max over ``{π~(s') + ε, expert(s')}`` of the
     pessimistic target twins (IBRL), with ``expert(s')`` recorded at collection."""
+    packable: bool = True
+    """Its seeds can train together in a seed pack (``tte.algorithms.rllib.pack``: every mode
+    of the table can); a row with False trains one seed per trial, whatever the sweep's
+    ``seeds_per_trial`` (e.g. a method whose loop a pack does not run)."""
     paper_claim: str | None = None
     """What its own paper reports against reinforcement learning from scratch
     (:data:`FROM_SCRATCH`): ``docs/benchmark.md`` sets it against the degradation sweep's
@@ -94,13 +98,6 @@ class Method:
         """Every transition carries ``expert(s)`` and ``expert(s')`` into the buffer (the
         losses of IBRL's target and of the residual actor and critic need them)."""
         return self.mode in ("propose", "add_to_expert")
-
-    @property
-    def packable(self) -> bool:
-        """Its seeds can train together in a seed pack (``tte.algorithms.rllib.pack``); a jump
-        start (its curriculum is one per trial) trains one seed per trial, whatever the
-        sweep's ``seeds_per_trial``."""
-        return self.jump_start is None
 
     @property
     def residual(self) -> bool:

@@ -32,7 +32,7 @@ scales:
     eval_episodes: 10                  # the cartpole sweep's protocol: 10 episodes every 5k steps
     held_out_episodes: 20              # as each trial finishes: its final policy and its expert on 20 shared episodes
     checkpoint_every: 10
-    seeds_per_trial: 3                 # a cell's 3 seeds of every method but JSRL train as one pack; JSRL one seed per trial (--pack-seeds 1 undoes it)
+    seeds_per_trial: 3                 # a cell's 3 seeds of each method train as one pack (--pack-seeds 1 undoes it)
     overrides: {sample_chunk: 1}
   smoke:                               # every cell, fewer methods: minutes on 2 cores
     methods: [ours, residual, td3]

@@ -7,8 +7,8 @@ member of a pack is the grid point a single-seed sweep would run (:class:`TrialP
 its name and its params plus ``seeds_per_trial``): every member is tracked and archived
 as that trial, so packed and unpacked seeds read alike.
 
-A method that cannot train in a pack (:attr:`tte.algorithms.methods.Method.packable`:
-JSRL) keeps one seed per trial, its grid points' ``seeds_per_trial`` at 1.
+A method row with :attr:`tte.algorithms.methods.Method.packable` False (none of the table's
+rows) keeps one seed per trial, its grid points' ``seeds_per_trial`` at 1.
 
 A member the archive holds as finished (``SweepSpec.skip``) leaves its pack: the pack
 runs for its other members only, and a pack with none left is not run.  Packs are cut

@@ -193,7 +193,7 @@ class SweepSpec:
     plot: PlotSpec = field(default_factory=PlotSpec)
     skip: tuple[str, ...] = ()  # trial names that finished earlier (the archive): not run
     seeds_per_trial: int = 1  # seeds trained together in one trial (tte.sweeps.packs)
-    #: a method that cannot pack (``Method.packable``) keeps one seed per trial; False in a
+    #: a method row that cannot pack (``Method.packable`` False) keeps one seed per trial; False in a
     #: spec saved before the rule (its resumed run keeps the trial list it saved)
     split_unpackable: bool = True
     gpus_per_trial: float = 0.0  # GPUs Tune gives each trial (> 0: the learner on "cuda")

@@ -212,11 +212,37 @@ def test_an_ibrl_pack_chooses_and_evaluates_each_member_with_its_own_target_crit
     algo.stop()
 
 
-@pytest.mark.parametrize("method", ["jsrl"])
-def test_a_pack_refuses_the_methods_whose_expert_guidance_it_does_not_run(method):
-    with pytest.raises(ValueError, match="--pack-seeds 1"):
-        small_config(method, member_seeds=SEEDS).validate()
-    small_config(method, member_seeds=[0]).validate()  # one seed: the single-seed trial
+def test_a_jsrl_pack_runs_each_members_curriculum_as_its_single_seed_trial(ray_local):
+    """PointReach (20 steps): each member measures its own H0 = 20 and evaluates its combined
+    policy every 100 of its real steps, 10 times in 1000 steps, as its single-seed trial does
+    (``test_jsrl_runs_through_the_learner_and_its_curriculum_advances``); the curriculum's h
+    reaches the member's own env, and a checkpoint restores every member's curriculum."""
+    kw = dict(steps_per_iteration=1000, jsrl_eval_interval=100, degrade=("bias", 0.5))
+    config = small_config("jsrl", member_seeds=SEEDS, **kw)
+    algo = config.build_algo()
+    members = algo.train()["tte_pack"]
+    for k, seed in enumerate(SEEDS):
+        single = small_config("jsrl", seed=seed, **kw).build_algo()
+        alone = single.train()["tte"]
+        single.stop()
+        got = members[k]
+        assert set(got) == set(alone) | {"seed", "status", "error"}
+        assert got["status"] == "running"
+        # H0 and the first window (h = H0: the member's own biased expert alone) as alone
+        assert got["expert_horizon"] == alone["expert_horizon"] == 20.0
+        assert got["combined_evaluations"] == alone["combined_evaluations"] == 10.0
+        assert got["guide_stage"] >= 1.0 and np.isfinite(got["combined_return_mean"])
+        assert algo.pack.members[k].env.guide_steps == got["next_guide_steps"]
+    biases = {float(algo.pack.members[k].guidance.trained[0].expert.bias[0]) for k in range(3)}
+    assert len(biases) == 3  # each member's curriculum judges its own seed's biased expert
+    state = algo.get_state()
+    algo.stop()
+    restored = config.build_algo()
+    restored.set_state(state)
+    for k, m in enumerate(restored.pack.members):
+        assert m.guidance.curriculum.stage == members[k]["guide_stage"]
+        assert m.guidance.next_curriculum_step == 1100
+    restored.stop()
 
 
 @pytest.mark.parametrize("share", ["auto", "never"])

@@ -62,20 +62,31 @@ def test_one_seed_per_trial_is_the_grid_without_packs():
     assert not any("members" in c or "seeds_per_trial" in c["params"] for c in got)
 
 
-def test_methods_that_cannot_pack_keep_one_seed_per_trial():
-    """JSRL does not run in a pack (the learner refuses it): in a packed sweep (the
-    degradation sweep's paper scale) each of its seeds is its own trial, with the
-    single-seed params, and the other methods, IBRL and residual RL too, are packed."""
+def test_every_method_of_the_table_packs():
+    """The degradation sweep's paper scale packs each cell's 3 seeds of every method, the
+    guided ones (JSRL, IBRL, residual RL) too."""
     spec = sweeps.load("degrade", "paper")
     assert spec.seeds_per_trial == 3
+    assert all(p.packed and p.seeds == [0, 1, 2] for p in packs(spec))
+    assert len(packs(spec)) == 5 * 7 + 2  # td3, temporl: the clean cell only
+    assert "one seed per trial" not in describe(spec)
+
+
+def test_a_method_that_cannot_pack_keeps_one_seed_per_trial(monkeypatch):
+    """A row with ``packable=False``: in a packed sweep each of its seeds is its own trial,
+    with the single-seed params, and the other methods are packed."""
+    from tte.algorithms import methods
+
+    monkeypatch.setitem(methods.METHODS, "jsrl", replace(methods.METHODS["jsrl"], packable=False))
+    spec = sweeps.load("degrade", "paper")
     by_method: dict[str, list] = {}
     for pack in packs(spec):
         by_method.setdefault(pack.lead.method, []).append(pack)
-    for method in ("jsrl",):
-        assert all(not p.packed and len(p.members) == 1 for p in by_method[method])
-        assert len(by_method[method]) == 7 * 3  # every cell, every seed
-        assert all("seeds_per_trial" not in p.lead.params() for p in by_method[method])
-        assert all("members" not in c for c in _configs(spec) if c["params"]["method"] == method)
+    jsrl = by_method["jsrl"]
+    assert all(not p.packed and len(p.members) == 1 for p in jsrl)
+    assert len(jsrl) == 7 * 3  # every cell, every seed
+    assert all("seeds_per_trial" not in p.lead.params() for p in jsrl)
+    assert all("members" not in c for c in _configs(spec) if c["params"]["method"] == "jsrl")
     for method in ("ours", "dagger", "ibrl", "residual", "td3", "temporl"):
         assert all(p.packed and p.seeds == [0, 1, 2] for p in by_method[method])
     assert len(packs(spec)) == 6 * 7 - 2 * 6 + 7 * 3  # td3, temporl: one cell

@@ -126,9 +126,6 @@ class TTEConfig(AlgorithmConfig):
         if self.is_pack:
             if len(set(self.member_seeds)) != len(self.member_seeds):
                 raise ValueError(f"member_seeds must differ, got {list(self.member_seeds)}")
-            if self.jump_start:
-                raise ValueError("a pack (member_seeds) does not run a jump start: train such a "
-                                 "method one seed per trial (--pack-seeds 1)")
             if self.bf16_autocast or self.compile_losses or self.num_env_runners or self.num_learners:
                 raise ValueError("a pack (member_seeds) runs fp32, uncompiled, with its envs and "
                                  "its learner in the trial's process")

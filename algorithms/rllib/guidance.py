@@ -68,8 +68,11 @@ class ExpertGuidance:
     """The guided methods' additions to one ``TTE`` algorithm (inactive for the others:
     every hook is then a no-op and ``deployed_policy`` the agent itself)."""
 
-    def __init__(self, config: Any, eval_env: gym.Env, eval_seed: int) -> None:
+    def __init__(self, config: Any, eval_env: gym.Env, eval_seed: int,
+                 settings: Any = None) -> None:
         self.config = config
+        #: the trial's ``SkipEnvSettings`` (a pack member's: its degradation drawn from its seed)
+        self.settings = settings if settings is not None else config.skip_env_settings
         self.jump_start: str | None = getattr(config, "jump_start", None)
         self.hybrid = bool(getattr(config, "expert_target", False))
         self.with_expert = bool(getattr(config, "evaluate_with_expert", False))
@@ -87,7 +90,7 @@ class ExpertGuidance:
         return bool(self.jump_start or self.hybrid or self.with_expert)
 
     def _unit(self, expert: Any) -> UnitExpert:
-        settings = self.config.skip_env_settings
+        settings = self.settings
         base = make_base_env(settings.env, settings.env_kwargs)
         box = base.action_space
         base.close()
@@ -98,7 +101,7 @@ class ExpertGuidance:
         """The trial's clean expert in [-1, 1] units, the one deployment uses (built on first
         use; a ``mismatch`` cell's is the MPC of the env's own model)."""
         if self._expert is None:
-            settings = self.config.skip_env_settings
+            settings = self.settings
             self._expert = self._unit(clean_expert(settings.expert, settings.degradation))
         return self._expert
 
@@ -108,7 +111,7 @@ class ExpertGuidance:
         degradation) in [-1, 1] units and the training env (noisy for ``obs_noise``), taking
         actions in [-1, 1]."""
         if self._trained is None:
-            settings = self.config.skip_env_settings
+            settings = self.settings
             expert, env = degrade(settings.expert, make_base_env(settings.env, settings.env_kwargs),
                                   settings.degradation)
             self._trained = (self._unit(expert), unit_action_env(env))
@@ -119,6 +122,11 @@ class ExpertGuidance:
         """Give every env runner the current expert horizon (JSRL); measures H0 first."""
         if not self.jump_start:
             return
+        self.measure_horizon()
+        self._push(algo)
+
+    def measure_horizon(self) -> None:
+        """JSRL: measure H0 (once) and start the curriculum at it."""
         if self.horizon is None:
             expert, env = self.trained
             self.horizon = mean_episode_length(expert, env, self.config.jsrl_expert_episodes,
@@ -127,13 +135,16 @@ class ExpertGuidance:
                 self.curriculum = JumpStartCurriculum(self.horizon, self.config.jsrl_stages,
                                                       self.config.jsrl_window,
                                                       self.config.jsrl_tolerance)
-        self._push(algo)
+
+    def guide(self) -> tuple[int, bool]:
+        """``(steps, random)`` for ``SkipMDPWrapper.set_guide``: the curriculum's ``h``, or
+        ``H0`` to draw ``h`` from per episode (``jsrl_random``)."""
+        if self.curriculum is not None:
+            return self.curriculum.guide_steps, False
+        return int(round(self.horizon or 0)), True
 
     def _push(self, algo: Any) -> None:
-        if self.curriculum is not None:
-            steps, random = self.curriculum.guide_steps, False
-        else:
-            steps, random = int(round(self.horizon or 0)), True
+        steps, random = self.guide()
         algo.env_runner_group.foreach_env_runner(lambda r: _set_guide(steps, random, r))
 
     def deployed_policy(self, actor: Any) -> Any:
@@ -151,11 +162,18 @@ class ExpertGuidance:
 
     def curriculum_step(self, algo: Any, actor: Any, real_steps: int) -> None:
         """JSRL, once ``real_steps`` reaches :attr:`next_curriculum_step`: evaluate the
+        combined policy and give the next episodes of every env runner the new ``h``
+        (:meth:`evaluate_curriculum`)."""
+        if self.evaluate_curriculum(actor, real_steps):
+            self._push(algo)
+
+    def evaluate_curriculum(self, actor: Any, real_steps: int) -> bool:
+        """JSRL, once ``real_steps`` reaches :attr:`next_curriculum_step`: evaluate the
         combined policy at the current ``h`` (the trial's expert for ``h`` steps, then
-        ``actor``, on the training env, ``jsrl_eval_episodes`` episodes), feed the
-        advancement rule, and give the next episodes the new ``h``."""
+        ``actor``, on the training env, ``jsrl_eval_episodes`` episodes) and feed the
+        advancement rule; True when ``h`` moved (the envs need :meth:`guide` again)."""
         if self.curriculum is None or real_steps < self.next_curriculum_step:
-            return
+            return False
         interval = self.config.jsrl_eval_interval  # on a fixed grid: K, 2K, ... real steps
         self._curriculum_due = (real_steps // interval + 1) * interval
         self.combined_evaluations += 1
@@ -165,10 +183,10 @@ class ExpertGuidance:
         ret = self._mean_return(ExpertFirst(actor, expert, h), env, self.config.jsrl_eval_episodes)
         self._metrics |= {"combined_return_mean": ret, "guide_steps": float(h),
                           "combined_evaluations": float(self.combined_evaluations)}
-        if self.curriculum.record(ret):
-            self._push(algo)
+        moved = self.curriculum.record(ret)
         self._metrics |= {"guide_stage": float(self.curriculum.stage),
                           "next_guide_steps": float(self.curriculum.guide_steps)}
+        return moved
 
     def after_evaluation(self, algo: Any, actor: Any) -> dict[str, float]:
         """The evaluation's extra keys: IBRL's ``eval_hybrid_return_mean``, the hybrid's
@@ -189,7 +207,7 @@ class ExpertGuidance:
 
     def _mean_return(self, policy: Any, env: gym.Env, episodes: int) -> float:
         returns = evaluate_policy(policy, env, episodes, self.eval_seed,
-                                  self.config.skip_env_settings.drop_nonfinite_episodes)
+                                  self.settings.drop_nonfinite_episodes)
         kept = returns[~np.isnan(returns)]
         return float(kept.mean()) if kept.size else math.nan
 

@@ -13,7 +13,9 @@ needs the expert at deployment (residual RL) evaluates each member with its own 
 expert, as its single-seed trial does (:meth:`ExpertGuidance.deployed_policy`).  IBRL's
 members choose between their proposals with their own target critics
 (:meth:`~tte.algorithms.population.Population.member_target_q`) and each evaluates its
-hybrid with its own clean expert after every evaluation.
+hybrid with its own clean expert after every evaluation.  JSRL's members each measure their
+own H0 and run their own curriculum (each member's ``ExpertGuidance``, its combined policy
+evaluated every ``jsrl_eval_interval`` of its own real steps).
 
 Lockstep: every loop step, each live member that is not more than J − 1 real steps ahead of
 the slowest takes one skip decision (one batched forward for all; the members' expert asks
@@ -173,7 +175,8 @@ class Pack:
                    noisy_eval_env=noisy_eval_env(member_settings(settings, s)))
             for s, e in zip(self.seeds, experts, strict=True)]
         for m in self.members:
-            m.guidance = ExpertGuidance(cfg, m.eval_env, 10_000 + 1000 * m.seed)
+            m.guidance = ExpertGuidance(cfg, m.eval_env, 10_000 + 1000 * m.seed,
+                                        member_settings(settings, m.seed))
         self.lockstep = Lockstep([m.env for m in self.members])
         modules, generators = build_member_modules(cfg, spaces, self.seeds)
         mc = cfg.model_config
@@ -194,14 +197,16 @@ class Pack:
     def train_iteration(self) -> None:
         steps = self.config.steps_per_iteration
         targets = [m.real_steps + steps for m in self.members]
-        for m in self.members:
+        for k, m in enumerate(self.members):
             m.env.real_steps = m.real_steps
             m.evaluations, m.it = [], {"steps": 0, "expert_steps": 0, "decisions": 0, "returns": []}
+            self._guide(k)
         while True:
             acting = [k for k, m in enumerate(self.members) if m.running and m.real_steps < targets[k]]
             if not acting:
                 break
-            if any(self.members[k].real_steps >= self.members[k].next_eval for k in acting):
+            if any(self._due(self.members[k]) for k in acting):
+                self._curriculum_due()
                 self._evaluate_due()
                 continue
             lo = min(self.members[k].real_steps for k in acting)
@@ -209,10 +214,46 @@ class Pack:
             self._decide(movers)
             owed = [int(self.members[k].update_debt) for k in movers if self.members[k].running]
             self._learn(min(owed, default=0))
+        self._curriculum_due()
         self._evaluate_due()
         if not any(m.running for m in self.members):
             raise TrialFault("every member of the pack failed: "
                              + "; ".join(m.error or "" for m in self.members))
+
+    @staticmethod
+    def _due(m: Member) -> bool:
+        """An evaluation (or JSRL's curriculum evaluation) of ``m`` is due."""
+        return m.real_steps >= m.next_eval or m.real_steps >= m.guidance.next_curriculum_step
+
+    def _guide(self, k: int) -> None:
+        """JSRL: member ``k``'s H0 (measured once) and its env's current expert horizon."""
+        m = self.members[k]
+        if not (m.running and m.guidance.jump_start):
+            return
+        try:
+            m.guidance.measure_horizon()
+        except Exception as exc:  # noqa: BLE001 - the member's expert or env
+            self._fail(k, exc)
+            return
+        m.env.set_guide(*m.guidance.guide())
+
+    def _curriculum_due(self) -> None:
+        """JSRL: each member whose curriculum evaluation is due evaluates its combined policy
+        (after the updates it owes) and, where ``h`` moved, its env takes the new ``h``."""
+        due = [k for k, m in enumerate(self.members)
+               if m.running and m.real_steps >= m.guidance.next_curriculum_step]
+        if not due:
+            return
+        self._flush()
+        for k in due:
+            m = self.members[k]
+            try:
+                moved = m.guidance.evaluate_curriculum(self.pop.member_actor(k), m.real_steps)
+            except Exception as exc:  # noqa: BLE001 - the member's expert or env
+                self._fail(k, exc)
+                continue
+            if moved:
+                m.env.set_guide(*m.guidance.guide())
 
     def _fail(self, k: int, exc: BaseException) -> None:
         m = self.members[k]
@@ -363,6 +404,7 @@ class Pack:
             "dropped_episodes": m.dropped_episodes,
             **m.losses,
             "episodes": m.episodes,
+            **m.guidance.metrics(),
         }
 
     def member_state_dict(self, k: int) -> dict[str, torch.Tensor]:
@@ -372,13 +414,14 @@ class Pack:
     # -- checkpoint ----------------------------------------------------------------
     def get_state(self) -> dict[str, Any]:
         return {"learner": self.learner.get_state(),
-                "members": [{"buffer": m.buffer.get_state(),
+                "members": [{"buffer": m.buffer.get_state(), "guidance": m.guidance.get_state(),
                              **{c: getattr(m, c) for c in Member.COUNTERS}} for m in self.members]}
 
     def set_state(self, state: dict[str, Any]) -> None:
         self.learner.set_state(state["learner"])
         for m, s in zip(self.members, state["members"], strict=True):
             m.buffer.set_state(s["buffer"])
+            m.guidance.set_state(s.get("guidance"))
             for c in Member.COUNTERS:
                 setattr(m, c, s[c] if not isinstance(s[c], dict) else dict(s[c]))
             m.obs, m.first_reset = None, True  # a restored trial starts new episodes

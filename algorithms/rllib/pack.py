@@ -247,6 +247,8 @@ class Pack:
         self._flush()
         for k in due:
             m = self.members[k]
+            if not m.running:  # its last updates ended it
+                continue
             try:
                 moved = m.guidance.evaluate_curriculum(self.pop.member_actor(k), m.real_steps)
             except Exception as exc:  # noqa: BLE001 - the member's expert or env

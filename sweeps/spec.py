@@ -193,9 +193,10 @@ class SweepSpec:
     plot: PlotSpec = field(default_factory=PlotSpec)
     skip: tuple[str, ...] = ()  # trial names that finished earlier (the archive): not run
     seeds_per_trial: int = 1  # seeds trained together in one trial (tte.sweeps.packs)
-    #: a method row that cannot pack (``Method.packable`` False) keeps one seed per trial; False in a
-    #: spec saved before the rule (its resumed run keeps the trial list it saved)
-    split_unpackable: bool = True
+    #: methods whose seeds train one per trial whatever ``seeds_per_trial``; None: the rows of
+    #: the method table with ``Method.packable`` False, filled in when the spec is made, so a
+    #: saved spec keeps the rule it ran with (a resumed run keeps the trial list it saved)
+    single_seed_methods: tuple[str, ...] | None = None
     gpus_per_trial: float = 0.0  # GPUs Tune gives each trial (> 0: the learner on "cuda")
     #: cells (kind, sigma) of the expert's degradation (:mod:`tte.algorithms.degradation`);
     #: [None]: no degradation axis.  A ``mismatch`` cell swaps the MPC for its mismatched one.
@@ -203,6 +204,16 @@ class SweepSpec:
 
     def __post_init__(self) -> None:
         validate(self)
+        if self.single_seed_methods is None:
+            self.single_seed_methods = tuple(m for m in self.methods if not method_table.get(m).packable)
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        """A spec pickled by a version that did not save ``single_seed_methods`` reads back
+        with it None (unknown; every method packs): the resume reads it off the saved trial
+        names (``tte.platform.run.resume.load_saved_spec``)."""
+        state = {"single_seed_methods": None, **state}
+        state.pop("split_unpackable", None)
+        self.__dict__.update(state)
 
     @property
     def seed_list(self) -> list[int]:
@@ -243,8 +254,8 @@ class SweepSpec:
                     steps_per_iteration=self.steps_per_iteration,
                     max_skip=self.max_skip, overrides=dict(self.overrides),
                     beta_horizon=self.beta_horizon,
-                    seeds_per_trial=getattr(self, "seeds_per_trial", 1)
-                    if row.packable or not getattr(self, "split_unpackable", False) else 1)
+                    seeds_per_trial=1 if method in (self.single_seed_methods or ())
+                    else getattr(self, "seeds_per_trial", 1))
                 if p.name not in seen:
                     seen.add(p.name)
                     out.append(p)

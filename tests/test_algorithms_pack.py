@@ -15,6 +15,7 @@ from tte.algorithms import build_config
 from tte.algorithms.checkpoint import CheckpointError, load_policy
 from tte.algorithms.evaluation import evaluate_policy
 from tte.algorithms.ibrl import proposal_values
+from tte.algorithms.networks import TwinCritic
 from tte.algorithms.rllib.pack import build_member_modules
 
 from conftest import SMALL, make_point_reach, module_state, small_config
@@ -209,7 +210,25 @@ def test_an_ibrl_pack_chooses_and_evaluates_each_member_with_its_own_target_crit
         single.stop()
     assert all(m.buffer.with_expert_actions for m in pack.members)
     assert pack.learner.s.expert_target
+
+    def follows_its_target_critic(p) -> None:  # the scorer reads the live target, not a copy
+        for k in range(len(SEEDS)):
+            state = p.member_state_dict(k)
+            critic = TwinCritic(p.obs_dim, p.pop.act_dim, (64, 64))
+            critic.load_state_dict({n[len("target_q."):]: v for n, v in state.items()
+                                    if n.startswith("target_q.")})
+            obs = rng.uniform(-1, 1, p.obs_dim).astype(np.float32)
+            proposals = rng.uniform(-1, 1, (2, p.pop.act_dim)).astype(np.float32)
+            assert torch.allclose(proposal_values(p.pop.member_target_q(k), obs, proposals),
+                                  proposal_values(critic, obs, proposals), atol=1e-6)
+
+    follows_its_target_critic(pack)  # after training
+    state = algo.get_state()
     algo.stop()
+    restored = small_config("ibrl", member_seeds=SEEDS).build_algo()
+    restored.set_state(state)
+    follows_its_target_critic(restored.pack)  # and after a restore
+    restored.stop()
 
 
 def test_a_jsrl_pack_runs_each_members_curriculum_as_its_single_seed_trial(ray_local):
@@ -242,6 +261,10 @@ def test_a_jsrl_pack_runs_each_members_curriculum_as_its_single_seed_trial(ray_l
     for k, m in enumerate(restored.pack.members):
         assert m.guidance.curriculum.stage == members[k]["guide_stage"]
         assert m.guidance.next_curriculum_step == 1100
+    again = restored.train()["tte_pack"]  # the restored curriculum guides the envs again
+    for k, m in enumerate(restored.pack.members):
+        assert again[k]["combined_evaluations"] == 20.0
+        assert m.env.guide_steps == m.guidance.curriculum.guide_steps == again[k]["next_guide_steps"]
     restored.stop()
 
 

@@ -91,8 +91,41 @@ def test_a_method_that_cannot_pack_keeps_one_seed_per_trial(monkeypatch):
         assert all(p.packed and p.seeds == [0, 1, 2] for p in by_method[method])
     assert len(packs(spec)) == 6 * 7 - 2 * 6 + 7 * 3  # td3, temporl: one cell
     assert "(jsrl: one seed per trial)" in describe(spec)
-    # a spec saved before the rule (a run resumed from it) keeps the trials it saved
-    assert len(packs(replace(spec, split_unpackable=False))) == 6 * 7 - 2 * 6 + 7
+    assert spec.single_seed_methods == ("jsrl",)  # saved with the spec: a resume keeps it
+
+
+def _saved_by_an_older_version(spec, exp_dir: Path, single_seed: tuple[str, ...], **legacy) -> None:
+    """``exp_dir`` as a version before ``single_seed_methods`` saved ``spec``: its pickle
+    without the field (``legacy`` fields instead) and the trial names of its packing."""
+    import pickle
+
+    from tte.platform.locations import SPEC_FILE, SPEC_JSON
+
+    names = [p.name for p in packs(replace(spec, single_seed_methods=single_seed))]
+    old = replace(spec)
+    del old.__dict__["single_seed_methods"]
+    old.__dict__.update(legacy)
+    exp_dir.mkdir(parents=True)
+    (exp_dir / SPEC_FILE).write_bytes(pickle.dumps(old))
+    (exp_dir / SPEC_JSON).write_text(json.dumps({"trial_names": names}))
+
+
+@pytest.mark.parametrize("single_seed", [("jsrl", "ibrl", "residual"), ("jsrl", "ibrl"), ()])
+def test_a_spec_saved_by_an_older_version_resumes_with_the_packs_it_ran(tmp_path, single_seed):
+    """Runs saved before the spec kept ``single_seed_methods`` kept some methods at one seed
+    per trial (JSRL, IBRL and residual RL under the first rule; fewer later): resumed, a run
+    keeps its trial list (``param_space`` with the saved order), read off its trial names."""
+    from tte.platform.run.resume import load_saved_spec, saved_trial_order
+
+    spec = sweeps.load("degrade", "paper")
+    _saved_by_an_older_version(spec, tmp_path / "run", single_seed, split_unpackable=True)
+    saved = load_saved_spec(tmp_path / "run")
+    assert "split_unpackable" not in saved.__dict__
+    assert saved.single_seed_methods == single_seed
+    order = saved_trial_order(tmp_path / "run")
+    assert [c["name"] for c in param_space(saved, order)["tte"]["grid_search"]] == order
+    assert replace(saved, skip=()).single_seed_methods == single_seed
+    assert len(order) == (7 * 5 + 2) - 7 * len(single_seed) + 7 * 3 * len(single_seed)
 
 
 def test_only_the_members_that_did_not_fail_are_evaluated_as_a_pack_finishes():

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import pickle
+import re
 from pathlib import Path
 from typing import Any
 
@@ -36,8 +37,24 @@ def save_spec(spec: SweepSpec, exp_dir: Path, summary: dict[str, Any] | None = N
 
 
 def load_saved_spec(exp_dir: Path) -> SweepSpec:
-    """The spec experiment ``exp_dir`` was started with."""
-    return pickle.loads((exp_dir / SPEC_FILE).read_bytes())
+    """The spec experiment ``exp_dir`` was started with.  One saved by a version that did not
+    save which methods kept one seed per trial takes them from its saved trial names."""
+    spec = pickle.loads((exp_dir / SPEC_FILE).read_bytes())
+    if spec.single_seed_methods is None:
+        spec.single_seed_methods = single_seed_methods_of(saved_trial_order(exp_dir) or [],
+                                                          spec.methods)
+    return spec
+
+
+#: a pack's seeds label at the end of a trial name (``-s0-s2``, ``-s0+s2+s5``)
+_PACK_LABEL = re.compile(r"-s\d+(-s\d+|(\+s\d+)+)$")
+
+
+def single_seed_methods_of(names: list[str], methods: list[str]) -> tuple[str, ...]:
+    """The ``methods`` none of whose trials in ``names`` is a pack (a trial name starts with
+    its method; a pack's ends with its seeds label)."""
+    packed = {name.split("-", 1)[0] for name in names if _PACK_LABEL.search(name)}
+    return tuple(m for m in methods if m not in packed)
 
 
 def saved_trial_order(exp_dir: Path) -> list[str] | None:

@@ -27,9 +27,27 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
+from tte.algorithms.defaults import TABLE2
 from tte.algorithms.methods import CUSTOM_DEFAULT
 from tte.sweeps.definitions import load, names, scales
-from tte.sweeps.spec import PlotSpec, SweepError, SweepSpec, TrialPoint, custom
+from tte.sweeps.spec import PlotSpec, SweepError, SweepSpec, TrialPoint
+
+
+def custom(name: str, env: Any | Sequence[Any], expert: Any | Sequence[Any] | None = None,
+           methods: Sequence[str] = CUSTOM_DEFAULT, seeds: int | Sequence[int] = 3,
+           steps: int = 50_000, **kwargs: Any) -> SweepSpec:
+    """A :class:`SweepSpec` for your own env(s) and expert(s) (see ``tte.sweeps.run_custom``)."""
+    envs = list(env) if isinstance(env, list | tuple) else [env]
+    if expert is None:
+        experts: list[Any] = []
+    else:
+        experts = list(expert) if isinstance(expert, list | tuple) else [expert]
+    if not isinstance(methods, list | tuple):
+        raise SweepError(f"sweep {name!r}: methods must be a list, got {methods!r}")
+    kwargs.setdefault("eval_interval", max(1, min(TABLE2.eval_interval, steps // 10)))
+    return SweepSpec(name=name, methods=list(methods), envs=envs, experts=experts,
+                     seeds=list(seeds) if isinstance(seeds, list | tuple) else seeds,
+                     steps=steps, **kwargs)
 
 
 def run(name: str | SweepSpec, scale: str = "smoke", seeds: int | None = None,

@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import itertools
 import math
-from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 from typing import Any
 
@@ -441,21 +440,3 @@ def _check_expert(expert: Any, where: str) -> None:
     elif not (callable(expert) or hasattr(expert, "act")):
         raise SweepError(f"{where}: expert must be a name, an object with act() or a zero-arg "
                          f"factory, got {expert!r}")
-
-
-def custom(name: str, env: Any | Sequence[Any], expert: Any | Sequence[Any] | None = None,
-           methods: Sequence[str] = method_table.CUSTOM_DEFAULT, seeds: int | Sequence[int] = 3,
-           steps: int = 50_000, **kwargs: Any) -> SweepSpec:
-    """A :class:`SweepSpec` for your own env(s) and expert(s) (see ``tte.sweeps.run_custom``)."""
-    envs = list(env) if isinstance(env, list | tuple) else [env]
-    if expert is None:
-        experts: list[Any] = []
-    else:
-        experts = list(expert) if isinstance(expert, list | tuple) else [expert]
-    if not isinstance(methods, list | tuple):
-        raise SweepError(f"sweep {name!r}: methods must be a list, got {methods!r}")
-    kwargs.setdefault("eval_interval", max(1, min(TABLE2.eval_interval, steps // 10)))
-    return SweepSpec(name=name, methods=list(methods), envs=envs, experts=experts,
-                     seeds=list(seeds) if isinstance(seeds, list | tuple) else seeds,
-                     steps=steps, **kwargs)
-

@@ -40,6 +40,13 @@ def choose_proposal(q_twins: torch.Tensor) -> int:
     return int(torch.argmax(q_twins.min(dim=0).values))
 
 
+def choose(critic: TwinQ, obs: np.ndarray | torch.Tensor,
+           proposals: np.ndarray | torch.Tensor) -> int:
+    """IBRL's choice at one state ``obs [d]``: the index of the proposal of ``proposals
+    [P, k]`` (the agent's first) with the largest ``min_k Q_k`` of ``critic``."""
+    return choose_proposal(proposal_values(critic, obs, proposals))
+
+
 def ibrl_target(rew: torch.Tensor, term: torch.Tensor, q_agent: torch.Tensor,
                 q_expert: torch.Tensor, gamma: float) -> torch.Tensor:
     """``[B]``: ``r + γ (1 - term) max(min_k Q~_k(s', π~(s') + ε), min_k Q~_k(s', expert(s')))``;
@@ -63,4 +70,4 @@ class HybridPolicy:
         a_rl = self.agent(obs)[0]
         a_e = torch.as_tensor(self.expert.act(obs[0].numpy()))
         proposals = torch.stack([a_rl, a_e])
-        return proposals[choose_proposal(proposal_values(self.critic, obs[0], proposals))][None]
+        return proposals[choose(self.critic, obs[0], proposals)][None]

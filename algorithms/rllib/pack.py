@@ -51,7 +51,7 @@ from tte.algorithms.buffer import SkipReplayBuffer
 from tte.algorithms.evaluation import evaluate_policy
 from tte.algorithms.expert_calls import REASONS
 from tte.algorithms.faults import TrialFault, one_line
-from tte.algorithms.ibrl import choose_proposal, proposal_values
+from tte.algorithms.ibrl import choose
 from tte.algorithms.lockstep import Lockstep, pack_experts
 from tte.algorithms.population import Population
 from tte.algorithms.population_update import MemberLossError, PopulationLearner, UpdateSettings
@@ -141,12 +141,6 @@ def noisy_eval_env(settings: SkipEnvSettings) -> Any:
     return unit_action_env(noisy) if noisy is not None else None
 
 
-def choose_with(target_q: Any, obs: np.ndarray, proposals: np.ndarray) -> int:
-    """IBRL's choice at ``obs [d]`` among ``proposals [P, k]`` (the agent's first) by
-    ``target_q`` (``TTETorchRLModule.choose_proposal`` with a member's target critic)."""
-    return choose_proposal(proposal_values(target_q, obs, proposals))
-
-
 class Pack:
     """K members in lockstep; :meth:`train_iteration` is one ``train()`` of the trial."""
 
@@ -186,7 +180,7 @@ class Pack:
         self.learner = PopulationLearner(pop, UpdateSettings.of(cfg), cfg.member_group_size)
         if cfg.expert_target:  # IBRL: each member's env asks its own target critic
             for k, m in enumerate(self.members):
-                m.env.proposal_scorer = partial(choose_with, pop.member_target_q(k))
+                m.env.proposal_scorer = partial(choose, pop.member_target_q(k))
         self.obs_dim = int(obs_space.shape[0])
 
     @property

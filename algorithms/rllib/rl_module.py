@@ -21,7 +21,7 @@ from ray.rllib.core.rl_module.apis import InferenceOnlyAPI, TargetNetworkAPI
 from ray.rllib.core.rl_module.torch import TorchRLModule
 
 from tte.algorithms.defaults import TABLE2
-from tte.algorithms.ibrl import choose_proposal, proposal_values
+from tte.algorithms.ibrl import choose
 from tte.algorithms.networks import Actor, SkipCritic, TwinCritic, TwinSkipCritic
 from tte.algorithms.residual import zero_output_layer
 
@@ -102,7 +102,7 @@ class TTETorchRLModule(TorchRLModule, TargetNetworkAPI, InferenceOnlyAPI):
         if getattr(self, "target_q", None) is None:
             raise RuntimeError("choosing between proposals needs the target critic: run the "
                                "env runner in the learner's process (num_env_runners=0)")
-        return choose_proposal(proposal_values(self.target_q, obs, proposals))
+        return choose(self.target_q, obs, proposals)
 
     def _forward_train(self, batch: dict, **kwargs) -> dict:
         return {}  # every forward pass of training is in the Learner's loss

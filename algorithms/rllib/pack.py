@@ -104,6 +104,11 @@ class Member:
     def running(self) -> bool:
         return self.status == "running"
 
+    @property
+    def eval_seed(self) -> int:
+        """The first seed of its evaluation episodes (its single-seed trial's)."""
+        return 10_000 + 1000 * self.seed
+
     COUNTERS = ("real_steps", "episodes", "expert_fallbacks", "fallbacks", "dropped_episodes",
                 "update_debt", "next_eval", "last_eval", "losses", "status", "error")
 
@@ -159,18 +164,18 @@ class Pack:
             experts = pack_experts(settings.expert, len(self.seeds), settings.share_expert)
         except Exception:  # noqa: BLE001 - not built here: each member meets it on its own
             experts = [settings.expert] * len(self.seeds)
+        own = [member_settings(settings, s) for s in self.seeds]
         self.members = [
-            Member(seed=s, env=make_skip_env(replace(member_settings(settings, s), expert=e)), label=label,
+            Member(seed=s, env=make_skip_env(replace(ms, expert=e)), label=label,
                    buffer=SkipReplayBuffer(cfg.buffer_capacity, obs_space.shape[0], act_space[0].shape[0],
                                            self.max_skip, cfg.gamma, with_labels=cfg.imitation,
                                            terminal_subskips=cfg.terminal_subskips,
                                            with_expert_actions=cfg.records_expert_actions, seed=s),
                    eval_env=unit_action_env(make_base_env(settings.env, settings.env_kwargs)),
-                   noisy_eval_env=noisy_eval_env(member_settings(settings, s)))
-            for s, e in zip(self.seeds, experts, strict=True)]
-        for m in self.members:
-            m.guidance = ExpertGuidance(cfg, m.eval_env, 10_000 + 1000 * m.seed,
-                                        member_settings(settings, m.seed))
+                   noisy_eval_env=noisy_eval_env(ms))
+            for s, ms, e in zip(self.seeds, own, experts, strict=True)]
+        for m, ms in zip(self.members, own, strict=True):
+            m.guidance = ExpertGuidance(cfg, m.eval_env, m.eval_seed, ms)
         self.lockstep = Lockstep([m.env for m in self.members])
         modules, generators = build_member_modules(cfg, spaces, self.seeds)
         mc = cfg.model_config
@@ -353,10 +358,10 @@ class Pack:
                 actor = self.pop.member_actor(k)
                 policy = m.guidance.deployed_policy(actor)
                 returns = evaluate_policy(policy, m.eval_env, self.config.eval_episodes,
-                                          10_000 + 1000 * m.seed, self._drop_nonfinite)
+                                          m.eval_seed, self._drop_nonfinite)
                 noisy = None if m.noisy_eval_env is None else evaluate_policy(
                     policy, m.noisy_eval_env, self.config.eval_episodes,
-                    10_000 + 1000 * m.seed, self._drop_nonfinite)
+                    m.eval_seed, self._drop_nonfinite)
                 hybrid = (m.guidance.hybrid_evaluation(actor, self.pop.member_target_q(k))
                           if self.config.expert_target else {})  # IBRL's, with the clean expert
             except Exception as exc:  # noqa: BLE001 - the member's evaluation env

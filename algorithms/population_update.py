@@ -185,7 +185,7 @@ def residual_actor_losses(pop: Population, b: dict, members: list[int], scale: f
     """``-E[Q_1(s, clip(expert(s) + scale · π(s), -1, 1))]`` per member
     (``losses.residual_actor_loss``)."""
     obs = b["obs"]
-    a = residual_action(b["expert_act"], torch.tanh(pop.nets["pi"](obs, squash=False)), scale)
+    a = residual_action(b["expert_act"], pop.nets["pi"](obs), scale)
     v = pop.nets["q"].first(critic_input(obs, a)).squeeze(-1)  # [K, B]
     return {k: -v[k].mean() for k in members}
 

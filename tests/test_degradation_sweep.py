@@ -547,6 +547,35 @@ def test_the_grid_so_far_counts_each_lines_finished_seeds_and_says_what_is_left(
     assert every[-1] == "All 111 seed-trials of the grid have finished."
 
 
+def test_the_time_left_shares_a_packs_wall_time_among_its_seeds():
+    from dataclasses import replace
+
+    from tte.platform.report.degrade_progress import progress_table, seconds_per_seed, time_left
+    from tte.sweeps.definitions import load
+
+    def timed(method, cell, seed, wall, started):
+        run = _run(method, cell, seed, [0.0, 1.0])
+        return replace(run, wall_s=wall, parent_run="run-a", provenance={"started": started})
+
+    runs = [timed("ours", None, 0, 1000.0, "t0"),                 # alone: 1000 s a seed
+            timed("ours", ("bias", 0.5), 1, 3000.0, "t1"),        # one pack of two:
+            timed("ours", ("bias", 0.5), 2, 3000.0, "t1"),        # 1500 s a seed
+            timed("dagger", ("bias", 0.5), 0, 600.0, "t1")]       # same start, other method
+    per_seed = seconds_per_seed(runs)
+    assert per_seed == {"ours": pytest.approx((1000 + 1500 + 1500) / 3), "dagger": 600.0}
+
+    points = load("degrade", "paper").points()
+    finished = {"ours-mpc-cartpole-s0", "ours-mpc-cartpole-bias0.5-s1"}
+    seconds, untimed = time_left(points, finished, per_seed)
+    rest = [p.method for p in points if p.name not in finished]
+    assert rest.count("ours") == 19 and rest.count("dagger") == 21
+    assert seconds == pytest.approx(19 * 4000 / 3 + 21 * 600)
+    assert untimed == ["jsrl", "ibrl", "residual", "td3", "temporl"]
+    table = progress_table(points, finished, "`make repro-degrade`", per_seed)
+    assert f"about {seconds / 3600:.0f} h of trial time" in table[-1]
+    assert "Ours 0.37 h" in table[-1] and "not counted: JSRL" in table[-1]
+
+
 def test_the_rest_of_the_grid_runs_with_the_target_that_continues_where_it_stopped():
     from tte.platform.report.degrade_report import NOT_RUN, rest_command
 

@@ -1,12 +1,14 @@
 """The degradation sweep's grid so far: per cell and method, how many seeds have finished,
-and the command that runs the rest."""
+the command that runs the rest and about how long the rest takes."""
 
 from __future__ import annotations
 
-from collections.abc import Collection, Sequence
+import math
+from collections.abc import Collection, Mapping, Sequence
 
+from tte.platform.report.data import RunData
 from tte.platform.report.degrade_lines import cell_name, label
-from tte.platform.report.degrade_scores import CLEAN, Cell
+from tte.platform.report.degrade_scores import CLEAN, Cell, cell_of
 from tte.sweeps.spec import TrialPoint
 
 
@@ -15,11 +17,49 @@ def point_cell(point: TrialPoint) -> Cell:
     return CLEAN if point.degrade is None else (point.degrade[0], float(point.degrade[1]))
 
 
+def seconds_per_seed(runs: Sequence[RunData]) -> dict[str, float]:
+    """Per method: the mean wall time of one seed over its finished ``runs``, in seconds. The
+    members of a seed pack (same sweep run, method, cell and start) share its wall time."""
+    packs: dict[tuple[str, str, Cell, str], list[float]] = {}
+    for r in runs:
+        if math.isfinite(r.wall_s):
+            key = (r.get("method"), r.parent_run, cell_of(r), r.provenance.get("started", r.name))
+            packs.setdefault(key, []).append(r.wall_s)
+    per_seed: dict[str, list[float]] = {}
+    for (method, *_), walls in packs.items():
+        per_seed.setdefault(method, []).extend([max(walls) / len(walls)] * len(walls))
+    return {m: sum(v) / len(v) for m, v in per_seed.items()}
+
+
+def time_left(points: Sequence[TrialPoint], finished: Collection[str],
+              per_seed: Mapping[str, float]) -> tuple[float, list[str]]:
+    """Seconds of trial time that the unfinished ``points`` take at ``per_seed`` (see
+    :func:`seconds_per_seed`), and the methods left that no finished trial has timed."""
+    rest = [p.method for p in points if p.name not in finished]
+    untimed = [m for m in dict.fromkeys(rest) if m not in per_seed]
+    return sum(per_seed.get(m, 0.0) for m in rest), untimed
+
+
+def time_left_text(points: Sequence[TrialPoint], finished: Collection[str],
+                   per_seed: Mapping[str, float]) -> str:
+    """One sentence: about how many hours of trial time the rest of the grid takes."""
+    seconds, untimed = time_left(points, finished, per_seed)
+    each = ", ".join(f"{label(m)} {per_seed[m] / 3600:.2f} h" for m in dict.fromkeys(
+        p.method for p in points) if m in per_seed)
+    text = (f"At the finished trials' mean wall time per seed ({each}; a pack's time shared "
+            f"among its seeds), the rest takes about {seconds / 3600:.0f} h of trial time, "
+            "less in wall time where trials run side by side")
+    if untimed:
+        text += f"; not counted: {', '.join(label(m) for m in untimed)}, not timed yet"
+    return text + "."
+
+
 def progress_table(points: Sequence[TrialPoint], finished: Collection[str],
-                   command: str) -> list[str]:
+                   command: str, per_seed: Mapping[str, float] | None = None) -> list[str]:
     """One row per cell of the grid, one column per method: ``finished/seeds`` of that
     line (``–`` where the grid has no such line), then the count over the grid and
-    ``command``, which runs what is left (a finished trial is not run again)."""
+    ``command``, which runs what is left (a finished trial is not run again), and, given
+    ``per_seed`` (:func:`seconds_per_seed`), about how long that takes."""
     methods = list(dict.fromkeys(p.method for p in points))
     cells = list(dict.fromkeys(point_cell(p) for p in points))
     lines: dict[tuple[str, Cell], list[bool]] = {}
@@ -39,4 +79,7 @@ def progress_table(points: Sequence[TrialPoint], finished: Collection[str],
         out.append(f"{done} of the grid's {len(points)} seed-trials have finished. "
                    f"{command} runs the other {len(points) - done}; `tte sweep` with "
                    "`--cells` and `--methods` runs a part of them.")
+        if per_seed:
+            out.append("")
+            out.append(time_left_text(points, finished, per_seed))
     return out

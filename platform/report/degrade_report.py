@@ -37,7 +37,7 @@ from tte.platform.report.degrade_lines import (
     mean_final,
 )
 from tte.platform.report.degrade_papers import papers_text
-from tte.platform.report.degrade_progress import progress_table
+from tte.platform.report.degrade_progress import progress_table, seconds_per_seed
 from tte.platform.report.degrade_scores import (
     AXES,
     CLEAN,
@@ -260,7 +260,7 @@ def blocks(report: Report, scale: str, figures: Sequence[str]) -> dict[str, str]
 
     all_ran = scale == "paper" and complete(report, scale)
     progress = progress_table(load(SWEEP, scale).points(), {r.name for r in report.runs},
-                              rest_command(scale))
+                              rest_command(scale), seconds_per_seed(report.runs))
     return {"setup": "\n".join(setup_text(report, scale)) + "\n",
             "progress": "\n".join(progress) + "\n",
             "experts": "\n".join(experts_table(report)) + "\n",

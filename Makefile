@@ -12,17 +12,18 @@ STEPS ?=
 PACK ?=
 GPUS ?=
 RESUME ?=
+IN_PROCESS ?=
 EPISODES ?= 50
 
 SWEEP_ARGS = --scale $(SCALE) $(if $(SEEDS),--seeds $(SEEDS)) $(if $(STEPS),--steps $(STEPS)) \
              $(if $(PACK),--pack-seeds $(PACK)) $(if $(GPUS),--gpus-per-trial $(GPUS)) \
              $(if $(METHODS),--methods $(METHODS)) \
              $(if $(EXPERTS),--experts $(EXPERTS)) $(if $(BETAS),--betas $(BETAS)) $(if $(ENVS),--envs $(ENVS)) \
-             $(if $(CELLS),--cells $(CELLS)) $(if $(RESUME),--resume) \
+             $(if $(CELLS),--cells $(CELLS)) $(if $(RESUME),--resume) $(if $(IN_PROCESS),--in-process-experts) \
              $(foreach o,$(OVERRIDES),--override $(o))
 
 .PHONY: help install test lint sweep report benchmark report-check repro repro-cartpole repro-ablation repro-lunarlander repro-wind repro-beta repro-degrade plot skipmap mlflow-ui expert band-configs experts-table \
-        bench bench-expert bench-expert-batch bench-expert-calls bench-gpu bench-guided bench-learner bench-pack bench-pack-update bench-services bench-tracking clean
+        bench bench-expert bench-expert-batch bench-expert-calls bench-gpu bench-guided bench-hosting bench-learner bench-pack bench-pack-update bench-services bench-tracking clean
 
 help:  ## list the targets
 	@grep -E '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | sed -E 's/:.*## /\t/' | expand -t 18
@@ -45,7 +46,7 @@ test: $(STAMP)  ## run the test suite (what CI runs)
 lint: $(STAMP)  ## ruff
 	$(VENV)/bin/ruff check .
 
-sweep: $(STAMP)  ## run a sweep: make sweep EXP=cartpole [SCALE=smoke|paper] [SEEDS=] [STEPS=] [PACK=K] [GPUS=g] [METHODS=a,b] [EXPERTS=] [BETAS=] [ENVS=] [CELLS=none,bias:0.25] [OVERRIDES="k=v k=v"] [RESUME=1]
+sweep: $(STAMP)  ## run a sweep: make sweep EXP=cartpole [SCALE=smoke|paper] [SEEDS=] [STEPS=] [PACK=K] [GPUS=g] [METHODS=a,b] [EXPERTS=] [BETAS=] [ENVS=] [CELLS=none,bias:0.25] [OVERRIDES="k=v k=v"] [IN_PROCESS=1] [RESUME=1]
 	$(PY) -m tte.platform.cli sweep $(EXP) $(SWEEP_ARGS)
 
 repro: repro-cartpole repro-ablation repro-lunarlander repro-wind repro-beta  ## the reproduction runs of docs/results.md (days on 2 cores); re-run to continue (a fresh clone too)
@@ -75,7 +76,7 @@ repro-beta: $(STAMP)  ## claim 5: beta schedules on CartPole, 10 seeds x 1e5 ste
 	$(PY) -m tte.platform.cli plot beta --include cartpole
 
 repro-degrade: $(STAMP)  ## docs/benchmark.md: the degradation grid, 3 seeds x 1e5 steps per cell and method (days on 2 cores; continues where it stopped)
-	$(PY) -m tte.platform.cli sweep degrade --scale paper --resume-or-start
+	$(PY) -m tte.platform.cli sweep degrade --scale paper --resume-or-start --in-process-experts
 	$(PY) -m tte.platform.cli plot degrade --scale paper --finished-only
 	$(PY) -m tte.platform.report.degrade_report
 
@@ -121,6 +122,9 @@ bench-expert-calls: $(STAMP)  ## cost of the expert's time budget per call and p
 bench-guided: $(STAMP)  ## what the expert's queries cost IBRL, residual RL and JSRL against TD3 -> results/bench_guided.json
 	$(PY) benchmarks/bench_guided.py --out results/bench_guided.json
 
+bench-hosting: $(STAMP)  ## the MPC as a shared service vs inside each trial: an IBRL pack's time, same records -> results/bench_hosting.json
+	$(PY) benchmarks/bench_hosting.py --out results/bench_hosting.json
+
 bench-pack: $(VENV)/.installed-bench  ## a 10-seed pack vs single-seed (steps/s, roofline, memory) -> results/bench.json
 	$(PY) benchmarks/bench_learner.py --only rllib_td3 rllib_ours pack10_td3 pack10_ours pack10_ours_one_batch --steps 300
 
@@ -136,7 +140,7 @@ bench-services: $(STAMP)  ## expert-service queries/s and latency -> results/ben
 bench-tracking: $(STAMP)  ## MLflow tracking callback vs Ray's MLflowLoggerCallback (store calls, s per result)
 	$(PY) benchmarks/bench_tracking.py
 
-bench: bench-expert bench-expert-batch bench-expert-calls bench-guided bench-learner bench-pack bench-pack-update bench-services  ## all benchmarks
+bench: bench-expert bench-expert-batch bench-expert-calls bench-guided bench-hosting bench-learner bench-pack bench-pack-update bench-services  ## all benchmarks
 
 clean:  ## remove local run data (MLflow DB, Ray results); keeps .venv and results/
 	rm -rf runs

@@ -93,6 +93,11 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--dry-run", action="store_true",
                    help="a synthetic stand-in learner: checks Ray/Tune/MLflow/plots in seconds "
                         f"(written as sweep <name>{DRY_RUN_SUFFIX})")
+    s.add_argument("--in-process-experts", action="store_true",
+                   help="build each trial's experts inside the trial instead of querying the "
+                        "sweep's shared Ray services (the MPCs): the same actions without a "
+                        "round trip per query, faster where trials and services share a few "
+                        "cores; a resumed run keeps the hosting it started with")
     s.add_argument("--max-concurrent", type=_positive_int, help="trials at once (default: CPUs)")
     s.add_argument("--no-dashboard", action="store_true", help="start local Ray without it")
 
@@ -160,6 +165,8 @@ def sweep_spec(args: argparse.Namespace) -> Any:
         chosen["overrides"] = {**spec.overrides, **dict(map(_override, args.override))}
     if getattr(args, "gpus_per_trial", None):
         chosen["gpus_per_trial"] = args.gpus_per_trial
+    if getattr(args, "in_process_experts", False):
+        chosen["service_experts"] = []
     return replace(spec, **chosen) if chosen else spec  # replace() validates again
 
 
@@ -206,8 +213,11 @@ def resume_command(args: argparse.Namespace) -> str:
         make.append(f"OVERRIDES={' '.join(args.override)}")
     if args.max_concurrent:
         tte += ["--max-concurrent", str(args.max_concurrent)]
-    tte += [flag for flag, on in (("--dry-run", args.dry_run), ("--no-dashboard", args.no_dashboard))
-            if on] + ["--resume"]
+    on_flags = (("--in-process-experts", getattr(args, "in_process_experts", False)),
+                ("--dry-run", args.dry_run), ("--no-dashboard", args.no_dashboard))
+    tte += [flag for flag, on in on_flags if on] + ["--resume"]
+    if getattr(args, "in_process_experts", False):
+        make.append("IN_PROCESS=1")
     line = shlex.join(tte)
     return line if args.dry_run else f"{shlex.join(make + ['RESUME=1'])} (or {line})"
 

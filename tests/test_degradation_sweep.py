@@ -174,6 +174,31 @@ def test_cells_on_the_command_line_pick_those_cells_with_the_full_grids_settings
     assert "--cells none,mismatch:0.15" in make_n and "--resume" in make_n
 
 
+def test_in_process_experts_build_each_trials_mpc_inside_it_and_resume_with_the_flag():
+    from tte.experts import ExpertFactory
+    from tte.platform.cli import build_parser, resume_command, sweep_spec
+    from tte.platform.run.grid import param_space
+    from tte.platform.run.services import ServiceExpertFactory
+
+    argv = ["sweep", "degrade", "--scale", "paper", "--cells", "mismatch:0.15",
+            "--methods", "ibrl"]
+    shared = param_space(sweep_spec(build_parser().parse_args(argv)))["tte"]["grid_search"]
+    args = build_parser().parse_args([*argv, "--in-process-experts"])
+    spec = sweep_spec(args)
+    assert spec.service_expert_names() == []
+    inside = param_space(spec)["tte"]["grid_search"]
+    assert [c["name"] for c in inside] == [c["name"] for c in shared]  # the same trials
+    assert [c["params"] for c in inside] == [c["params"] for c in shared]
+    assert all(isinstance(c["expert"], ServiceExpertFactory) and c["services"] for c in shared)
+    assert all(type(c["expert"]) is ExpertFactory and c["services"] == [] for c in inside)
+    assert inside[0]["expert"].name == "mpc_mismatched_strong"
+    make, tte = resume_command(args).removesuffix(")").split(" (or ")
+    assert "IN_PROCESS=1" in make.split() and "--in-process-experts" in tte.split()
+    make_n = subprocess.run(["make", "-n", *make.split()[1:]], cwd=REPO, capture_output=True,
+                            text=True, check=True).stdout
+    assert "--in-process-experts" in make_n and "--resume" in make_n
+
+
 @pytest.mark.parametrize("cell, message", [
     (("blur", 0.1), "unknown degradation kind 'blur'"),
     (("bias", -0.25), "sigma must be a number >= 0"),
@@ -580,7 +605,7 @@ def test_the_rest_of_the_grid_runs_with_the_target_that_continues_where_it_stopp
     from tte.platform.report.degrade_report import NOT_RUN, rest_command
 
     assert rest_command("paper") == ("`make repro-degrade` (`tte sweep degrade --scale paper "
-                                     "--resume-or-start`)")
+                                     "--resume-or-start --in-process-experts`)")
     assert rest_command("smoke") == "`tte sweep degrade --scale smoke --resume-or-start`"
     assert "`make repro-degrade`" in NOT_RUN
 

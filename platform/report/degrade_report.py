@@ -250,7 +250,9 @@ def complete(report: Report, scale: str) -> bool:
 def rest_command(scale: str) -> str:
     """The command that runs the trials of the grid the archive does not hold yet."""
     resume = f"tte sweep {SWEEP} --scale {scale} --resume-or-start"
-    return f"`make repro-degrade` (`{resume}`)" if scale == "paper" else f"`{resume}`"
+    if scale != "paper":
+        return f"`{resume}`"
+    return f"`make repro-degrade` (`{resume} --in-process-experts`)"
 
 
 def blocks(report: Report, scale: str, figures: Sequence[str]) -> dict[str, str]:

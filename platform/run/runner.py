@@ -187,6 +187,9 @@ def run_sweep(spec: SweepSpec, resume: bool = False, trainable: type | None = No
                 or packs.pack_size(saved) != packs.pack_size(spec):
             print(f"[tte] resuming {exp_dir.name} with its own grid ({packs.describe(saved)})",
                   flush=True)
+        if saved.service_expert_names() and not spec.service_expert_names():
+            print(f"[tte] resuming {exp_dir.name} with the hosting it started with: "
+                  f"{', '.join(saved.service_expert_names())} as shared services", flush=True)
         spec = saved
     else:
         stamp = time.strftime("%Y%m%d-%H%M%S")

@@ -362,6 +362,33 @@ def test_one_resume_search_for_the_cli_and_run_sweep(two_runs_side_by_side, monk
     assert asked == [("lunarlander", True, True)]
 
 
+def test_a_resumed_run_keeps_the_expert_hosting_it_started_with(tmp_path, monkeypatch, capsys):
+    """``--in-process-experts`` on a resume of a run that started with the shared services:
+    the run goes on with its services, and says so."""
+    import tte.platform.run.runner as runner
+    from tte.platform.cli import build_parser, sweep_spec
+    from tte.platform.run.resume import save_spec
+
+    argv = ["sweep", "degrade", "--scale", "paper", "--cells", "mismatch:0.15", "--methods", "ibrl"]
+    shared = sweep_spec(build_parser().parse_args(argv))
+    inside = sweep_spec(build_parser().parse_args([*argv, "--in-process-experts"]))
+    save_spec(shared, tmp_path / "run")
+    kept = []
+
+    def stop(spec):
+        kept.append(spec.service_expert_names())
+        raise SweepError("stop here")  # before Ray starts
+
+    monkeypatch.setattr(runner, "check_inputs", stop)
+    for spec in (inside, shared):
+        with pytest.raises(SweepError, match="stop here"):
+            runner.run_sweep(spec, resume=True, resume_dir=tmp_path / "run")
+    assert kept == [["mpc_mismatched_strong"], ["mpc_mismatched_strong"]]
+    out = capsys.readouterr().out
+    assert out.count("with the hosting it started with: mpc_mismatched_strong as shared "
+                     "services") == 1  # said for the in-process spec only
+
+
 def _failing_ray(monkeypatch, fails: int) -> list[str]:
     """``ray.init`` raising Ray's start-up timeout ``fails`` times, then starting."""
     import ray

@@ -1,7 +1,8 @@
 """Provenance of a result: the code's commit, the CPU and the time, recorded with it.
 
-A trial's MLflow run carries ``tte.commit`` and ``tte.cpu`` tags from its start; its archive
-record and the benchmarks' JSON carry the same fields.  Stdlib only.
+A trial's MLflow run carries ``tte.commit`` and ``tte.cpu`` tags from its start, and
+``tte.expert_hosting`` where it has an expert; its archive record and the benchmarks' JSON
+carry the same fields.  Stdlib only.
 """
 
 from __future__ import annotations
@@ -13,7 +14,7 @@ from functools import cache
 
 from tte.platform.locations import REPO_ROOT
 
-TAG_COMMIT, TAG_CPU = "tte.commit", "tte.cpu"
+TAG_COMMIT, TAG_CPU, TAG_HOSTING = "tte.commit", "tte.cpu", "tte.expert_hosting"
 
 
 @cache
@@ -47,6 +48,15 @@ def cpu() -> str:
 def tags() -> dict[str, str]:
     """The provenance tags of an MLflow run started now."""
     return {TAG_COMMIT: commit(), TAG_CPU: cpu()}
+
+
+def expert_hosting(expert: str | None, services: list[str]) -> str | None:
+    """How a trial reaches its ``expert`` (its name param): ``"service"``, a shared Ray actor
+    it queries (``services``, the expert services it uses, name it), ``"in_process"``, built
+    inside the trial, or None for a trial without an expert (``"none"``)."""
+    if not expert or expert == "none":
+        return None
+    return "service" if expert in services else "in_process"
 
 
 def stamp() -> dict[str, str]:

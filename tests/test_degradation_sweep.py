@@ -601,6 +601,26 @@ def test_the_time_left_shares_a_packs_wall_time_among_its_seeds():
     assert "Ours 0.37 h" in table[-1] and "not counted: JSRL" in table[-1]
 
 
+def test_the_time_left_counts_only_the_trials_hosted_as_the_rest_will_be():
+    from dataclasses import replace
+
+    from tte.platform.report.degrade_progress import seconds_per_seed
+
+    def timed(method, seed, wall, started, hosting=None):
+        run = _run(method, ("bias", 0.5), seed, [0.0, 1.0])
+        prov = {"started": started} | ({"expert_hosting": hosting} if hosting else {})
+        return replace(run, wall_s=wall, parent_run="run-a", provenance=prov)
+
+    runs = [timed("ours", 0, 1000.0, "t0"),                       # before the tag: not known
+            timed("ours", 1, 900.0, "t1", "service"),
+            timed("ours", 2, 1600.0, "t2", "in_process"),         # a pack of two,
+            timed("ours", 3, 1600.0, "t2", "in_process"),         # 800 s a seed
+            timed("ibrl", 0, 2000.0, "t3", "service"),            # no in-process trial:
+            timed("ibrl", 1, 1000.0, "t4")]                       # all of its trials count
+    assert seconds_per_seed(runs) == {"ours": 800.0, "ibrl": 1500.0}
+    assert seconds_per_seed(runs, "service") == {"ours": 900.0, "ibrl": 2000.0}
+
+
 def test_the_rest_of_the_grid_runs_with_the_target_that_continues_where_it_stopped():
     from tte.platform.report.degrade_report import NOT_RUN, rest_command
 

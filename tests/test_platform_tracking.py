@@ -119,6 +119,31 @@ def test_one_log_batch_per_result_and_services(store, monkeypatch):
     assert c.get_metric_history(run_id, "service/mpc/bad") == []
 
 
+def test_expert_hosting_names_how_a_trial_reaches_its_expert():
+    from tte.platform.provenance import expert_hosting
+
+    assert expert_hosting("mpc", ["mpc"]) == "service"
+    assert expert_hosting("mpc", []) == "in_process"
+    assert expert_hosting("mpc", ["mpc_mismatched"]) == "in_process"
+    assert expert_hosting("none", []) is None and expert_hosting(None, ["mpc"]) is None
+
+
+def test_each_trials_run_is_tagged_with_how_it_reaches_its_expert(store):
+    from tte.platform import provenance
+
+    cb = MLflowTrackingCallback("hosting", "/exp/hosting-1", tracking_uri=store)
+    cb.setup()
+    trials = [_Trial("a", {"method": "ours", "expert": "mpc"}, services=["mpc"]),
+              _Trial("b", {"method": "ours", "expert": "mpc"}),
+              _Trial("c", {"method": "td3", "expert": "none"})]
+    c = client(store)
+    tags = []
+    for trial in trials:
+        cb.on_trial_start(0, trials, trial)
+        tags.append(c.get_run(cb.child_run_id(trial)).data.tags.get(provenance.TAG_HOSTING))
+    assert tags == ["service", "in_process", None]
+
+
 def test_resume_reuses_runs_and_never_relogs_params(store):
     trial = _Trial("t9", {"method": "td3", "seed": "1"})
     first = MLflowTrackingCallback("reuse", "/exp/reuse-1", tracking_uri=store)
@@ -263,6 +288,9 @@ def test_tune_sweep_makes_parent_and_nested_children(tmp_path, ray_local, monkey
     for r in archived:
         assert r.provenance["commit"] == provenance.commit() != "unknown"
         assert r.provenance["cpu"] == provenance.cpu() and r.provenance["started"].startswith("20")
+        # ... and how it reached its expert: these experts are built inside the trial
+        hosting = None if r.get("expert") == "none" else "in_process"
+        assert r.provenance.get("expert_hosting") == hosting
 
 
 @pytest.mark.slow

@@ -6,7 +6,8 @@ trial is its archive record, one small JSON file::
 
     results/<sweep>/trials/<scale>/<trial name>-<steps>steps-<setting hash>.json
     {"name": ..., "params": {...}, "steps_done": ..., "wall_s": ..., "parent_run": ...,
-     "provenance": {"commit": ..., "cpu": ..., "started": ..., "finished": ...},
+     "provenance": {"commit": ..., "cpu": ..., "expert_hosting": ..., "started": ...,
+                    "finished": ...},
      "eval": [[step, return], ...], "train": [[step, return], ...]}
 
 (and ``"eval_noisy"``, the same pairs on the noisy env, for an observation-noise trial;
@@ -14,6 +15,9 @@ trial is its archive record, one small JSON file::
 ``"skip_length"`` and ``"expert_fraction"``, ``[step, value]`` per training iteration:
 real env steps per agent decision and the expert's share of the real steps, where the
 trial logged them, see :mod:`tte.platform.report.skip_use`)
+
+(``expert_hosting``: ``service`` or ``in_process``, see :func:`tte.platform.provenance.expert_hosting`;
+absent for a trial without an expert, and in records written before trials were tagged with it)
 
 and ``sweep.json`` beside them, how the sweep's plots group its trials (panels, lines,
 labels, threshold), for a plot drawn from the archive alone.

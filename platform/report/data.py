@@ -37,7 +37,7 @@ class RunData:
     name: str = ""  # the trial's name (MLflow run name), e.g. ours-mpc-cartpole-s0
     parent_run: str = ""  # the name of the sweep run it belongs to
     origin: str = "tracked"  # tracked (this sweep's MLflow run), archive, included (--include)
-    provenance: dict[str, str] = field(default_factory=dict)  # commit, cpu, started, finished
+    provenance: dict[str, str] = field(default_factory=dict)  # commit, cpu, expert_hosting, started, finished
     status: str = ""  # the tracked run's MLflow status (FAILED: never archived); "" if untracked
     eval_noisy: Curve = ((), ())  # the evaluations on the noisy env (observation-noise trials)
     eval_hybrid: Curve = ((), ())  # IBRL: its hybrid with the clean expert, on the same episodes

@@ -17,16 +17,23 @@ def point_cell(point: TrialPoint) -> Cell:
     return CLEAN if point.degrade is None else (point.degrade[0], float(point.degrade[1]))
 
 
-def seconds_per_seed(runs: Sequence[RunData]) -> dict[str, float]:
+def seconds_per_seed(runs: Sequence[RunData], hosting: str = "in_process") -> dict[str, float]:
     """Per method: the mean wall time of one seed over its finished ``runs``, in seconds. The
-    members of a seed pack (same sweep run, method, cell and start) share its wall time."""
-    packs: dict[tuple[str, str, Cell, str], list[float]] = {}
+    members of a seed pack (same sweep run, method, cell and start) share its wall time.
+    Where some of a method's runs reached their expert as ``hosting`` says (their
+    provenance's ``expert_hosting``), only those count: the rest of the grid runs that way."""
+    packs: dict[tuple[str, str, Cell, str], list[RunData]] = {}
     for r in runs:
         if math.isfinite(r.wall_s):
             key = (r.get("method"), r.parent_run, cell_of(r), r.provenance.get("started", r.name))
-            packs.setdefault(key, []).append(r.wall_s)
+            packs.setdefault(key, []).append(r)
+    hosted = {method for (method, *_), pack in packs.items()
+              if any(r.provenance.get("expert_hosting") == hosting for r in pack)}
     per_seed: dict[str, list[float]] = {}
-    for (method, *_), walls in packs.items():
+    for (method, *_), pack in packs.items():
+        if method in hosted and not any(r.provenance.get("expert_hosting") == hosting for r in pack):
+            continue
+        walls = [r.wall_s for r in pack]
         per_seed.setdefault(method, []).extend([max(walls) / len(walls)] * len(walls))
     return {m: sum(v) / len(v) for m, v in per_seed.items()}
 
@@ -47,7 +54,8 @@ def time_left_text(points: Sequence[TrialPoint], finished: Collection[str],
     each = ", ".join(f"{label(m)} {per_seed[m] / 3600:.2f} h" for m in dict.fromkeys(
         p.method for p in points) if m in per_seed)
     text = (f"At the finished trials' mean wall time per seed ({each}; a pack's time shared "
-            f"among its seeds), the rest takes about {seconds / 3600:.0f} h of trial time, "
+            "among its seeds; only the trials that reached their expert as that command does, "
+            f"where a method has such), the rest takes about {seconds / 3600:.0f} h of trial time, "
             "less in wall time where trials run side by side")
     if untimed:
         text += f"; not counted: {', '.join(label(m) for m in untimed)}, not timed yet"

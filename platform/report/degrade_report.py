@@ -255,6 +255,11 @@ def rest_command(scale: str) -> str:
     return f"`make repro-degrade` (`{resume} --in-process-experts`)"
 
 
+def rest_hosting(scale: str) -> str:
+    """How :func:`rest_command`'s trials reach their experts (``expert_hosting``)."""
+    return "in_process" if scale == "paper" else "service"
+
+
 def blocks(report: Report, scale: str, figures: Sequence[str]) -> dict[str, str]:
     """The generated blocks of ``benchmark.md``: ``setup``, ``progress``, ``experts``,
     ``scores``, ``pooled``, ``papers``, ``figures``, ``answer``."""
@@ -262,7 +267,7 @@ def blocks(report: Report, scale: str, figures: Sequence[str]) -> dict[str, str]
 
     all_ran = scale == "paper" and complete(report, scale)
     progress = progress_table(load(SWEEP, scale).points(), {r.name for r in report.runs},
-                              rest_command(scale), seconds_per_seed(report.runs))
+                              rest_command(scale), seconds_per_seed(report.runs, rest_hosting(scale)))
     return {"setup": "\n".join(setup_text(report, scale)) + "\n",
             "progress": "\n".join(progress) + "\n",
             "experts": "\n".join(experts_table(report)) + "\n",

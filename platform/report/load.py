@@ -81,12 +81,14 @@ def load_sweep(name: str, scale: str | None = None, run_id: str | None = None,
 
 
 def _provenance(run: Any) -> dict[str, str]:
-    """Commit and CPU the trial ran with (its tags), and when it started and last ended."""
+    """Commit and CPU the trial ran with, how it reached its expert (its tags, see
+    :mod:`tte.platform.provenance`), and when it started and last ended."""
     def iso(ms: int | None) -> str | None:
         return time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime(ms / 1000)) if ms else None
 
     out = {"commit": run.data.tags.get(provenance.TAG_COMMIT),
            "cpu": run.data.tags.get(provenance.TAG_CPU),
+           "expert_hosting": run.data.tags.get(provenance.TAG_HOSTING),
            "started": iso(run.info.start_time), "finished": iso(run.info.end_time)}
     return {k: v for k, v in out.items() if v}
 

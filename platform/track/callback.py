@@ -205,11 +205,14 @@ class MLflowTrackingCallback(Callback):
         else:
             from mlflow.entities import Param
 
+            params = self.trial_params(trial.config)
             tags = {PARENT_TAG: self.parent_run_id, TAG_TRIAL_ID: tid, TAG_ROLE: "trial",
                     "tte.trial_name": str(trial), **provenance.tags()}
+            hosting = provenance.expert_hosting(params.get("expert"), self.trial_services(trial.config))
+            if hosting:
+                tags[provenance.TAG_HOSTING] = hosting
             run = self.mlflow.create_run(self.experiment_id, run_name=str(trial), tags=tags)
             run_id = run.info.run_id
-            params = self.trial_params(trial.config)
             if params:
                 self.mlflow.log_batch(run_id, params=[Param(k, str(v)) for k, v in params.items()])
             self._last_eval[tid] = None

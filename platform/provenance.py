@@ -1,8 +1,8 @@
 """Provenance of a result: the code's commit, the CPU and the time, recorded with it.
 
 A trial's MLflow run carries ``tte.commit`` and ``tte.cpu`` tags from its start, and
-``tte.expert_hosting`` where it has an expert; its archive record and the benchmarks' JSON
-carry the same fields.  Stdlib only.
+``tte.expert_hosting`` where it has an expert; its archive record carries the same fields,
+the benchmarks' JSON the commit, CPU and date (:func:`stamp`).  Stdlib only.
 """
 
 from __future__ import annotations

@@ -27,11 +27,12 @@ def seconds_per_seed(runs: Sequence[RunData], hosting: str = "in_process") -> di
         if math.isfinite(r.wall_s):
             key = (r.get("method"), r.parent_run, cell_of(r), r.provenance.get("started", r.name))
             packs.setdefault(key, []).append(r)
-    hosted = {method for (method, *_), pack in packs.items()
-              if any(r.provenance.get("expert_hosting") == hosting for r in pack)}
+    so_hosted = {key: any(r.provenance.get("expert_hosting") == hosting for r in pack)
+                 for key, pack in packs.items()}
+    hosted = {method for (method, *_), yes in so_hosted.items() if yes}
     per_seed: dict[str, list[float]] = {}
-    for (method, *_), pack in packs.items():
-        if method in hosted and not any(r.provenance.get("expert_hosting") == hosting for r in pack):
+    for (method, *rest), pack in packs.items():
+        if method in hosted and not so_hosted[(method, *rest)]:
             continue
         walls = [r.wall_s for r in pack]
         per_seed.setdefault(method, []).extend([max(walls) / len(walls)] * len(walls))

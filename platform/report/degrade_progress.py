@@ -31,8 +31,9 @@ def seconds_per_seed(runs: Sequence[RunData], hosting: str = "in_process") -> di
                  for key, pack in packs.items()}
     hosted = {method for (method, *_), yes in so_hosted.items() if yes}
     per_seed: dict[str, list[float]] = {}
-    for (method, *rest), pack in packs.items():
-        if method in hosted and not so_hosted[(method, *rest)]:
+    for key, pack in packs.items():
+        method = key[0]
+        if method in hosted and not so_hosted[key]:
             continue
         walls = [r.wall_s for r in pack]
         per_seed.setdefault(method, []).extend([max(walls) / len(walls)] * len(walls))

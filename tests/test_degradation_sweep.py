@@ -284,6 +284,21 @@ def test_the_answer_says_where_trusting_the_expert_pays_off_and_who_degrades_gen
     assert "this one: Ours 480.0 → 450.0 (the gentlest), DAgger 470.0 → 300.0 (the steepest)." in line
 
 
+def test_the_gentlest_change_says_when_it_starts_below_the_methods_without_an_expert():
+    from tte.platform.report import degrade_report
+
+    # JSRL's return rises from a clean 240 (below TD3's 400): its change is the gentlest,
+    # and the answer says where it starts; Ours drops 480 -> 450 and DAgger 470 -> 300
+    runs = [_run("td3", CLEAN, 0, [0, 400]), _run("ours", CLEAN, 0, [0, 480]),
+            _run("dagger", CLEAN, 0, [0, 470]), _run("jsrl", CLEAN, 0, [0, 240]),
+            _run("ours", ("bias", 0.5), 0, [0, 450]), _run("dagger", ("bias", 0.5), 0, [0, 300]),
+            _run("jsrl", ("bias", 0.5), 0, [0, 320])]
+    report = degrade_report.Report(runs, {(k, s, 0): 200.0 for k, s in (CLEAN, ("bias", 0.5))})
+    (line,) = degrade_report.answer_text(report, "paper", all_ran=True)
+    assert ("this one: JSRL 240.0 → 320.0 (the gentlest, from a clean return below TD3's "
+            "400.0), DAgger 470.0 → 300.0 (the steepest).") in line
+
+
 def test_normalised_score_on_hand_computed_numbers():
     assert normalised_score(400.0, 300.0, 500.0) == 0.5
     assert normalised_score(300.0, 300.0, 500.0) == 0.0

@@ -166,7 +166,8 @@ def answer_text(report: Report, scale: str, all_ran: bool,
             gentle, steep = min(drops, key=drops.get), max(drops, key=drops.get)
             text += f"; final return from the clean cell to this one: {_clean_to(report, gentle, worst)}"
             if steep != gentle:
-                text += f" (the gentlest), {_clean_to(report, steep, worst)} (the steepest)"
+                text += f" (the gentlest{_starts_low(report, gentle, best_free)}), " \
+                        f"{_clean_to(report, steep, worst)} (the steepest)"
         out.append(text + ".")
     return out
 
@@ -190,6 +191,18 @@ def _clean_to(report: Report, method: str, cell: Cell) -> str:
     ``cell``."""
     return (f"{label(method)} {mean_final(report, method, CLEAN):.1f} → "
             f"{mean_final(report, method, cell):.1f}")
+
+
+def _starts_low(report: Report, method: str, best_free: str | None) -> str:
+    """``", from a clean return below TD3's 400.0"``: said of the gentlest change when the
+    method's clean return is below the best method without an expert, so that a small drop
+    is not read as coping well; ``""`` otherwise."""
+    if best_free is None:
+        return ""
+    bar = mean_final(report, best_free, CLEAN)
+    if mean_final(report, method, CLEAN) >= bar:
+        return ""
+    return f", from a clean return below {label(best_free)}'s {bar:.1f}"
 
 
 def _point(e: stats.Estimate) -> float:

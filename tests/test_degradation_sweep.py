@@ -593,14 +593,15 @@ def test_the_time_left_shares_a_packs_wall_time_among_its_seeds():
     from tte.platform.report.degrade_progress import progress_table, seconds_per_seed, time_left
     from tte.sweeps.definitions import load
 
-    def timed(method, cell, seed, wall, started):
+    def timed(method, cell, seed, wall, started, pack="3"):
         run = _run(method, cell, seed, [0.0, 1.0])
+        run.params["seeds_per_trial"] = pack
         return replace(run, wall_s=wall, parent_run="run-a", provenance={"started": started})
 
-    runs = [timed("ours", None, 0, 1000.0, "t0"),                 # alone: 1000 s a seed
-            timed("ours", ("bias", 0.5), 1, 3000.0, "t1"),        # one pack of two:
-            timed("ours", ("bias", 0.5), 2, 3000.0, "t1"),        # 1500 s a seed
-            timed("dagger", ("bias", 0.5), 0, 600.0, "t1")]       # same start, other method
+    runs = [timed("ours", None, 0, 1000.0, "t0", pack="1"),       # alone: 1000 s a seed
+            timed("ours", ("bias", 0.5), 1, 3000.0, "t1"),        # one pack of two (its members'
+            timed("ours", ("bias", 0.5), 2, 3000.0, "t1+1s"),     # runs open a second apart):
+            timed("dagger", ("bias", 0.5), 0, 600.0, "t1")]       # 1500 s a seed; other method
     per_seed = seconds_per_seed(runs)
     assert per_seed == {"ours": pytest.approx((1000 + 1500 + 1500) / 3), "dagger": 600.0}
 
@@ -623,6 +624,7 @@ def test_the_time_left_counts_only_the_trials_hosted_as_the_rest_will_be():
 
     def timed(method, seed, wall, started, hosting=None):
         run = _run(method, ("bias", 0.5), seed, [0.0, 1.0])
+        run.params["seeds_per_trial"] = "3"
         prov = {"started": started} | ({"expert_hosting": hosting} if hosting else {})
         return replace(run, wall_s=wall, parent_run="run-a", provenance=prov)
 

@@ -332,6 +332,8 @@ def test_a_seed_packs_wall_time_is_counted_once_and_shared_by_its_members():
     runs = [run(0, 400.0), run(1, 400.0), run(0, 300.0, method="td3"), run(1, 300.0, method="td3"),
             run(2, 250.0, pack="")]
     assert core_seconds(runs) == [200.0, 200.0, 150.0, 150.0, 250.0]
+    # a pack's members open their tracked runs on their own, a second apart: still one pack
+    assert core_seconds([run(0, 400.0, started="t0"), run(1, 400.0, started="t0+1s")]) == [200.0, 200.0]
     cost = cost_of(SweepData("demo", "archive", "paper-1", "paper", runs=runs))
     assert cost.trial_hours == pytest.approx((400 + 300 + 250) / 3600)
     assert cost.steps_per_s == pytest.approx(1000 / 200)  # median of 5, 5, 6.67, 6.67, 4

@@ -11,10 +11,9 @@ from dataclasses import dataclass
 from typing import Any
 
 from tte.platform.report import archive
-from tte.platform.report.data import RunData, SweepData
+from tte.platform.report.data import RunData, SweepData, pack_key
 from tte.platform.report.group import options_recorded
 from tte.platform.report.summary import finite_median
-from tte.sweeps.spec import PACK_PARAM
 
 
 @dataclass(frozen=True)
@@ -32,21 +31,11 @@ class Cost:
     current_steps_per_s: float = math.nan  # the same over the trials that recorded learner options
 
 
-def _pack_of(run: RunData) -> tuple | None:
-    """What the members of one seed pack share (the trial's run, start, end, wall time and
-    every param but the seed); None for a trial that trained alone."""
-    if int(run.params.get(PACK_PARAM, "1") or 1) <= 1:
-        return None
-    p = run.provenance
-    return (run.parent_run, p.get("started"), p.get("finished"), run.wall_s,
-            tuple(sorted((k, v) for k, v in run.params.items() if k != "seed")))
-
-
 def core_seconds(runs: Sequence[RunData]) -> list[float]:
     """Each run's share of the core time it trained on: its wall time, split evenly between
     the members of a seed pack (one trial, one core, one wall time for all of them)."""
-    members = Counter(key for r in runs if (key := _pack_of(r)) is not None)
-    return [r.wall_s / members[key] if (key := _pack_of(r)) is not None else r.wall_s
+    members = Counter(key for r in runs if (key := pack_key(r)) is not None)
+    return [r.wall_s / members[key] if (key := pack_key(r)) is not None else r.wall_s
             for r in runs]
 
 

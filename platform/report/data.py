@@ -10,6 +10,8 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
+from tte.sweeps.spec import PACK_PARAM
+
 EVAL_KEY, TRAIN_KEY = "tte/eval_return_mean", "tte/train_return_mean"
 NOISY_KEY = "tte/eval_noisy_return_mean"  # an observation-noise trial's policy on its noisy env
 HYBRID_KEY = "tte/eval_hybrid_return_mean"  # IBRL's hybrid (agent or clean expert) at each evaluation
@@ -46,6 +48,17 @@ class RunData:
 
     def get(self, key: str) -> str:
         return self.params.get(key, "none")
+
+
+def pack_key(run: RunData) -> tuple | None:
+    """What the members of one seed pack share: their sweep run, the trial's wall time (one
+    clock for all members) and every param but the seed; None for a trial that trained
+    alone.  Not their start or end: each member's tracked run opens and closes on its own,
+    a second or so apart."""
+    if int(run.params.get(PACK_PARAM, "1") or 1) <= 1:
+        return None
+    return (run.parent_run, run.wall_s,
+            tuple(sorted((k, v) for k, v in run.params.items() if k != "seed")))
 
 
 @dataclass

@@ -6,9 +6,9 @@ from __future__ import annotations
 import math
 from collections.abc import Collection, Mapping, Sequence
 
-from tte.platform.report.data import RunData
+from tte.platform.report.data import RunData, pack_key
 from tte.platform.report.degrade_lines import cell_name, label
-from tte.platform.report.degrade_scores import CLEAN, Cell, cell_of
+from tte.platform.report.degrade_scores import CLEAN, Cell
 from tte.sweeps.spec import TrialPoint
 
 
@@ -19,13 +19,13 @@ def point_cell(point: TrialPoint) -> Cell:
 
 def seconds_per_seed(runs: Sequence[RunData], hosting: str = "in_process") -> dict[str, float]:
     """Per method: the mean wall time of one seed over its finished ``runs``, in seconds. The
-    members of a seed pack (same sweep run, method, cell and start) share its wall time.
+    members of a seed pack (:func:`~tte.platform.report.data.pack_key`) share its wall time.
     Where some of a method's runs reached their expert as ``hosting`` says (their
     provenance's ``expert_hosting``), only those count: the rest of the grid runs that way."""
-    packs: dict[tuple[str, str, Cell, str], list[RunData]] = {}
+    packs: dict[tuple, list[RunData]] = {}
     for r in runs:
         if math.isfinite(r.wall_s):
-            key = (r.get("method"), r.parent_run, cell_of(r), r.provenance.get("started", r.name))
+            key = (r.get("method"), pack_key(r) or r.name)
             packs.setdefault(key, []).append(r)
     so_hosted = {key: any(r.provenance.get("expert_hosting") == hosting for r in pack)
                  for key, pack in packs.items()}

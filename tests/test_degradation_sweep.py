@@ -299,6 +299,22 @@ def test_the_gentlest_change_says_when_it_starts_below_the_methods_without_an_ex
             "400.0), DAgger 470.0 → 300.0 (the steepest).") in line
 
 
+def test_the_failed_seeds_are_those_whose_last_three_evaluations_stay_below_a_tenth():
+    from tte.platform.report import degrade_report
+
+    runs = [_run("ours", ("bias", 0.25), 0, [47, 9, 9, 9, 9]),      # below 50 throughout
+            _run("ibrl", CLEAN, 1, [30, 300, 40, 20, 10]),           # below from step 500 on
+            _run("ours", CLEAN, 0, [47, 9, 9, 60, 9]),               # one of its last 3 is 60
+            _run("dagger", CLEAN, 0, [47, 500, 500, 500, 500])]
+    report = degrade_report.Report(runs, {})
+    assert degrade_report.failed_text(report, 500.0) == [
+        "- Ours, bias 0.25, seed 0: every evaluation below 50 (the last 9.0, at 1,000 steps)",
+        "- IBRL, clean, seed 1: every evaluation from 500 steps on below 50 (the last 10.0, at "
+        "1,000 steps)"]
+    assert degrade_report.failed_text(report, 50.0) == [  # bar 5: nothing below it
+        "No finished seed-trial ended below 5 in its last 3 evaluations."]
+
+
 def test_normalised_score_on_hand_computed_numbers():
     assert normalised_score(400.0, 300.0, 500.0) == 0.5
     assert normalised_score(300.0, 300.0, 500.0) == 0.0

@@ -48,6 +48,8 @@ from tte.platform.report.degrade_scores import (
     seed_of,
 )
 from tte.platform.report.document import BLOCK
+from tte.platform.report.metrics import seed_failed
+from tte.platform.report.summary import LineStats
 
 SWEEP = "degrade"
 DOC = REPO_ROOT / "docs" / "benchmark.md"
@@ -172,6 +174,34 @@ def answer_text(report: Report, scale: str, all_ran: bool,
     return out
 
 
+def failed_text(report: Report, threshold: float | None) -> list[str]:
+    """The seed-trials that failed and did not recover, as ``docs/results.md`` counts them:
+    each of their last :attr:`LineStats.FAILED_LAST` evaluations below
+    :attr:`LineStats.FAILED_SHARE` of ``threshold`` (the env's solved return). One line each,
+    with the step from which every evaluation stays below that bar; one line if none did."""
+    if threshold is None:
+        return ["No threshold is set for this sweep, so no seed is judged failed."]
+    bar = LineStats.FAILED_SHARE * threshold
+    out = []
+    for run in sorted(report.runs, key=lambda r: (method_table.order(r.get("method")),
+                                                 cell_of(r) != CLEAN, cell_of(r), seed_of(r))):
+        steps, values = run.eval
+        if not seed_failed(values, bar, LineStats.FAILED_LAST):
+            continue
+        below = len(values)
+        while below > 0 and values[below - 1] < bar:
+            below -= 1
+        since = ("every evaluation" if below == 0
+                 else f"every evaluation from {steps[below]:,.0f} steps on")
+        out.append(f"- {label(run.get('method'))}, {cell_name(cell_of(run))}, seed "
+                   f"{seed_of(run)}: {since} below {bar:g} (the last {values[-1]:.1f}, at "
+                   f"{steps[-1]:,.0f} steps)")
+    if not out:
+        return [f"No finished seed-trial ended below {bar:g} in its last "
+                f"{LineStats.FAILED_LAST} evaluations."]
+    return out
+
+
 def provisional_cells(report: Report, scale: str) -> list[Cell]:
     """The degraded cells in which every method of the sweep's grid at ``scale`` has a
     finished trial, each with a finished trial in the clean cell too (the drops and the bar
@@ -275,7 +305,7 @@ def rest_hosting(scale: str) -> str:
 
 def blocks(report: Report, scale: str, figures: Sequence[str]) -> dict[str, str]:
     """The generated blocks of ``benchmark.md``: ``setup``, ``progress``, ``experts``,
-    ``scores``, ``pooled``, ``papers``, ``figures``, ``answer``."""
+    ``scores``, ``pooled``, ``papers``, ``figures``, ``failed``, ``answer``."""
     from tte.sweeps.definitions import load
 
     all_ran = scale == "paper" and complete(report, scale)
@@ -288,6 +318,7 @@ def blocks(report: Report, scale: str, figures: Sequence[str]) -> dict[str, str]
             "pooled": "\n".join(pooled_table(report)) + "\n",
             "papers": "\n".join(papers_text(report)) + "\n",
             "figures": "".join(f"![{Path(f).stem}]({f})\n" for f in figures),
+            "failed": "\n".join(failed_text(report, load(SWEEP, scale).threshold)) + "\n",
             "answer": "\n".join(answer_text(report, scale, all_ran, provisional_cells(report, scale)))
             + "\n"}
 

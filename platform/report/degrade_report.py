@@ -140,6 +140,7 @@ def answer_text(report: Report, scale: str, all_ran: bool,
     alone = [m for m in report.methods if acts_alone(m) and method_table.get(m).uses_expert]
     free = [m for m in report.methods if not method_table.get(m).uses_expert]
     best_free = max(free, key=lambda m: mean_final(report, m, CLEAN), default=None)
+    bar = mean_final(report, best_free, CLEAN) if best_free is not None else math.nan
     strongest = "at its strongest" if all_ran else "at its strongest level run"
     for kind in AXES:
         points = [c for _, c in axis_cells(report.cells, kind)
@@ -157,7 +158,6 @@ def answer_text(report: Report, scale: str, all_ran: bool,
             text = (f"- {kind} {strongest} ({cell_name(worst)}): no score is defined (the "
                     f"degraded expert scores {report.cell_expert(worst):.1f}, J_ref itself)")
         if best_free is not None:
-            bar = mean_final(report, best_free, CLEAN)
             pays = [m for m in alone if mean_final(report, m, worst) > bar]
             text += (f"; trusting the expert pays off (a final return above the best method "
                      f"without one, {label(best_free)} at {bar:.1f}) for: "
@@ -168,7 +168,7 @@ def answer_text(report: Report, scale: str, all_ran: bool,
             gentle, steep = min(drops, key=drops.get), max(drops, key=drops.get)
             text += f"; final return from the clean cell to this one: {_clean_to(report, gentle, worst)}"
             if steep != gentle:
-                text += f" (the gentlest{_starts_low(report, gentle, best_free)}), " \
+                text += f" (the gentlest{_starts_low(report, gentle, best_free, bar)}), " \
                         f"{_clean_to(report, steep, worst)} (the steepest)"
         out.append(text + ".")
     return out
@@ -223,14 +223,12 @@ def _clean_to(report: Report, method: str, cell: Cell) -> str:
             f"{mean_final(report, method, cell):.1f}")
 
 
-def _starts_low(report: Report, method: str, best_free: str | None) -> str:
+def _starts_low(report: Report, method: str, best_free: str | None, bar: float) -> str:
     """``", from a clean return below TD3's 400.0"``: said of the gentlest change when the
-    method's clean return is below the best method without an expert, so that a small drop
-    is not read as coping well; ``""`` otherwise."""
-    if best_free is None:
-        return ""
-    bar = mean_final(report, best_free, CLEAN)
-    if mean_final(report, method, CLEAN) >= bar:
+    method's clean return is below ``bar``, the clean return of ``best_free`` (the best
+    method without an expert), so that a small drop is not read as coping well; ``""``
+    otherwise."""
+    if best_free is None or mean_final(report, method, CLEAN) >= bar:
         return ""
     return f", from a clean return below {label(best_free)}'s {bar:.1f}"
 
